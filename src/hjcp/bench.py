@@ -1,0 +1,219 @@
+"""Benchmarks: ``python -m hjcp.bench rollout`` and ``python -m hjcp.bench ddpg``.
+
+These measure; they never assert. Every ratio is of two numbers measured in
+the same run, and repeated timings are reported as medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from hjcp.env import Highway
+from hjcp.filters import EnsembleFilter
+from hjcp.member import DDPGMember, build_networks
+from hjcp.rollout import simulate
+from hjcp.seeding import stream
+
+
+def random_members(m: int, hidden: list[int], env: Highway, seed: int = 0) -> list[DDPGMember]:
+    """Untrained members with the learner's architecture, normalised on initial states."""
+    out = []
+    for j in range(m):
+        actor, critic = build_networks(hidden, stream("bench-init", seed, j))
+        actor.normalizer.fit(env.sample_initial(4096, generator=stream("bench-norm", seed, j)))
+        out.append(DDPGMember(actor, critic, env, gamma=0.95))
+    return out
+
+
+def matmul_peak(size: int = 2048, repeats: int = 7) -> float:
+    """Median GFLOP/s of an fp32 ``size x size`` matrix multiply on this machine's threads."""
+    g = torch.Generator().manual_seed(0)
+    a, b = torch.randn(size, size, generator=g), torch.randn(size, size, generator=g)
+    torch.mm(a, b)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        torch.mm(a, b)
+        times.append(time.perf_counter() - start)
+    return 2 * size**3 / statistics.median(times) / 1e9
+
+
+def _per_trial_loop(env: Highway, ctrl, x0: torch.Tensor) -> int:
+    """The gym-style baseline: one trial at a time, one Python iteration per step."""
+    steps = 0
+    with torch.inference_mode():
+        for i in range(x0.shape[0]):
+            x = x0[i : i + 1]
+            ctrl.reset(1)
+            if env.margin(x).item() <= 0:
+                continue
+            for _ in range(env.horizon):
+                x = env.step(x, ctrl.act(x))
+                steps += 1
+                if env.margin(x).item() <= 0 or env.reached_goal(x).item():
+                    break
+    return steps
+
+
+def bench_rollout(args) -> None:
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    env = Highway()
+    members = random_members(args.members, args.hidden, env)
+    # Quantiles that put the random members' switching at a realistic share of steps.
+    x_probe = env.sample_initial(2000, generator=stream("bench-probe", 0))
+    qs = [float(m.value(x_probe).quantile(args.switch_share)) for m in members]
+    ctrl = EnsembleFilter(members, qs, args.strategy, env=env)
+    x0 = env.sample_initial(args.trials, generator=stream("bench-x0", 0))
+
+    with FlopCounterMode(display=False) as counter:
+        counted = simulate(env, ctrl, x0)
+    flops = counter.get_total_flops()
+
+    batched_s, env_steps = [], int(counted.steps.sum())
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        out = simulate(env, ctrl, x0)
+        batched_s.append(time.perf_counter() - start)
+        assert torch.equal(out.steps, counted.steps)
+    batched = statistics.median(batched_s)
+
+    loop_x0 = x0[: args.loop_trials]
+    start = time.perf_counter()
+    loop_steps = _per_trial_loop(env, ctrl, loop_x0)
+    loop_s = time.perf_counter() - start
+
+    peak = matmul_peak()
+    batched_rate = env_steps / batched
+    loop_rate = loop_steps / loop_s
+    achieved = flops / batched / 1e9
+    print(f"setup: {args.members}-member '{args.strategy}' ensemble, {'x'.join(map(str, args.hidden))} MLPs, "
+          f"{args.trials} trials, {env_steps} env-steps, {args.threads} threads, "
+          f"safe policy on {counted.safe_steps.sum().item() / env_steps:.1%} of steps")
+    print(f"batched: {batched_rate:,.0f} env-steps/s (median of {args.repeats}: {batched:.2f} s)")
+    print(f"per-trial loop: {loop_rate:,.0f} env-steps/s ({loop_steps} env-steps of {args.loop_trials} trials "
+          f"in {loop_s:.2f} s)")
+    print(f"ratio: {batched_rate / loop_rate:.0f}x")
+    print(f"achieved: {achieved:.1f} GFLOP/s ({flops / 1e9:.1f} GFLOP counted by torch's FlopCounterMode)")
+    print(f"matmul peak: {peak:.1f} GFLOP/s (2048^3 fp32, median of 7); achieved/peak: {achieved / peak:.0%}")
+
+
+def make_gym_env(seed: int):
+    """A gymnasium-style, one-trial-at-a-time view of ``Highway`` (what an SB3 user would write).
+
+    Observation: the 10-D state; action: the normalised control; reward: h of the
+    next state (SB3 maximises a discounted sum, not the HJ backup: this wrapper
+    measures training machinery, not the objective); terminated on failure,
+    truncated on success or after the horizon.
+    """
+    import gymnasium as gym
+    import numpy as np
+
+    class HighwayGym(gym.Env):
+        observation_space = gym.spaces.Box(-np.inf, np.inf, (10,), np.float32)
+        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+        def __init__(self):
+            self.env = Highway()
+            self.generator = stream("bench-gym", seed)
+            self.x, self.t = None, 0
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self.x, self.t = self.env.sample_initial(1, generator=self.generator), 0
+            return self.x[0].numpy(), {}
+
+        def step(self, action):
+            u = torch.as_tensor(np.asarray(action, dtype=np.float32)).view(1, 2)
+            self.x = self.env.step(self.x, u)
+            self.t += 1
+            h = float(self.env.margin(self.x)[0])
+            terminated = h <= 0
+            truncated = bool(self.env.reached_goal(self.x)[0]) or self.t >= self.env.horizon
+            return self.x[0].numpy(), h, terminated, truncated, {}
+
+    return HighwayGym()
+
+
+def bench_ddpg(args) -> None:
+    try:
+        from stable_baselines3 import DDPG
+        from stable_baselines3.common.noise import NormalActionNoise
+    except ImportError:
+        raise SystemExit("python -m hjcp.bench ddpg needs the bench extra: pip install -e '.[bench]'")
+    import numpy as np
+
+    from hjcp.ddpg import DDPGConfig, train
+
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    hidden = list(args.hidden)
+
+    def ours() -> float:
+        cfg = DDPGConfig(hidden_sizes=hidden, batch_size=args.batch_size, total_updates=args.updates,
+                         warmup_steps=max(1, args.batch_size // 64), eval_every=args.updates, eval_trials=50,
+                         log_every=args.updates, threads=args.threads)
+        start = time.perf_counter()
+        train(cfg, seed=0, log=lambda line: None)
+        return time.perf_counter() - start
+
+    def sb3() -> float:
+        env = make_gym_env(0)
+        model = DDPG("MlpPolicy", env, learning_rate=1e-4, buffer_size=100_000, learning_starts=args.batch_size,
+                     batch_size=args.batch_size, tau=0.005, gamma=0.95, train_freq=1, gradient_steps=1,
+                     action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)),
+                     policy_kwargs={"net_arch": {"pi": hidden, "qf": hidden}}, seed=0, device="cpu", verbose=0)
+        start = time.perf_counter()
+        model.learn(total_timesteps=args.batch_size + args.updates)
+        elapsed = time.perf_counter() - start
+        if model._n_updates != args.updates:
+            raise RuntimeError(f"SB3 made {model._n_updates} updates, expected {args.updates}")
+        return elapsed
+
+    times = {"hjcp": [], "sb3": []}
+    for _ in range(args.repeats):  # interleaved, so that machine noise hits both alike
+        times["hjcp"].append(ours())
+        times["sb3"].append(sb3())
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"setup: {'x'.join(map(str, hidden))} actor and critic, batch {args.batch_size}, {args.updates} gradient "
+          f"updates each, {args.threads} thread(s), median of {args.repeats} interleaved runs")
+    print(f"hjcp DDPG: {med['hjcp']:.1f} s ({args.updates / med['hjcp']:.0f} updates/s, 64 batched envs, "
+          f"4 updates per batched step)")
+    print(f"SB3 DDPG:  {med['sb3']:.1f} s ({args.updates / med['sb3']:.0f} updates/s, gymnasium wrapper, "
+          f"1 env, 1 update per step)")
+    print(f"ratio: hjcp is {med['sb3'] / med['hjcp']:.2f}x faster")
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m hjcp.bench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("rollout", help="batched filter rollouts against a per-trial Python loop")
+    p.add_argument("--members", type=int, default=5)
+    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
+    p.add_argument("--strategy", default="multiple", choices=["single", "multiple"])
+    p.add_argument("--trials", type=int, default=10_000)
+    p.add_argument("--loop-trials", type=int, default=20)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--switch-share", type=float, default=0.2,
+                   help="quantile of the random members' values used as q (sets how often pi_safe acts)")
+    p.add_argument("--threads", type=int, default=torch.get_num_threads())
+    p.set_defaults(run=bench_rollout)
+    d = sub.add_parser("ddpg", help="hjcp's DDPG against Stable-Baselines3's on the same environment")
+    d.add_argument("--updates", type=int, default=3000)
+    d.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
+    d.add_argument("--batch-size", type=int, default=256)
+    d.add_argument("--repeats", type=int, default=3)
+    d.add_argument("--threads", type=int, default=1)
+    d.set_defaults(run=bench_ddpg)
+    args = parser.parse_args(argv)
+    args.run(args)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

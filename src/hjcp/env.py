@@ -1,0 +1,155 @@
+"""The 10-D highway take-over environment, batched over trials in torch.
+
+State layout (the paper's order)::
+
+    0 x_f  1 y_f  2 v_f   front vehicle
+    3 x_e  4 y_e  5 v_e  6 theta_e   ego vehicle
+    7 x_l  8 y_l  9 v_l   lateral vehicle
+
+Controls are normalised, ``u = (u0, u1)`` in ``[-1, 1]^2``; the physical
+acceleration is ``2*u0`` and the physical angular velocity ``2*u1``.
+Every function here accepts any leading batch size, device and floating dtype:
+it only uses the tensors it is given.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+STATE_DIM = 10
+ACTION_DIM = 2
+STATE_NAMES = ("x_f", "y_f", "v_f", "x_e", "y_e", "v_e", "theta_e", "x_l", "y_l", "v_l")
+X_F, Y_F, V_F, X_E, Y_E, V_E, THETA_E, X_L, Y_L, V_L = range(STATE_DIM)
+
+ONCOMING_CHOICES = ("front", "lateral")
+
+# Appendix A of the paper: x0 ~ Uniform([a, b]).
+INITIAL_LOW = (0.0, 10.0, 0.5, 0.3, 0.0, 0.5, math.pi / 4, 1.6, 5.0, 0.5)
+INITIAL_HIGH = (1.0, 15.0, 2.0, 1.7, 5.0, 3.0, 3 * math.pi / 4, 2.0, 10.0, 1.5)
+
+
+class Highway:
+    """Triple-vehicle highway take-over task (paper Appendix A).
+
+    Parameters
+    ----------
+    oncoming:
+        Which of the two other vehicles drives towards the ego.
+        ``"front"`` (default) follows the public code the paper builds on: the
+        front vehicle comes towards the ego and the lateral one drives the same
+        way as the ego. ``"lateral"`` follows the paper's prose, where the
+        lateral vehicle is the oncoming one.
+    dt, horizon, goal_y, collision_radius, road:
+        Time step, the trial length in steps, the ``y_e`` that counts as a
+        success, the distance below which two vehicles collide, and the road's
+        ``(x_min, x_max)``.
+    """
+
+    def __init__(
+        self,
+        oncoming: str = "front",
+        *,
+        dt: float = 0.1,
+        horizon: int = 200,
+        goal_y: float = 20.0,
+        collision_radius: float = 0.5,
+        road: tuple[float, float] = (0.0, 2.0),
+    ):
+        if oncoming not in ONCOMING_CHOICES:
+            raise ValueError(f"oncoming must be one of {ONCOMING_CHOICES}, got {oncoming!r}")
+        if not dt > 0:
+            raise ValueError(f"dt must be positive, got {dt!r}")
+        if int(horizon) != horizon or horizon < 1:
+            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        self.oncoming = oncoming
+        self.dt = float(dt)
+        self.horizon = int(horizon)
+        self.goal_y = float(goal_y)
+        self.collision_radius = float(collision_radius)
+        self.road = (float(road[0]), float(road[1]))
+        # Sign of dy/dt for the front and lateral vehicles.
+        self._front_dir = -1.0 if oncoming == "front" else 1.0
+        self._lateral_dir = 1.0 if oncoming == "front" else -1.0
+
+    def options(self) -> dict:
+        """Constructor arguments; ``Highway(**env.options())`` rebuilds it."""
+        return {
+            "oncoming": self.oncoming,
+            "dt": self.dt,
+            "horizon": self.horizon,
+            "goal_y": self.goal_y,
+            "collision_radius": self.collision_radius,
+            "road": list(self.road),
+        }
+
+    def __repr__(self) -> str:
+        return f"Highway(oncoming={self.oncoming!r})"
+
+    def sample_initial(
+        self, n: int, *, generator: torch.Generator, dtype: torch.dtype = torch.float32
+    ) -> torch.Tensor:
+        """``n`` initial states drawn uniformly from the paper's box, on the generator's device.
+
+        The generator is required: every random stream in hjcp is explicit.
+        """
+        if not isinstance(generator, torch.Generator):
+            raise TypeError("sample_initial needs a torch.Generator (generator=...)")
+        if int(n) != n or n < 0:
+            raise ValueError(f"n must be a non-negative integer, got {n!r}")
+        device = generator.device
+        low = torch.tensor(INITIAL_LOW, dtype=dtype, device=device)
+        high = torch.tensor(INITIAL_HIGH, dtype=dtype, device=device)
+        u = torch.rand((int(n), STATE_DIM), generator=generator, dtype=dtype, device=device)
+        return low + (high - low) * u
+
+    def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """One explicit-Euler step; returns a new tensor.
+
+        Every right-hand side uses the state before the step. ``u`` is clamped
+        to ``[-1, 1]^2`` first: that box is the control set, and the clamp is
+        a no-op for the nominal controller and for tanh actors.
+        """
+        _check_state(x)
+        if u.shape != x.shape[:-1] + (ACTION_DIM,):
+            raise ValueError(f"u must have shape {tuple(x.shape[:-1]) + (ACTION_DIM,)}, got {tuple(u.shape)}")
+        u = u.clamp(-1.0, 1.0)
+        dt = self.dt
+        v_e = x[..., V_E]
+        theta = x[..., THETA_E]
+        nxt = x.clone()
+        nxt[..., Y_F] += self._front_dir * dt * x[..., V_F]
+        nxt[..., X_E] += dt * v_e * torch.cos(theta)
+        nxt[..., Y_E] += dt * v_e * torch.sin(theta)
+        nxt[..., V_E] += dt * 2.0 * u[..., 0]
+        nxt[..., THETA_E] += dt * 2.0 * u[..., 1]
+        nxt[..., Y_L] += self._lateral_dir * dt * x[..., V_L]
+        return nxt
+
+    def margin(self, x: torch.Tensor) -> torch.Tensor:
+        """The failure margin h(x); the failure set is ``h <= 0``."""
+        _check_state(x)
+        r = self.collision_radius
+        x_e, y_e = x[..., X_E], x[..., Y_E]
+        d_front = torch.hypot(x_e - x[..., X_F], y_e - x[..., Y_F]) - r
+        d_lateral = torch.hypot(x_e - x[..., X_L], y_e - x[..., Y_L]) - r
+        left = x_e - self.road[0]
+        right = self.road[1] - x_e
+        closest = torch.minimum(torch.minimum(d_front, d_lateral), torch.minimum(left, right))
+        return 10.0 * closest
+
+    def is_failure(self, x: torch.Tensor) -> torch.Tensor:
+        return self.margin(x) <= 0
+
+    def reached_goal(self, x: torch.Tensor) -> torch.Tensor:
+        """``y_e >= goal_y``; a success when no failure came first."""
+        _check_state(x)
+        return x[..., Y_E] >= self.goal_y
+
+
+def _check_state(x: torch.Tensor) -> None:
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"state must be a torch.Tensor, got {type(x).__name__}")
+    if x.shape[-1:] != (STATE_DIM,):
+        raise ValueError(f"state must have last dimension {STATE_DIM}, got shape {tuple(x.shape)}")

@@ -1,0 +1,134 @@
+"""Calibrated safety filters: Algorithm 1 (one member) and Algorithm 2 (an ensemble)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+
+from hjcp.controller import NOMINAL, Controller, Decision, Member
+from hjcp.env import Highway
+from hjcp.nominal import nominal_action
+
+STRATEGIES = ("single", "multiple")
+
+
+class EnsembleFilter(Controller):
+    """pi_sw_ensemble, the paper's Algorithm 2, batched over trials.
+
+    At every step, with ``x_next = f(x, pi_nom(x))`` and the calibrated lower
+    bounds ``v_j = V_j(x_next) - q_j``:
+
+    * if ``max_j v_j > 0``, pi_nom acts and the active member is released;
+    * otherwise ``multiple`` lets ``argmax_j v_j`` act, re-chosen every step,
+      and ``single`` keeps the member that became active at the first unsafe
+      step until the next release, choosing ``argmax_j v_j`` only when none is
+      active.
+
+    This follows the algorithm box. The paper's prose describes ``single``'s
+    release differently: there the active member ``j*`` is kept until *its
+    own* bound ``v_{j*}`` turns positive, whereas here (as in the box) any
+    member's positive bound hands control back to pi_nom. The two differ only
+    on steps where some other member, not ``j*``, judges the nominal step safe.
+
+    ``single`` keeps its active member per trial; ``reset(n)`` clears it.
+    Ties in the argmax go to the lowest member index. A quantile of ``+inf``
+    (the conformal rank exceeded the calibration set) makes that member's
+    bound ``-inf``: it never vouches for pi_nom.
+
+    Parameters
+    ----------
+    members: objects with ``value(x) -> (n,)`` and ``action(x) -> (n, 2)``.
+    quantiles: one calibrated ``q_hat_j(alpha)`` per member.
+    strategy: ``"single"`` or ``"multiple"``.
+    env: supplies the one-step prediction ``f``. Defaults to the first
+        member's ``env`` attribute when it has one, else ``Highway()``.
+    """
+
+    def __init__(
+        self,
+        members: Sequence[Member],
+        quantiles: Sequence[float],
+        strategy: str = "multiple",
+        *,
+        env: Highway | None = None,
+    ):
+        members = list(members)
+        quantiles = [float(q) for q in quantiles]
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        if len(quantiles) != len(members):
+            raise ValueError(f"got {len(members)} members but {len(quantiles)} quantiles")
+        if any(math.isnan(q) for q in quantiles):
+            raise ValueError(f"quantiles must not be NaN, got {quantiles}")
+        if strategy not in STRATEGIES:
+            raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+        for j, m in enumerate(members):
+            if not isinstance(m, Member):
+                raise TypeError(f"member {j} ({type(m).__name__}) lacks value(x) and action(x)")
+        self.members = members
+        self.quantiles = quantiles
+        self.strategy = strategy
+        self.env = env if env is not None else getattr(members[0], "env", None) or Highway()
+        self._active: torch.Tensor | None = None
+
+    def reset(self, n: int) -> None:
+        self._active = torch.full((int(n),), NOMINAL, dtype=torch.long)
+
+    def lower_bounds(self, x_next: torch.Tensor) -> torch.Tensor:
+        """``(M, n)`` calibrated lower bounds ``V_j(x_next) - q_j``."""
+        return torch.stack([m.value(x_next) - q for m, q in zip(self.members, self.quantiles)])
+
+    def decide(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> Decision:
+        u_nom = nominal_action(x)
+        bounds = self.lower_bounds(self.env.step(x, u_nom))
+        best_bound, best = bounds.max(dim=0)
+        needs_safe = ~(best_bound > 0)  # NaN bounds count as unsafe
+        chosen = best
+        if self.strategy == "single":
+            active = self._active_rows(rows, x)
+            chosen = torch.where(active != NOMINAL, active, best)
+        source = torch.where(needs_safe, chosen, torch.full_like(chosen, NOMINAL))
+        if self.strategy == "single":
+            self._store_active(rows, source)
+
+        u = u_nom.clone()
+        for j, member in enumerate(self.members):
+            idx = (source == j).nonzero().squeeze(1)
+            if idx.numel():
+                u[idx] = member.action(x[idx]).to(u.dtype)
+        return Decision(u, source)
+
+    def _active_rows(self, rows: torch.Tensor | None, x: torch.Tensor) -> torch.Tensor:
+        if self._active is None:
+            raise RuntimeError("call reset(n) before the first step of a batch")
+        if self._active.device != x.device:
+            self._active = self._active.to(x.device)
+        active = self._active if rows is None else self._active[rows]
+        if active.shape[0] != x.shape[0]:
+            raise ValueError(f"the batch holds {self._active.shape[0]} trials but x has {x.shape[0]} rows")
+        return active
+
+    def _store_active(self, rows: torch.Tensor | None, source: torch.Tensor) -> None:
+        if rows is None:
+            self._active = source.clone()
+        else:
+            self._active[rows] = source
+
+    def __repr__(self) -> str:
+        return f"EnsembleFilter({len(self.members)} members, strategy={self.strategy!r})"
+
+
+class SwitchingFilter(EnsembleFilter):
+    """pi_sw, the paper's Algorithm 1: pi_nom while ``V(f(x, pi_nom(x))) - q > 0``, else pi_safe.
+
+    It is Algorithm 2 with a single member, where both strategies coincide.
+    ``q = 0`` gives the training-time switching rule.
+    """
+
+    def __init__(self, member: Member, q: float, *, env: Highway | None = None):
+        super().__init__([member], [q], "multiple", env=env)
+
+    def __repr__(self) -> str:
+        return f"SwitchingFilter(q={self.quantiles[0]:g})"

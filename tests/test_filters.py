@@ -1,0 +1,125 @@
+import math
+
+import pytest
+import torch
+
+from conftest import FIXED, ColumnMember, state_with
+from hjcp.env import Highway
+from hjcp.filters import EnsembleFilter, SwitchingFilter
+from hjcp.nominal import nominal_action
+
+
+def members(n):
+    return [ColumnMember(FIXED[j], label=0.1 * (j + 1)) for j in range(n)]
+
+
+def test_algorithm1_switches_on_the_calibrated_bound():
+    (m,) = members(1)
+    f = SwitchingFilter(m, q=0.5, env=Highway())
+    # V(x_next) = x_f: 0.9 - 0.5 > 0 -> nominal; 0.5 - 0.5 = 0 -> safe (strict >); 0.2 -> safe
+    x = state_with([(0.9,), (0.5,), (0.2,)])
+    f.reset(3)
+    d = f.decide(x)
+    assert d.source.tolist() == [-1, 0, 0]
+    assert torch.equal(d.action[0], nominal_action(x[:1])[0])
+    assert d.action[1].tolist() == pytest.approx([-0.9, 0.1])
+    # only the rows that needed it ran pi_safe
+    assert m.calls == 2
+
+
+def test_algorithm1_uses_value_at_the_predicted_nominal_state():
+    class YMember(ColumnMember):
+        def value(self, x):  # V = y_e, which the step moves
+            return x[:, 4]
+
+    m = YMember(0, 0.3)
+    x = state_with([(0.5,)])
+    x_next = Highway().step(x, nominal_action(x))
+    q_between = (x[0, 4] + x_next[0, 4]).item() / 2  # y_e grows: V(x) < q < V(x_next)
+    f = SwitchingFilter(m, q=q_between)
+    f.reset(1)
+    assert f.decide(x).source.tolist() == [-1]
+
+
+def test_infinite_quantile_always_uses_the_safe_policy():
+    f = SwitchingFilter(members(1)[0], q=math.inf)
+    f.reset(2)
+    assert f.decide(state_with([(100.0,), (-1.0,)])).source.tolist() == [0, 0]
+
+
+def test_multiple_takes_the_argmax_every_step_and_nominal_releases():
+    f = EnsembleFilter(members(3), [0.0, 0.0, 0.0], "multiple")
+    f.reset(1)
+    # step 1: all bounds <= 0, member 1 the largest
+    assert f.decide(state_with([(-3.0, -1.0, -2.0)])).source.tolist() == [1]
+    # step 2: still unsafe, now member 2 is the largest: multiple re-chooses
+    assert f.decide(state_with([(-3.0, -2.0, -0.5)])).source.tolist() == [2]
+    # step 3: one member vouches for nominal
+    assert f.decide(state_with([(-3.0, 0.1, -0.5)])).source.tolist() == [-1]
+
+
+def test_single_keeps_its_member_until_release():
+    f = EnsembleFilter(members(3), [0.0, 0.0, 0.0], "single")
+    f.reset(1)
+    assert f.decide(state_with([(-3.0, -1.0, -2.0)])).source.tolist() == [1]
+    # member 2 is now the safest, but single stays with member 1
+    d = f.decide(state_with([(-3.0, -2.0, -0.5)]))
+    assert d.source.tolist() == [1]
+    assert d.action[0].tolist() == pytest.approx([-0.9, 0.2])
+    # release: some max bound > 0 -> nominal, active cleared
+    assert f.decide(state_with([(0.2, -2.0, -0.5)])).source.tolist() == [-1]
+    # the next unsafe step chooses afresh by argmax
+    assert f.decide(state_with([(-3.0, -2.0, -0.5)])).source.tolist() == [2]
+
+
+def test_single_follows_the_box_not_the_prose_on_release():
+    # active member 0's own bound stays <= 0 while member 1 vouches for nominal:
+    # the box releases (nominal acts), the prose would keep member 0.
+    f = EnsembleFilter(members(2), [0.0, 0.0], "single")
+    f.reset(1)
+    assert f.decide(state_with([(-0.1, -0.5)])).source.tolist() == [0]
+    assert f.decide(state_with([(-0.2, 0.3)])).source.tolist() == [-1]
+
+
+def test_quantiles_shift_each_member_bound():
+    # raw values 1.0 and 0.8, quantiles 1.5 and 0.2 -> bounds -0.5 and 0.6: nominal
+    f = EnsembleFilter(members(2), [1.5, 0.2], "multiple")
+    f.reset(1)
+    assert f.decide(state_with([(1.0, 0.8)])).source.tolist() == [-1]
+    # quantiles 1.5 and 1.0 -> bounds -0.5 and -0.2: member 1
+    f = EnsembleFilter(members(2), [1.5, 1.0], "multiple")
+    f.reset(1)
+    assert f.decide(state_with([(1.0, 0.8)])).source.tolist() == [1]
+
+
+def test_single_state_is_per_trial_and_follows_rows():
+    f = EnsembleFilter(members(2), [0.0, 0.0], "single")
+    f.reset(3)
+    # trial 0 activates member 0, trial 1 member 1, trial 2 stays nominal
+    d = f.decide(state_with([(-1.0, -2.0), (-2.0, -1.0), (1.0, 1.0)]))
+    assert d.source.tolist() == [0, 1, -1]
+    # only trials 2 and 1 are still running (in that order); bounds now favour the other member
+    d = f.decide(state_with([(-2.0, -1.0), (-1.0, -2.0)]), rows=torch.tensor([2, 1]))
+    assert d.source.tolist() == [1, 1]  # trial 2 chooses afresh, trial 1 keeps member 1
+    d = f.decide(state_with([(-1.0, -2.0)]), rows=torch.tensor([0]))
+    assert d.source.tolist() == [0]  # trial 0 kept member 0 through the step it skipped
+
+
+def test_single_and_multiple_agree_with_one_member():
+    x = state_with([(-1.0,), (0.4,), (-0.2,)])
+    for strategy in ("single", "multiple"):
+        f = EnsembleFilter(members(1), [0.0], strategy)
+        f.reset(3)
+        assert f.decide(x).source.tolist() == [0, -1, 0]
+
+
+def test_bad_filter_arguments():
+    with pytest.raises(ValueError, match="strategy"):
+        EnsembleFilter(members(1), [0.0], "majority")
+    with pytest.raises(ValueError, match="2 members but 1 quantiles"):
+        EnsembleFilter(members(2), [0.0])
+    with pytest.raises(TypeError, match="value"):
+        EnsembleFilter([object()], [0.0])
+    f = EnsembleFilter(members(1), [0.0], "single")
+    with pytest.raises(RuntimeError, match="reset"):
+        f.decide(state_with([(-1.0,)]))
