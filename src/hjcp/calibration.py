@@ -1,0 +1,91 @@
+"""Phase 1 calibration set (paper Section 4.1.1): one visited state per trajectory and its V*."""
+
+from __future__ import annotations
+
+import pandas as pd
+import torch
+
+from hjcp.conformal import nonconformity_scores
+from hjcp.controller import Member
+from hjcp.env import STATE_NAMES, Highway
+from hjcp.filters import SwitchingFilter
+from hjcp.rollout import simulate
+
+
+@torch.inference_mode()
+def safe_return(
+    env: Highway, member: Member, x: torch.Tensor, gamma: float, horizon: int = 200
+) -> torch.Tensor:
+    """V*(x): the discounted safety return of rolling pi_safe from each row of ``x``.
+
+    ``V*(x_i) = (1 - gamma) h(x_i) + gamma min(h(x_i), V*(x_{i+1}))``, ended by
+    the first failure state (``V* = h`` there) or, after ``horizon`` steps
+    without failure, by ``V*(x_{i+H}) = V_theta(x_{i+H})``.
+    """
+    n = x.shape[0]
+    margins = x.new_empty((horizon + 1, n))
+    first_failure = torch.full((n,), horizon + 1, dtype=torch.long, device=x.device)
+    state = x
+    for t in range(horizon + 1):
+        h = env.margin(state)
+        margins[t] = h
+        first_failure = torch.where((h <= 0) & (first_failure > horizon), t, first_failure)
+        if t < horizon:
+            if bool((first_failure <= t).all()):
+                margins[t + 1 :] = 0.0  # never read: every trajectory has ended
+                break
+            state = env.step(state, member.action(state))
+    tail = member.value(state) if bool((first_failure > horizon).any()) else x.new_zeros(n)
+
+    v = tail
+    for t in range(horizon, -1, -1):
+        h = margins[t]
+        backed_up = v if t == horizon else (1 - gamma) * h + gamma * torch.minimum(h, v)
+        v = torch.where(first_failure == t, h, backed_up)
+    return v
+
+
+@torch.inference_mode()
+def calibrate(
+    env: Highway,
+    member: Member,
+    n_cal: int,
+    *,
+    initial_generator: torch.Generator,
+    pick_generator: torch.Generator,
+    horizon: int = 200,
+    gamma: float | None = None,
+) -> pd.DataFrame:
+    """The calibration table of one member: one row per calibration trajectory.
+
+    1. ``n_cal`` initial states from ``initial_generator`` run the training-time
+       switching rule (Algorithm 1 with ``q = 0``) under the task's rules;
+    2. one visited state of each trajectory (the initial and the final one
+       included) is drawn uniformly with ``pick_generator``;
+    3. from it pi_safe runs for up to ``horizon`` steps, giving ``V*``;
+    4. the score is ``max(0, V_theta - V*)``.
+
+    ``gamma`` defaults to the member's own. Columns: ``trajectory``, ``t``, the
+    ten state coordinates, ``v_theta``, ``v_star``, ``score``.
+    """
+    if int(n_cal) != n_cal or n_cal < 1:
+        raise ValueError(f"n_cal must be a positive integer, got {n_cal!r}")
+    gamma = float(getattr(member, "gamma") if gamma is None else gamma)
+    x0 = env.sample_initial(int(n_cal), generator=initial_generator)
+    rollout = simulate(env, SwitchingFilter(member, 0.0, env=env), x0, record=True)
+    last = rollout.steps  # states 0..steps were visited
+    u = torch.rand(int(n_cal), generator=pick_generator, device=pick_generator.device, dtype=torch.float64)
+    t = torch.minimum((u * (last + 1).to(u.device).double()).long(), last.to(u.device)).to(x0.device)
+    trials = torch.arange(int(n_cal), device=x0.device)
+    picked = rollout.states[t, trials]
+    v_theta = member.value(picked)
+    v_star = safe_return(env, member, picked, gamma, horizon)
+    score = nonconformity_scores(v_theta, v_star)
+
+    table = pd.DataFrame({"trajectory": trials.cpu().numpy(), "t": t.cpu().numpy()})
+    for j, name in enumerate(STATE_NAMES):
+        table[name] = picked[:, j].double().cpu().numpy()
+    table["v_theta"] = v_theta.double().cpu().numpy()
+    table["v_star"] = v_star.double().cpu().numpy()
+    table["score"] = score.double().cpu().numpy()
+    return table

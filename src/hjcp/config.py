@@ -1,0 +1,38 @@
+"""Reading the workflow config: one YAML file whose sections the library stages read."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+import yaml
+
+
+class ConfigError(ValueError):
+    """A config file or key that cannot be used; the message names it."""
+
+
+def load_config(path: str | os.PathLike) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such config file")
+    try:
+        config = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(config, dict):
+        raise ConfigError(f"{path}: the config must be a mapping of sections, got {type(config).__name__}")
+    return config
+
+
+def resolve_device(device: str | None) -> str:
+    """``auto`` picks CUDA when it is available, else the CPU; ``cuda`` without a GPU is an error."""
+    device = device or "auto"
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise ConfigError(f"device must be auto, cpu or cuda, got {device!r}")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"device is {device!r} but torch sees no CUDA device")
+    return device

@@ -1,0 +1,180 @@
+import math
+
+import pytest
+import torch
+
+from hjcp.calibration import calibrate, safe_return
+from hjcp.ddpg import DDPGConfig, backup_target, train
+from hjcp.env import Highway
+from hjcp.member import MemberFileError, load_member, save_member
+from hjcp.seeding import stream
+
+TINY = dict(hidden_sizes=[32, 32], n_envs=16, batch_size=64, total_updates=400, warmup_steps=40,
+            eval_every=200, eval_trials=40, log_every=50, probe_states=64, critic_lr=3e-3)
+
+
+def test_backup_target_by_hand():
+    h_x = torch.tensor([3.0, 1.0, 3.0, 0.5])
+    h_next = torch.tensor([2.0, 2.0, -1.0, -0.2])
+    v_next = torch.tensor([1.0, 4.0, 5.0, 0.3])
+    y = backup_target(h_x, h_next, v_next, gamma=0.9)
+    expected = [
+        0.1 * 3 + 0.9 * 1.0,  # bootstrap through Q_target
+        0.1 * 1 + 0.9 * 1.0,  # min with h(x)
+        0.1 * 3 + 0.9 * -1.0,  # x' is a failure: its value is h(x'), not Q_target
+        0.1 * 0.5 + 0.9 * -0.2,
+    ]
+    assert y.tolist() == pytest.approx(expected)
+
+
+class ConstantMember:
+    def __init__(self, u, value=7.0):
+        self.u, self.v = torch.tensor(u, dtype=torch.float64), value
+
+    def value(self, x):
+        return torch.full(x.shape[:1], self.v, dtype=x.dtype)
+
+    def action(self, x):
+        return self.u.expand(x.shape[0], 2)
+
+
+def reference_v_star(env, member, x, gamma, horizon):
+    """The paper's recursion, written as plain recursion over a Python list of states."""
+    states, hs = [x], [env.margin(x[None]).item()]
+    while hs[-1] > 0 and len(states) <= horizon:
+        states.append(env.step(states[-1][None], member.action(states[-1][None]))[0])
+        hs.append(env.margin(states[-1][None]).item())
+
+    def v(i):
+        if hs[i] <= 0:
+            return hs[i]
+        if i == horizon:
+            return member.value(states[i][None]).item()
+        return (1 - gamma) * hs[i] + gamma * min(hs[i], v(i + 1))
+
+    return v(0), len(states) - 1
+
+
+def test_v_star_recursion_failure_and_horizon():
+    env = Highway()
+    member = ConstantMember([0.0, 0.0])  # straight at constant speed
+    x = torch.tensor(
+        [
+            [1.0, 6.0, 1.0, 1.0, 2.0, 2.0, math.pi / 2, 1.9, 30.0, 1.0],  # head-on: fails within H
+            [0.2, 40.0, 1.0, 1.2, 2.0, 1.0, math.pi / 2, 1.9, -30.0, 1.0],  # clear road: reaches H
+            [1.0, 2.3, 1.0, 1.0, 2.0, 2.0, math.pi / 2, 1.9, 30.0, 1.0],  # already failed
+        ],
+        dtype=torch.float64,
+    )
+    for horizon in (5, 40):
+        got = safe_return(env, member, x, gamma=0.9, horizon=horizon)
+        for i in range(3):
+            want, length = reference_v_star(env, member, x[i], 0.9, horizon)
+            assert got[i].item() == pytest.approx(want, rel=1e-12)
+    # head-on: the gap of 4 closes at 0.3 per step and h <= 0 once it is below 0.5: 0.3 t >= 3.5 at t = 12
+    _, length = reference_v_star(env, member, x[0], 0.9, 40)
+    assert length == 12
+    # the failed row's V* is its own margin, and the clear row ends on V_theta
+    assert got[2].item() == env.margin(x[2:3]).item()
+    _, length = reference_v_star(env, member, x[1], 0.9, 40)
+    assert length == 40
+
+
+def test_calibration_picks_one_visited_state_per_trajectory_reproducibly():
+    from conftest import ColumnMember
+    from hjcp.env import X_F
+    from hjcp.filters import SwitchingFilter
+    from hjcp.rollout import simulate
+
+    env = Highway()
+    member = ColumnMember(X_F, 0.3, offset=0.5)
+    member.gamma = 0.95
+
+    def table():
+        return calibrate(env, member, 400, initial_generator=stream("calibration", 9),
+                         pick_generator=stream("pick", 9), horizon=30)
+
+    a, b = table(), table()
+    assert a.equals(b)
+    assert sorted(a.trajectory) == list(range(400))
+    # the picked state is the trajectory's state at time t
+    x0 = env.sample_initial(400, generator=stream("calibration", 9))
+    ref = simulate(env, SwitchingFilter(member, 0.0), x0, record=True)
+    assert bool((torch.tensor(a.t.values) <= ref.steps).all())
+    for i in (0, 57, 399):
+        t = int(a.t[i])
+        assert a.loc[i, "x_e"] == pytest.approx(ref.states[t, i, 3].item())
+        assert a.loc[i, "y_e"] == pytest.approx(ref.states[t, i, 4].item())
+    # uniform over 0..T: the relative position averages 1/2, and both ends occur
+    rel = a.t / ref.steps.numpy().clip(min=1)
+    assert abs(rel.mean() - 0.5) < 4 * (1 / math.sqrt(12)) / math.sqrt(400)
+    assert (a.t == 0).any() and (a.t == ref.steps.numpy()).any()
+    # the member computes in float32; redoing the subtraction in float32 is exact
+    f32 = (a.v_theta.astype("float32") - a.v_star.astype("float32")).clip(lower=0)
+    assert (a.score.astype("float32") == f32).all()
+    # a different pick stream picks other states from the same trajectories
+    c = calibrate(env, member, 400, initial_generator=stream("calibration", 9),
+                  pick_generator=stream("pick", 10), horizon=30)
+    assert not c.t.equals(a.t)
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("members")
+    cfg = DDPGConfig(**TINY)
+    runs = []
+    for name in ("a", "b"):
+        result = train(cfg, seed=3, log=lambda line: None)
+        save_member(out / f"{name}.pt", result.member)
+        runs.append((result, out / f"{name}.pt"))
+    return runs
+
+
+def test_short_training_lowers_critic_loss_and_checkpoint_loads(tiny_runs):
+    result, path = tiny_runs[0]
+    losses = result.history.critic_loss.tolist()
+    assert losses[-1] < losses[0]
+    member = load_member(path)
+    x = Highway().sample_initial(7, generator=stream("test", 0))
+    assert member.value(x).shape == (7,)
+    u = member.action(x)
+    assert u.shape == (7, 2) and bool((u.abs() <= 1).all())
+    assert torch.equal(member.value(x), result.member.value(x))
+    assert member.info["seed"] == 3 and member.info["config"]["hidden_sizes"] == [32, 32]
+
+
+def test_same_seed_gives_identical_tensors_and_bytes(tiny_runs):
+    (ra, pa), (rb, pb) = tiny_runs
+    for mod in ("actor", "critic"):
+        sa = getattr(ra.member, mod).state_dict()
+        sb = getattr(rb.member, mod).state_dict()
+        assert sa.keys() == sb.keys()
+        assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert ra.history.equals(rb.history)
+    assert pa.read_bytes() == pb.read_bytes()
+
+
+def test_loader_errors_name_file_and_problem(tiny_runs, tmp_path):
+    _, good = tiny_runs[0]
+    data = good.read_bytes()
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(data[: len(data) // 2])
+    with pytest.raises(MemberFileError, match="truncated.pt.*(truncated|corrupt)"):
+        load_member(truncated)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"state_dict": {"w": torch.zeros(2)}}, foreign)
+    with pytest.raises(MemberFileError, match="foreign.pt.*not an hjcp member"):
+        load_member(foreign)
+    text = tmp_path / "notes.pt"
+    text.write_text("hello")
+    with pytest.raises(MemberFileError, match="notes.pt.*not an hjcp member"):
+        load_member(text)
+    with pytest.raises(MemberFileError, match="missing.pt.*no such"):
+        load_member(tmp_path / "missing.pt")
+
+
+def test_unknown_train_key_is_named():
+    with pytest.raises(ValueError, match="unknown train config keys \\['learning_rate'\\]"):
+        DDPGConfig.from_dict({"learning_rate": 1e-3})
+    with pytest.raises(ValueError, match="train.gamma"):
+        DDPGConfig(gamma=1.0)
