@@ -178,3 +178,18 @@ def test_unknown_train_key_is_named():
         DDPGConfig.from_dict({"learning_rate": 1e-3})
     with pytest.raises(ValueError, match="train.gamma"):
         DDPGConfig(gamma=1.0)
+
+
+def test_train_member_writes_checkpoint_and_log_with_auto_device(tmp_path):
+    from hjcp.training import train_member
+
+    out = tmp_path / "seed7.pt"
+    timing = train_member(7, {**TINY, "total_updates": 100, "eval_every": 50, "device": "auto"}, out,
+                          log=lambda line: None)
+    history = __import__("pandas").read_csv(tmp_path / "seed7.train.csv")
+    assert list(history.columns[:3]) == ["update", "critic_loss", "actor_loss"]
+    assert history["update"].tolist() == [50, 100]
+    member = load_member(out)
+    assert member.info["versions"]["torch"] == str(torch.__version__)
+    assert member.info["config"]["device"] in ("cpu", "cuda")
+    assert timing["updates_per_s"] > 0

@@ -27,9 +27,12 @@ import pandas as pd
 import torch
 from torch import nn
 
+from hjcp.calibration import calibrate
+from hjcp.conformal import conformal_quantile
 from hjcp.env import Highway
 from hjcp.filters import SwitchingFilter
 from hjcp.member import DDPGMember, build_networks
+from hjcp.networks import Critic
 from hjcp.nominal import nominal_action
 from hjcp.rollout import simulate
 from hjcp.seeding import stream
@@ -46,7 +49,7 @@ class DDPGConfig:
     """Every hyperparameter of a member's training; field names are the config's ``train:`` keys."""
 
     hidden_sizes: list[int] = field(default_factory=lambda: [256, 256])
-    gamma: float = 0.95
+    gamma: float = 0.99
     gamma_start: float | None = None  # if set, gamma rises linearly from this to `gamma` ...
     gamma_anneal_fraction: float = 0.5  # ... over this fraction of the updates
     actor_lr: float = 1e-4
@@ -59,17 +62,20 @@ class DDPGConfig:
     buffer_size: int = 1_000_000
     n_envs: int = 64
     switching_fraction: float = 0.5  # share of environments that run the q = 0 switching rule
-    switching_threshold_max: float = 0.0  # switching envs draw q ~ U[0, max] per episode (0: the paper's q = 0)
+    switching_threshold_max: float = 3.0  # switching envs draw q ~ U[0, max] per episode (0: the paper's q = 0)
     wide_reset_fraction: float = 0.0  # share of resets drawn from WIDE_BOX instead of the paper's box
     updates_per_step: int = 4  # gradient updates per batched environment step
-    total_updates: int = 60_000
+    total_updates: int = 45_000
     warmup_steps: int = 250  # batched steps of nominal/random data before the first update
     exploration_noise: float = 0.1
     random_action_prob: float = 0.1
     grad_clip: float = 10.0  # max gradient norm; 0 disables clipping
+    twin_critics: bool = False  # clipped double-Q (as in TD3): the target takes the min of two critics
     eval_every: int = 2_500  # updates between validations (and checkpoint candidates)
     eval_trials: int = 500
-    eval_threshold: float = 0.0  # switching threshold q of the validation filter
+    eval_threshold: float = 0.0  # switching threshold q of the validation filter (when eval_alpha is null)
+    eval_alpha: float | None = 0.06  # if set, validate at the calibrated q_hat(eval_alpha) instead
+    eval_calibration: int = 1_000  # calibration trajectories behind that q_hat
     select_after: float = 0.3  # fraction of training before a checkpoint can be chosen
     log_every: int = 500  # updates between CSV log rows
     probe_states: int = 1_000
@@ -81,7 +87,7 @@ class DDPGConfig:
 
     def validate(self) -> None:
         positive_ints = ("batch_size", "buffer_size", "n_envs", "updates_per_step", "total_updates",
-                         "eval_every", "eval_trials", "log_every", "probe_states", "threads")
+                         "eval_every", "eval_trials", "eval_calibration", "log_every", "probe_states", "threads")
         for name in positive_ints:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
@@ -92,6 +98,8 @@ class DDPGConfig:
             raise ValueError(f"train.hidden_sizes must be a list of positive integers, got {self.hidden_sizes!r}")
         if not 0 < self.gamma < 1:
             raise ValueError(f"train.gamma must be in (0, 1), got {self.gamma!r}")
+        if self.eval_alpha is not None and not 0 < self.eval_alpha < 1:
+            raise ValueError(f"train.eval_alpha must be in (0, 1) or null, got {self.eval_alpha!r}")
         if self.gamma_start is not None and not 0 < self.gamma_start < 1:
             raise ValueError(f"train.gamma_start must be in (0, 1) or null, got {self.gamma_start!r}")
         if not self.switching_threshold_max >= 0:
@@ -151,7 +159,14 @@ class TrainResult:
 
 
 class _Collector:
-    """The parallel training environments: a share run the q = 0 switching rule, the rest explore."""
+    """The parallel training environments.
+
+    A ``switching_fraction`` share runs the switching rule (pi_nom unless
+    ``V(f(x, pi_nom(x))) - q <= 0``) with ``q`` drawn from ``U[0, switching_threshold_max]``
+    at every episode start (``q = 0`` throughout is the paper's rule); the rest run
+    pi_safe with Gaussian noise and, with probability ``random_action_prob``, a uniform
+    random action. Episodes restart on failure, success or the horizon.
+    """
 
     def __init__(self, env: Highway, cfg: DDPGConfig, generator: torch.Generator):
         self.env, self.cfg, self.g = env, cfg, generator
@@ -215,6 +230,20 @@ def _gamma(cfg: DDPGConfig, update: int) -> float:
     return cfg.gamma_start + (cfg.gamma - cfg.gamma_start) * progress
 
 
+def _validate(env: Highway, member: DDPGMember, cfg: DDPGConfig, val_x0: torch.Tensor, seed: int) -> dict:
+    """Algorithm 1 on held-out trials, at a fixed threshold or at the member's own calibrated q_hat."""
+    q = cfg.eval_threshold
+    if cfg.eval_alpha is not None:
+        device = val_x0.device
+        table = calibrate(env, member, cfg.eval_calibration,
+                          initial_generator=stream("validation-calibration", seed, device=device),
+                          pick_generator=stream("validation-pick", seed, device=device), gamma=member.gamma)
+        q = conformal_quantile(table.score.to_numpy(), cfg.eval_alpha)
+    out = simulate(env, SwitchingFilter(member, q, env=env), val_x0)
+    return {"val_q": q, "val_violation": out.violated.float().mean().item(),
+            "val_success": out.success.float().mean().item()}
+
+
 def _lr_factor(cfg: DDPGConfig, update: int) -> float:
     if cfg.lr_schedule == "constant":
         return 1.0
@@ -230,8 +259,10 @@ def train(
 ) -> TrainResult:
     """Train one member with seed ``seed``; return the checkpoint chosen on held-out validation.
 
-    Every ``eval_every`` updates the current networks drive Algorithm 1 at
-    ``q = eval_threshold`` on ``eval_trials`` held-out initial states; past
+    Every ``eval_every`` updates the current networks drive Algorithm 1 on
+    ``eval_trials`` held-out initial states, at ``q = eval_threshold`` or, when
+    ``eval_alpha`` is set, at the q_hat(eval_alpha) of a calibration on their own
+    held-out stream (the deployed metric); past
     ``select_after`` of the budget the checkpoint with the highest validation
     success rate (ties: lower violation, then later) becomes the member.
     """
@@ -246,13 +277,17 @@ def train(
     g_probe = stream("probe", seed, device=device)
 
     actor, critic = build_networks(cfg.hidden_sizes, g_init)
-    actor.to(device), critic.to(device)
-    actor_target, critic_target = copy.deepcopy((actor, critic))
-    actor_opt = torch.optim.AdamW(actor.net.parameters(), lr=cfg.actor_lr, weight_decay=cfg.weight_decay)
-    critic_opt = torch.optim.AdamW(critic.net.parameters(), lr=cfg.critic_lr, weight_decay=cfg.weight_decay)
-    actor_params, critic_params = list(actor.net.parameters()), list(critic.net.parameters())
+    critics = [critic]
+    if cfg.twin_critics:
+        critics.append(Critic(actor.normalizer, cfg.hidden_sizes, g_init))
+    actor.to(device), [c.to(device) for c in critics]
+    actor_target, critic_targets = copy.deepcopy((actor, critics))
+    actor_params = list(actor.net.parameters())
+    critic_params = [p for c in critics for p in c.net.parameters()]
+    actor_opt = torch.optim.AdamW(actor_params, lr=cfg.actor_lr, weight_decay=cfg.weight_decay)
+    critic_opt = torch.optim.AdamW(critic_params, lr=cfg.critic_lr, weight_decay=cfg.weight_decay)
     online = actor_params + critic_params
-    target = list(actor_target.net.parameters()) + list(critic_target.net.parameters())
+    target = list(actor_target.net.parameters()) + [p for c in critic_targets for p in c.net.parameters()]
 
     val_x0 = env.sample_initial(cfg.eval_trials, generator=g_val)
     probe_x = env.sample_initial(cfg.probe_states, generator=g_probe)
@@ -263,7 +298,8 @@ def train(
     if buffer.size == 0:
         buffer.add(*collector.step(None, None))
     actor.normalizer.fit(buffer.x[: buffer.size])
-    actor_target.normalizer.load_state_dict(actor.normalizer.state_dict())
+    for module in [actor_target, *critic_targets]:
+        module.normalizer.load_state_dict(actor.normalizer.state_dict())
 
     member = DDPGMember(actor, critic, env, cfg.gamma)
     rows: list[dict] = []
@@ -283,9 +319,10 @@ def train(
                     group["lr"] = lr * factor
             x, u, x_next = buffer.sample(cfg.batch_size, g_data)
             with torch.no_grad():
-                v_next = critic_target(x_next, actor_target(x_next))
+                u_next = actor_target(x_next)
+                v_next = torch.stack([c(x_next, u_next) for c in critic_targets]).min(0).values
                 y = backup_target(env.margin(x), env.margin(x_next), v_next, _gamma(cfg, update))
-            critic_loss = nn.functional.mse_loss(critic(x, u), y)
+            critic_loss = sum(nn.functional.mse_loss(c(x, u), y) for c in critics)
             _descend(critic_opt, critic_params, critic_loss, cfg.grad_clip)
             # Gradients for the actor only: the critic's weight gradients would be thrown away.
             actor_loss = -critic(x, actor(x)).mean()
@@ -302,15 +339,14 @@ def train(
                     "critic_loss": loss_sums[0].item() / loss_count,
                     "actor_loss": loss_sums[1].item() / loss_count,
                     "probe_value": member.value(probe_x).mean().item(),
+                    "val_q": float("nan"),
                     "val_violation": float("nan"),
                     "val_success": float("nan"),
                 }
                 loss_sums.zero_()
                 loss_count = 0
                 if update % cfg.eval_every == 0 or update == cfg.total_updates:
-                    out = simulate(env, SwitchingFilter(member, cfg.eval_threshold, env=env), val_x0)
-                    row["val_violation"] = out.violated.float().mean().item()
-                    row["val_success"] = out.success.float().mean().item()
+                    row.update(_validate(env, member, cfg, val_x0, seed))
                     key = (row["val_success"], -row["val_violation"], update)
                     if update >= cfg.select_after * cfg.total_updates and (best is None or key > best):
                         best = key
@@ -322,7 +358,8 @@ def train(
                     log(
                         f"update {update}/{cfg.total_updates}  {rate:.0f} updates/s  "
                         f"critic_loss {row['critic_loss']:.4f}  actor_loss {row['actor_loss']:.3f}  "
-                        f"probe_V {row['probe_value']:.3f}  val_violation {row['val_violation']:.3f}  "
+                        f"probe_V {row['probe_value']:.3f}  val_q {row['val_q']:.3f}  "
+                        f"val_violation {row['val_violation']:.3f}  "
                         f"val_success {row['val_success']:.3f}"
                     )
                     last_log_time, last_log_update = now, update
@@ -330,9 +367,7 @@ def train(
                 break
     wall = time.perf_counter() - start
 
-    if best_state is None:  # select_after = 1 with no validation at the end cannot happen; guard anyway
-        best = (float("nan"), float("nan"), update)
-        best_state = (actor.net.state_dict(), critic.net.state_dict())
+    # The last update is always validated and is past select_after, so a checkpoint was chosen.
     actor.net.load_state_dict(best_state[0])
     critic.net.load_state_dict(best_state[1])
     selected = int(best[2])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -9,6 +10,7 @@ from pathlib import Path
 import torch
 
 from hjcp import __version__
+from hjcp.config import resolve_device
 from hjcp.ddpg import DDPGConfig, train
 from hjcp.env import Highway
 from hjcp.io import atomic_write
@@ -37,6 +39,7 @@ def train_member(
     config give the same bytes.
     """
     cfg = train_config if isinstance(train_config, DDPGConfig) else DDPGConfig.from_dict(dict(train_config))
+    cfg = dataclasses.replace(cfg, device=resolve_device(cfg.device))
     env = Highway(**(env_options or {}))
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     result = train(cfg, seed, env=env, log=log)
