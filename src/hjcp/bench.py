@@ -66,42 +66,44 @@ def bench_rollout(args) -> None:
     torch.set_flush_denormal(True)
     env = Highway()
     members = random_members(args.members, args.hidden, env)
-    # Quantiles that put the random members' switching at a realistic share of steps.
+    # Quantiles that put the random members' switching at a realistic share of steps: pi_safe
+    # acts only when every member's bound is <= 0, so each member's must be at share**(1/M).
     x_probe = env.sample_initial(2000, generator=stream("bench-probe", 0))
-    qs = [float(m.value(x_probe).quantile(args.switch_share)) for m in members]
+    level = args.switch_share ** (1 / len(members))
+    qs = [float(m.value(x_probe).quantile(level)) for m in members]
     ctrl = EnsembleFilter(members, qs, args.strategy, env=env)
     x0 = env.sample_initial(args.trials, generator=stream("bench-x0", 0))
 
     with FlopCounterMode(display=False) as counter:
         counted = simulate(env, ctrl, x0)
     flops = counter.get_total_flops()
+    env_steps = int(counted.steps.sum())
+    loop_x0 = x0[: args.loop_trials]
 
-    batched_s, env_steps = [], int(counted.steps.sum())
+    # Interleaved, so that the shared machine's noise hits all three measurements alike.
+    peaks, batched_s, loop_s, loop_steps = [], [], [], 0
     for _ in range(args.repeats):
+        peaks.append(matmul_peak())
         start = time.perf_counter()
         out = simulate(env, ctrl, x0)
         batched_s.append(time.perf_counter() - start)
         assert torch.equal(out.steps, counted.steps)
-    batched = statistics.median(batched_s)
-
-    loop_x0 = x0[: args.loop_trials]
-    start = time.perf_counter()
-    loop_steps = _per_trial_loop(env, ctrl, loop_x0)
-    loop_s = time.perf_counter() - start
-
-    peak = matmul_peak()
-    batched_rate = env_steps / batched
-    loop_rate = loop_steps / loop_s
+        start = time.perf_counter()
+        loop_steps = _per_trial_loop(env, ctrl, loop_x0)
+        loop_s.append(time.perf_counter() - start)
+    batched, loop, peak = statistics.median(batched_s), statistics.median(loop_s), statistics.median(peaks)
+    batched_rate, loop_rate = env_steps / batched, loop_steps / loop
     achieved = flops / batched / 1e9
     print(f"setup: {args.members}-member '{args.strategy}' ensemble, {'x'.join(map(str, args.hidden))} MLPs, "
           f"{args.trials} trials, {env_steps} env-steps, {args.threads} threads, "
-          f"safe policy on {counted.safe_steps.sum().item() / env_steps:.1%} of steps")
-    print(f"batched: {batched_rate:,.0f} env-steps/s (median of {args.repeats}: {batched:.2f} s)")
+          f"safe policy on {counted.safe_steps.sum().item() / env_steps:.1%} of steps; "
+          f"medians of {args.repeats} interleaved repeats")
+    print(f"batched: {batched_rate:,.0f} env-steps/s ({batched:.2f} s; runs {', '.join(f'{t:.2f}' for t in batched_s)})")
     print(f"per-trial loop: {loop_rate:,.0f} env-steps/s ({loop_steps} env-steps of {args.loop_trials} trials "
-          f"in {loop_s:.2f} s)")
+          f"in {loop:.2f} s)")
     print(f"ratio: {batched_rate / loop_rate:.0f}x")
     print(f"achieved: {achieved:.1f} GFLOP/s ({flops / 1e9:.1f} GFLOP counted by torch's FlopCounterMode)")
-    print(f"matmul peak: {peak:.1f} GFLOP/s (2048^3 fp32, median of 7); achieved/peak: {achieved / peak:.0%}")
+    print(f"matmul peak: {peak:.1f} GFLOP/s (2048^3 fp32); achieved/peak: {achieved / peak:.0%}")
 
 
 def make_gym_env(seed: int):
@@ -190,6 +192,61 @@ def bench_ddpg(args) -> None:
     print(f"ratio: hjcp is {med['sb3'] / med['hjcp']:.2f}x faster")
 
 
+def bench_quality(args) -> None:
+    """The members issue's quality bar: Algorithm 1 at alpha on held-out trials, per member."""
+    import json
+    from pathlib import Path
+
+    from hjcp.calibration import calibrate
+    from hjcp.conformal import conformal_quantile
+    from hjcp.ddpg import DDPGConfig, train
+    from hjcp.filters import SwitchingFilter
+    from hjcp.member import load_member
+
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    env = Highway()
+    x0 = env.sample_initial(args.trials, generator=stream("quality", 0))
+    rows = []
+    for seed in args.seeds:
+        timing = ""
+        if args.train is not None:
+            result = train(DDPGConfig.from_dict(json.loads(args.train)), seed, env=env, log=lambda line: None)
+            member = result.member
+            timing = f"  train {result.wall_s:.0f} s, {result.updates_per_s:.0f} updates/s"
+        else:
+            member = load_member(Path(args.members) / f"seed{seed}.pt")
+        if args.calibration is not None:
+            scores = __import__("pandas").read_csv(Path(args.calibration) / f"seed{seed}.csv").score.to_numpy()
+        else:
+            scores = calibrate(env, member, args.n_cal, initial_generator=stream("calibration", seed),
+                               pick_generator=stream("calibration-pick", seed)).score.to_numpy()
+        q = conformal_quantile(scores, args.alpha)
+        out = simulate(env, SwitchingFilter(member, q, env=env), x0)
+        v, s = out.violated.double().mean().item(), out.success.double().mean().item()
+        rows.append((v, s))
+        print(f"member {seed}: q_hat({args.alpha:g}) = {q:.3f}  violation {v:.3f}  success {s:.3f}  "
+              f"timeouts {out.timed_out.double().mean().item():.3f}  ({args.trials} trials){timing}")
+    viols, succs = sorted(r[0] for r in rows), sorted(r[1] for r in rows)
+    print(f"median violation {statistics.median(viols):.3f}, worst {viols[-1]:.3f}; "
+          f"median success {statistics.median(succs):.3f}")
+
+
+def bench_nominal(args) -> None:
+    """pi_nom alone under each oncoming convention, with 95% Wilson intervals."""
+    from hjcp.conformal import wilson_interval
+    from hjcp.nominal import NominalController
+
+    torch.set_num_threads(args.threads)
+    for oncoming in ("front", "lateral"):
+        env = Highway(oncoming=oncoming)
+        out = simulate(env, NominalController(), env.sample_initial(args.trials, generator=stream("nominal", 0)))
+        k = int(out.violated.sum())
+        lo, hi = wilson_interval(k, args.trials)
+        print(f"oncoming={oncoming}: nominal-only violation {k / args.trials:.4f} [{lo:.4f}, {hi:.4f}] "
+              f"over {args.trials} trials, success {out.success.double().mean().item():.4f}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="python -m hjcp.bench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -199,7 +256,7 @@ def main(argv=None) -> None:
     p.add_argument("--strategy", default="multiple", choices=["single", "multiple"])
     p.add_argument("--trials", type=int, default=10_000)
     p.add_argument("--loop-trials", type=int, default=20)
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--switch-share", type=float, default=0.2,
                    help="quantile of the random members' values used as q (sets how often pi_safe acts)")
     p.add_argument("--threads", type=int, default=torch.get_num_threads())
@@ -211,6 +268,20 @@ def main(argv=None) -> None:
     d.add_argument("--repeats", type=int, default=3)
     d.add_argument("--threads", type=int, default=1)
     d.set_defaults(run=bench_ddpg)
+    nm = sub.add_parser("nominal", help="pi_nom's violation rate under both oncoming conventions")
+    nm.add_argument("--trials", type=int, default=20_000)
+    nm.add_argument("--threads", type=int, default=torch.get_num_threads())
+    nm.set_defaults(run=bench_nominal)
+    q = sub.add_parser("quality", help="Algorithm 1 at alpha on held-out trials for each member")
+    q.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    q.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    q.add_argument("--calibration", default=None, help="folder of seed{S}.csv (default: calibrate here)")
+    q.add_argument("--train", default=None, help="JSON DDPGConfig overrides: train each seed here instead")
+    q.add_argument("--n-cal", type=int, default=10_000)
+    q.add_argument("--alpha", type=float, default=0.06)
+    q.add_argument("--trials", type=int, default=2000)
+    q.add_argument("--threads", type=int, default=torch.get_num_threads())
+    q.set_defaults(run=bench_quality)
     args = parser.parse_args(argv)
     args.run(args)
 

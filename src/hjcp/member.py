@@ -45,7 +45,12 @@ class DDPGMember:
 
     @torch.inference_mode()
     def value(self, x: torch.Tensor) -> torch.Tensor:
-        return self.critic(x, self.actor(x))
+        # The input features are computed once for both networks when they share them.
+        features = self.actor.normalizer(x)
+        u = torch.tanh(self.actor.net(features))
+        if self.critic.normalizer is not self.actor.normalizer:
+            features = self.critic.normalizer(x)
+        return self.critic.net(torch.cat((features, u), dim=-1)).squeeze(-1)
 
     @torch.inference_mode()
     def action(self, x: torch.Tensor) -> torch.Tensor:

@@ -65,7 +65,7 @@ def mlp(sizes: Sequence[int], generator: torch.Generator | None) -> nn.Sequentia
             linear.bias.uniform_(-bound, bound, generator=generator)
         layers.append(linear)
         if i < len(sizes) - 2:
-            layers.append(nn.ReLU())
+            layers.append(nn.ReLU(inplace=True))
     return nn.Sequential(*layers)
 
 
