@@ -1,0 +1,30 @@
+# hjcp: regenerate the tables and figures of Tabbara, Yang and Sibai (L4DC 2026).
+#   snakemake -c2 all                       everything
+#   snakemake -c2 results/tables/table1.md  one table and only what it needs
+# Rules only unpack paths and parameters; the logic lives in src/hjcp.
+
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "config.yaml"
+
+
+validate(config, "workflow/schemas/config.schema.yaml", set_default=True)
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/train.smk"
+include: "workflow/rules/calibrate.smk"
+include: "workflow/rules/quantiles.smk"
+include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/certify.smk"
+include: "workflow/rules/tables.smk"
+include: "workflow/rules/figures.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        all_outputs(),

@@ -1,0 +1,44 @@
+# Paper-reproduction defaults for `snakemake -c2 all`. Every key is described, typed and
+# bounded in workflow/schemas/config.schema.yaml; a key the schema does not know stops the run.
+device: auto            # auto | cpu | cuda
+seeds: [1, 2, 3, 4, 5]  # the paper's members 1-5
+
+env:
+  oncoming: front       # front follows the public code; lateral follows the paper's prose
+
+# Fields of hjcp.DDPGConfig (src/hjcp/ddpg.py); fields left out take its defaults.
+train:
+  hidden_sizes: [256, 256]
+  gamma: 0.99                   # 0.95 is too myopic here: see README, "Training the members"
+  total_updates: 45000          # about 7.5 min per member with two members training at once
+  n_envs: 64
+  updates_per_step: 4
+  batch_size: 256
+  switching_threshold_max: 3.0  # switching envs draw q ~ U[0, 3] per episode (0 = the paper's rule)
+  eval_alpha: 0.06              # checkpoints chosen at the calibrated q_hat(0.06) on held-out trials
+  eval_every: 2500
+
+calibration:
+  n_cal: 10000          # |D_cal| of the paper
+  horizon: 200          # H
+
+alphas: [0.01, 0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20]
+
+evaluation:
+  trials: 1000          # per cell; the paper's protocol is trials: 50
+  seed: 0
+  subsets: ["1-2", "1-3", "1-4", "1-5"]
+  strategies: [single, multiple]
+
+tables:
+  alpha: 0.06
+
+certify:
+  alpha: 0.06
+  policies: ["ensemble1-5_multiple", "members"]
+  n_cert: [50, 100, 500, 1000, 5000]
+  delta: 0.05
+  seed: 0
+
+figures:
+  env_seed: 0

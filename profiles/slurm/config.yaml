@@ -1,0 +1,34 @@
+# SLURM execution: pip install snakemake-executor-plugin-slurm, then
+#   snakemake --profile profiles/slurm all
+# Runtimes are minutes, memory MB; adjust slurm_partition/slurm_account to your cluster.
+executor: slurm
+jobs: 50
+latency-wait: 60
+rerun-incomplete: true
+printshellcmds: true
+default-resources:
+  slurm_partition: "standard"
+  runtime: 10
+  mem_mb: 2000
+  cpus_per_task: 1
+set-threads:
+  train: 1
+  calibrate: 1
+  evaluate: 1
+  certify: 1
+set-resources:
+  train:
+    runtime: 30
+    mem_mb: 2000
+  calibrate:
+    runtime: 15
+    mem_mb: 3000
+  evaluate:
+    runtime: 10
+    mem_mb: 2000
+  certify:
+    runtime: 20
+    mem_mb: 2000
+  fig4_env:
+    runtime: 5
+    mem_mb: 2000

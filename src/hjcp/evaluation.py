@@ -1,0 +1,202 @@
+"""Evaluation cells (alpha x controller) and Phase 2 certification runs, with interval summaries.
+
+Controllers are named so that a file name says what ran:
+
+* ``nominal``: pi_nom alone;
+* ``member3``: Algorithm 1 with the member of seed 3;
+* ``ensemble1-5_multiple``: Algorithm 2 over seeds 1..5 (``1+3+5`` for a
+  subset that is not a range) with the ``multiple`` strategy.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+import numpy as np
+import pandas as pd
+
+from hjcp.conformal import certify, wilson_interval
+from hjcp.io import read_quantile
+
+# Naming and summaries need no torch (the Snakefile imports this module); the functions
+# that build and run controllers import it when called.
+
+CONTROLLER_PATTERN = r"nominal|member\d+|ensemble\d+(?:(?:-|\+)\d+)*_(?:single|multiple)"
+_ENSEMBLE = re.compile(r"ensemble(?P<subset>\d+(?:(?:-|\+)\d+)*)_(?P<strategy>single|multiple)")
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    kind: str  # "nominal", "member" or "ensemble"
+    members: tuple[int, ...] = ()
+    strategy: str = ""
+
+    @property
+    def name(self) -> str:
+        if self.kind == "nominal":
+            return "nominal"
+        if self.kind == "member":
+            return f"member{self.members[0]}"
+        return f"ensemble{subset_label(self.members)}_{self.strategy}"
+
+    @property
+    def members_label(self) -> str:
+        return subset_label(self.members) if self.members else ""
+
+
+def subset_label(seeds: Sequence[int]) -> str:
+    """``[1, 2, 3]`` -> ``"1-3"`` (the paper's notation); ``[1, 3, 5]`` -> ``"1+3+5"``."""
+    seeds = sorted(int(s) for s in seeds)
+    if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return "+".join(map(str, seeds))
+
+
+def parse_subset(label: str | Sequence[int]) -> tuple[int, ...]:
+    """``"1-3"`` -> ``(1, 2, 3)``; ``"1+3+5"`` or ``[1, 3, 5]`` -> ``(1, 3, 5)``."""
+    if not isinstance(label, str):
+        seeds = tuple(sorted(int(s) for s in label))
+    elif re.fullmatch(r"\d+-\d+", label):
+        lo, hi = map(int, label.split("-"))
+        if hi < lo:
+            raise ValueError(f"subset {label!r}: the range is empty")
+        seeds = tuple(range(lo, hi + 1))
+    elif re.fullmatch(r"\d+(\+\d+)*", label):
+        seeds = tuple(sorted(int(s) for s in label.split("+")))
+    else:
+        raise ValueError(f"subset {label!r}: write a range '1-3' or a list '1+3+5'")
+    if len(set(seeds)) != len(seeds) or not seeds:
+        raise ValueError(f"subset {label!r}: members must be distinct and at least one")
+    return seeds
+
+
+def parse_controller(name: str) -> ControllerSpec:
+    if name == "nominal":
+        return ControllerSpec("nominal")
+    if re.fullmatch(r"member\d+", name):
+        return ControllerSpec("member", (int(name[len("member"):]),))
+    match = _ENSEMBLE.fullmatch(name)
+    if match:
+        return ControllerSpec("ensemble", parse_subset(match["subset"]), match["strategy"])
+    raise ValueError(f"controller {name!r}: expected 'nominal', 'member<seed>' or 'ensemble<subset>_<strategy>'")
+
+
+def alpha_label(alpha: float) -> str:
+    """The canonical text of an alpha in file names and tables: ``0.06``, ``0.1``."""
+    return repr(float(alpha))
+
+
+# -- controllers and cells ---------------------------------------------------------------------
+
+def build_controller(spec: ControllerSpec, members: Mapping[int, object], quantiles: Mapping[int, float], env):
+    """The controller ``spec`` names: pi_nom, Algorithm 1 on one member, or Algorithm 2 on several."""
+    from hjcp.filters import STRATEGIES, EnsembleFilter, SwitchingFilter
+    from hjcp.nominal import NominalController
+
+    if spec.kind == "nominal":
+        return NominalController()
+    missing = [s for s in spec.members if s not in members or s not in quantiles]
+    if missing:
+        raise ValueError(f"{spec.name}: no member or quantile for seeds {missing}")
+    if spec.kind == "member":
+        (seed,) = spec.members
+        return SwitchingFilter(members[seed], quantiles[seed], env=env)
+    if spec.strategy not in STRATEGIES:
+        raise ValueError(f"{spec.name}: unknown strategy {spec.strategy!r}")
+    return EnsembleFilter([members[s] for s in spec.members], [quantiles[s] for s in spec.members],
+                          spec.strategy, env=env)
+
+
+def initial_states(env, trials: int, stream_name: str, *keys: int, device: str = "cpu"):
+    """The trial initial states of a stream; every controller of a comparison gets the same ones."""
+    from hjcp.seeding import stream
+
+    return env.sample_initial(int(trials), generator=stream(stream_name, *keys, device=device))
+
+
+def _load_controller(spec, member_paths, quantile_paths, env_options, device):
+    from hjcp.env import Highway
+    from hjcp.member import load_member
+
+    env = Highway(**(env_options or {}))
+    members = {int(s): load_member(p, device) for s, p in member_paths.items()}
+    quantiles = {int(s): read_quantile(p) for s, p in quantile_paths.items()}
+    return env, build_controller(spec, members, quantiles, env)
+
+
+def run_cell(
+    controller_name: str,
+    member_paths: Mapping[int, str | os.PathLike],
+    quantile_paths: Mapping[int, str | os.PathLike],
+    *,
+    trials: int,
+    seed: int,
+    alpha: float | None,
+    env_options: dict | None = None,
+    device: str = "cpu",
+) -> pd.DataFrame:
+    """Per-trial outcomes of one evaluation cell, on the evaluation stream's initial states."""
+    from hjcp.rollout import simulate
+
+    spec = parse_controller(controller_name)
+    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device)
+    out = simulate(env, controller, initial_states(env, trials, "evaluation", seed, device=device))
+    frame = out.to_frame()
+    frame.insert(0, "controller", spec.name)
+    frame.insert(1, "kind", spec.kind)
+    frame.insert(2, "members", spec.members_label)
+    frame.insert(3, "strategy", spec.strategy)
+    frame.insert(4, "alpha", np.nan if alpha is None else float(alpha))
+    return frame
+
+
+def summarize(trials: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
+    """One row per (controller, alpha) cell: counts, rates with Wilson intervals, safe-step share."""
+    rows = []
+    keys = ["controller", "kind", "members", "strategy", "alpha"]
+    for key, cell in trials.groupby(keys, dropna=False, sort=False):
+        n = len(cell)
+        v, s, t = int(cell.violated.sum()), int(cell.success.sum()), int(cell.timed_out.sum())
+        v_lo, v_hi = wilson_interval(v, n, confidence)
+        s_lo, s_hi = wilson_interval(s, n, confidence)
+        rows.append({
+            **dict(zip(keys, key)),
+            "trials": n, "violations": v, "successes": s, "timeouts": t,
+            "violation_rate": v / n, "violation_low": v_lo, "violation_high": v_hi,
+            "success_rate": s / n, "success_low": s_lo, "success_high": s_hi,
+            "safe_fraction": float(cell.safe_fraction.mean()),
+        })
+    return pd.DataFrame(rows)
+
+
+# -- Phase 2 -----------------------------------------------------------------------------------
+
+def run_certification(
+    controller_name: str,
+    member_paths: Mapping[int, str | os.PathLike],
+    quantile_paths: Mapping[int, str | os.PathLike],
+    *,
+    alpha: float,
+    n_cert: Sequence[int],
+    delta: float,
+    seed: int,
+    env_options: dict | None = None,
+    device: str = "cpu",
+) -> pd.DataFrame:
+    """Theorem 1 for one policy: for each N_cert, N_cert fresh trials (their own stream) and the certificate."""
+    from hjcp.rollout import simulate
+
+    spec = parse_controller(controller_name)
+    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device)
+    rows = []
+    for n in n_cert:
+        x0 = initial_states(env, int(n), "certification", seed, int(n), device=device)
+        out = simulate(env, controller, x0)
+        k = int((out.margin_min <= 0).sum())  # J <= 0: some visited state in the failure set
+        c = certify(int(n), k, delta)
+        rows.append({"policy": spec.name, "alpha": float(alpha), "n_cert": c.n, "k": c.k, "beta_a": c.a,
+                     "beta_b": c.b, "mean": c.mean, "delta": c.delta, "lower_bound": c.lower,
+                     "empirical_safe_rate": (c.n - c.k) / c.n})
+    return pd.DataFrame(rows)

@@ -1,0 +1,199 @@
+"""The paper's figures, readable without the paper: every rate is drawn with its 95% Wilson interval."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import seaborn as sns  # noqa: E402
+from matplotlib.patches import Circle, Rectangle  # noqa: E402
+from scipy import stats  # noqa: E402
+
+from hjcp.controller import NOMINAL  # noqa: E402
+from hjcp.env import X_E, X_F, X_L, Y_E, Y_F, Y_L  # noqa: E402
+from hjcp.io import atomic_write  # noqa: E402
+
+VIOLATION, SUCCESS = "tab:blue", "tab:orange"
+sns.set_theme(style="whitegrid", context="paper")
+
+
+def save(fig, stem: str | os.PathLike) -> None:
+    """``stem.pdf`` and ``stem.png``, each written atomically; closes the figure."""
+    stem = Path(stem)
+    for ext in ("pdf", "png"):
+        atomic_write(stem.with_suffix(f".{ext}"),
+                     lambda tmp, ext=ext: fig.savefig(tmp, format=ext, dpi=150, bbox_inches="tight",
+                                                      metadata={"CreationDate": None} if ext == "pdf" else None))
+    plt.close(fig)
+
+
+def _yerr(frame: pd.DataFrame, metric: str) -> np.ndarray:
+    rate = frame[f"{metric}_rate"].to_numpy()
+    return np.vstack([rate - frame[f"{metric}_low"].to_numpy(), frame[f"{metric}_high"].to_numpy() - rate])
+
+
+def robustness(summary: pd.DataFrame, controllers: Sequence[str], titles: Sequence[str]):
+    """Fig. 2: violation and success bars across alpha for the ensemble and each member."""
+    fig, axes = plt.subplots(1, len(controllers), figsize=(2.6 * len(controllers), 3.0), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, controller, title in zip(axes, controllers, titles):
+        cells = summary[summary.controller == controller].sort_values("alpha")
+        x = np.arange(len(cells))
+        for offset, metric, color in ((-0.2, "violation", VIOLATION), (0.2, "success", SUCCESS)):
+            ax.bar(x + offset, cells[f"{metric}_rate"], width=0.4, color=color, label=metric,
+                   yerr=_yerr(cells, metric), capsize=2, error_kw={"lw": 0.8})
+        ax.set_xticks(x, [f"{a:g}" for a in cells.alpha], rotation=60)
+        ax.set_xlabel(r"$\alpha$")
+        ax.set_title(title)
+        ax.set_ylim(0, 1.05)
+    axes[0].set_ylabel(f"rate over {int(summary.trials.max())} trials")
+    axes[0].legend(loc="center left", fontsize=7)
+    fig.suptitle("Violation and success rates of the ensemble (multiple) and each member (Algorithm 1); "
+                 "bars show 95% Wilson intervals", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def strategies(summary: pd.DataFrame, multiple: str, single: str):
+    """Fig. 3a: single against multiple across alpha, as line plots with intervals and as the paper's radar."""
+    fig = plt.figure(figsize=(9, 7))
+    frames = {name: summary[summary.controller == c].sort_values("alpha")
+              for name, c in (("multiple", multiple), ("single", single))}
+    for col, metric in enumerate(("success", "violation")):
+        ax = fig.add_subplot(2, 2, col + 1)
+        for name, cells in frames.items():
+            ax.errorbar(cells.alpha, cells[f"{metric}_rate"], yerr=_yerr(cells, metric), marker="o",
+                        capsize=3, label=name)
+        ax.set_xlabel(r"$\alpha$")
+        ax.set_ylabel(f"{metric} rate")
+        ax.set_title(f"{metric.capitalize()} rate, 95% Wilson intervals")
+        ax.set_ylim(bottom=0)
+        ax.legend()
+        radar = fig.add_subplot(2, 2, col + 3, projection="polar")
+        alphas = frames["multiple"].alpha.to_numpy()
+        angles = np.linspace(0, 2 * np.pi, len(alphas), endpoint=False)
+        for name, cells in frames.items():
+            r = cells[f"{metric}_rate"].to_numpy()
+            radar.plot(np.append(angles, angles[0]), np.append(r, r[0]), marker="o", label=name)
+        top = max(float(max(f[f"{metric}_rate"].max() for f in frames.values())) * 1.1, 0.05)
+        radar.set_ylim(0, min(top, 1.0))  # the centre is 0, as in the paper
+        radar.set_xticks(angles, [f"α={a:g}" for a in alphas], fontsize=7)
+        radar.set_title(f"{metric.capitalize()} (radar, as in the paper)", fontsize=9)
+    fig.suptitle(f"Ensemble switching strategies: {multiple} vs {single}", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def certificate(cert: pd.DataFrame, policy: str):
+    """Fig. 3b: Theorem 1's Beta(N - k, k + 1) for each N_cert, with the (1 - delta) lower bound marked."""
+    rows = cert[cert.policy == policy].sort_values("n_cert")
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    lo = max(0.0, float(rows.lower_bound.min()) - 0.05)
+    grid = np.linspace(lo, 1.0, 2000)
+    palette = sns.color_palette("viridis", len(rows))
+    for color, (_, r) in zip(palette, rows.iterrows()):
+        if r.beta_a == 0:  # every trial failed: Beta(0, N + 1) is a point mass at 0
+            ax.axvline(0.0, color=color, lw=2, label=f"N={r.n_cert}, k={r.k}: all trials failed, bound 0")
+            continue
+        density = stats.beta(r.beta_a, r.beta_b).pdf(grid)
+        ax.plot(grid, density, color=color,
+                label=f"N={r.n_cert}, k={r.k}: mean {r['mean']:.3f}, {1 - r.delta:.0%} lower {r.lower_bound:.3f}")
+        ax.axvline(r.lower_bound, color=color, ls="--", lw=0.8)
+    ax.set_xlabel(r"$P_{x_0}(J^{\pi}(x_0) > 0)$, the probability that a trial stays safe")
+    ax.set_ylabel("density")
+    ax.set_title(f"Phase 2 certificate of {policy} at α={rows.alpha.iloc[0]:g}; dashed: lower bounds", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray, int]], road=(0.0, 2.0)):
+    """Fig. 4: the road, the vehicles at x0 (filled) and where each run ended (hollow), the ego's path
+    under each controller, the steps on pi_safe and the switch points.
+
+    ``runs`` maps a title to ``(states (T+1, 10), sources (T,), steps)``.
+    """
+    fig, axes = plt.subplots(1, len(runs), figsize=(3.6 * len(runs), 8.2), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, (title, (states, sources, steps)) in zip(axes, runs.items()):
+        states = states[: steps + 1]
+        end = states[-1]
+        ax.axvspan(road[0] - 0.6, road[0], color="0.85")
+        ax.axvspan(road[1], road[1] + 0.6, color="0.85")
+        ax.axhline(20.0, color="green", ls=":", lw=1)
+        ax.text(road[0] + 0.05, 20.3, "goal y = 20", color="green", fontsize=7)
+        for xi, yi, color, name in ((X_F, Y_F, "tab:red", "front"), (X_L, Y_L, "tab:purple", "lateral")):
+            ax.plot(states[:, xi], states[:, yi], color=color, lw=1, ls="--")
+            ax.add_patch(Circle((x0[xi], x0[yi]), 0.25, color=color, alpha=0.6, label=f"{name} vehicle at t=0"))
+            ax.add_patch(Circle((end[xi], end[yi]), 0.25, fill=False, ec=color, lw=1.2))
+        ax.add_patch(Rectangle((x0[X_E] - 0.15, x0[Y_E] - 0.25), 0.3, 0.5, color="tab:blue", alpha=0.6,
+                               label="ego at t=0"))
+        ax.plot(states[:, X_E], states[:, Y_E], color="tab:blue", lw=1.5, label="ego path")
+        safe = sources[:steps] != NOMINAL
+        ax.scatter(states[:-1][safe, X_E], states[:-1][safe, Y_E], s=8, color="black", zorder=3,
+                   label="pi_safe acts")
+        switches = np.flatnonzero(np.diff(sources[:steps]) != 0) + 1
+        ax.scatter(states[switches, X_E], states[switches, Y_E], marker="x", s=40, color="tab:red", zorder=4,
+                   label="switch")
+        ax.plot([end[X_E]], [end[Y_E]], marker="*", color="tab:blue", ms=11, ls="none",
+                label="ego at the end (hollow: others)")
+        ax.set_title(title, fontsize=8)
+        ax.set_xlim(road[0] - 0.6, road[1] + 0.6)
+        ax.set_ylim(min(0.0, states[:, [Y_E, Y_F, Y_L]].min()) - 0.5, 22)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x")
+    axes[0].set_ylabel("y")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=7, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    return fig
+
+
+def training_curves(history: pd.DataFrame, selected_update: int, seed: int):
+    fig, axes = plt.subplots(1, 5, figsize=(16, 2.8))
+    for ax, column, title in zip(axes[:3], ("critic_loss", "actor_loss", "probe_value"),
+                                 ("critic loss", "actor loss", "mean V on the probe states")):
+        ax.plot(history["update"], history[column])
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("update")
+        ax.axvline(selected_update, color="k", ls=":", lw=1)
+    val = history.dropna(subset=["val_violation"])
+    axes[3].plot(val["update"], val.val_violation, marker=".", color=VIOLATION, label="violation")
+    axes[3].plot(val["update"], val.val_success, marker=".", color=SUCCESS, label="success")
+    axes[3].axvline(selected_update, color="k", ls=":", lw=1, label=f"chosen ({selected_update})")
+    axes[3].set_title("held-out validation filter", fontsize=9)
+    axes[3].set_xlabel("update")
+    axes[3].set_ylim(0, 1)
+    axes[3].legend(fontsize=7)
+    axes[4].plot(val["update"], val.val_q, marker=".", color="0.3")
+    axes[4].axvline(selected_update, color="k", ls=":", lw=1)
+    axes[4].set_title("switching threshold q of the validation filter", fontsize=9)
+    axes[4].set_xlabel("update")
+    fig.suptitle(f"Training of member {seed}", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def score_histogram(scores: np.ndarray, quantiles: Mapping[str, float], seed: int):
+    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    positive = scores[scores > 0]
+    ax.hist(positive, bins=60, color="0.6")
+    ax.set_yscale("log")
+    palette = sns.color_palette("rocket", len(quantiles))
+    for color, (alpha, q) in zip(palette, sorted(quantiles.items(), key=lambda kv: float(kv[0]))):
+        if np.isfinite(q):
+            ax.axvline(q, color=color, lw=1.2, label=f"q̂({alpha}) = {q:.2f}")
+    ax.set_xlabel(r"score $s = \max(0, V_\theta(x) - V^*(x))$")
+    ax.set_ylabel("count (log)")
+    ax.set_title(f"Member {seed}: {len(scores)} calibration scores, {np.mean(scores == 0):.0%} are 0 "
+                 "(not drawn)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,185 @@
+"""Tables 1 and 2 of the paper, from per-trial cell outcomes: CSV, Markdown beside the paper, booktabs LaTeX."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import jinja2
+import numpy as np
+import pandas as pd
+
+from hjcp.evaluation import subset_label, summarize
+from hjcp.io import atomic_write
+from hjcp.paper_values import PAPER_TRIALS, TABLE1, TABLE2
+
+INTERVAL = "95% Wilson"
+
+_latex = jinja2.Environment(
+    loader=jinja2.PackageLoader("hjcp", "templates"),
+    block_start_string="((*", block_end_string="*))",
+    variable_start_string="((", variable_end_string="))",
+    comment_start_string="((=", comment_end_string="=))",
+    trim_blocks=True, lstrip_blocks=True, autoescape=False, undefined=jinja2.StrictUndefined,
+)
+
+
+def _rate(row, metric: str) -> str:
+    return f"{row[f'{metric}_rate']:.3f} [{row[f'{metric}_low']:.3f}, {row[f'{metric}_high']:.3f}]"
+
+
+def _q(q: float) -> str:
+    return "inf" if math.isinf(q) else f"{q:.2f}"
+
+
+def _cell_rows(cells: pd.DataFrame) -> dict[str, pd.Series]:
+    return {row.controller: row for _, row in summarize(cells).iterrows()}
+
+
+def _single_trial_count(summary: Mapping[str, pd.Series]) -> int:
+    counts = {int(r.trials) for r in summary.values()}
+    if len(counts) != 1:
+        raise ValueError(f"table cells have different trial counts {sorted(counts)}")
+    return counts.pop()
+
+
+def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[int], alpha: float) -> pd.DataFrame:
+    """Members under Algorithm 1, the full ensemble under both strategies, and pi_nom alone."""
+    summary = _cell_rows(cells)
+    full = subset_label(seeds)
+    order = [(f"member{s}", f"{s}", f"member{s}") for s in seeds]
+    order += [(f"ensemble{full}_multiple", f"ensemble {full} multiple", "ensemble_multiple"),
+              (f"ensemble{full}_single", f"ensemble {full} single", "ensemble_single"),
+              ("nominal", "pi_nom only", "nominal")]
+    rows = []
+    for controller, label, paper_key in order:
+        if controller not in summary:
+            raise ValueError(f"table1 needs the cell {controller!r}, which is missing")
+        r = summary[controller]
+        paper = TABLE1.get(paper_key, {}) if full == "1-5" or paper_key == "nominal" else {}
+        seed = int(controller[len("member"):]) if controller.startswith("member") else None
+        rows.append({
+            "controller": controller, "label": label, "alpha": float(alpha), "trials": int(r.trials),
+            **{k: r[k] for k in ("violation_rate", "violation_low", "violation_high",
+                                 "success_rate", "success_low", "success_high", "safe_fraction")},
+            "q_hat": quantiles[seed] if seed is not None else np.nan,
+            "paper_violation": paper.get("violation", np.nan), "paper_success": paper.get("success", np.nan),
+            "paper_q_hat": paper.get("q_hat", np.nan),
+        })
+    return pd.DataFrame(rows)
+
+
+def table1_markdown(t: pd.DataFrame) -> str:
+    trials = int(t.trials.iloc[0])
+    lines = [
+        f"Table 1 (tab:single_comparison), alpha = {t.alpha.iloc[0]:g}: ours over {trials} trials per cell "
+        f"({INTERVAL} intervals), paper over {PAPER_TRIALS}.",
+        "",
+        "| controller | violation (ours) | violation (paper) | success (ours) | success (paper) "
+        "| q_hat (ours) | q_hat (paper) | steps on pi_safe |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for _, r in t.iterrows():
+        lines.append(
+            f"| {r.label} | {_rate(r, 'violation')} | {_paper(r.paper_violation)} | {_rate(r, 'success')} "
+            f"| {_paper(r.paper_success)} | {'-' if np.isnan(r.q_hat) else _q(r.q_hat)} "
+            f"| {_paper(r.paper_q_hat)} | {r.safe_fraction:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _paper(v: float) -> str:
+    return "-" if v is None or (isinstance(v, float) and np.isnan(v)) else f"{v:.2f}"
+
+
+def _tex_ci(r, metric: str) -> str:
+    rate, low, high = r[f"{metric}_rate"], r[f"{metric}_low"], r[f"{metric}_high"]
+    return f"{rate:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def table1_latex(t: pd.DataFrame) -> str:
+    columns = [{"violation": _tex_ci(r, "violation"), "success": _tex_ci(r, "success"),
+                "q_hat": "-" if np.isnan(r.q_hat) else _q(r.q_hat)} for _, r in t.iterrows()]
+    members = [{"label": r.label} for _, r in t.iterrows() if r.controller.startswith("member")]
+    ensemble = t.label.iloc[len(members)].split()[1]
+    return _latex.get_template("table1.tex.j2").render(
+        columns=columns, members=members, ensemble=ensemble, ens_first=len(members) + 2,
+        trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL,
+    )
+
+
+def table2(cells: pd.DataFrame, subsets: Sequence[Sequence[int]], alpha: float) -> pd.DataFrame:
+    """Per subset: members' mean +- std and best, and the ensemble under multiple and single."""
+    summary = _cell_rows(cells)
+    rows = []
+    for seeds in subsets:
+        label = subset_label(seeds)
+        members = [summary[f"member{s}"] for s in seeds]
+        row = {"subset": label, "alpha": float(alpha), "trials": int(members[0].trials)}
+        for metric, best_of in (("violation", np.argmin), ("success", np.argmax)):
+            rates = np.array([m[f"{metric}_rate"] for m in members])
+            best = members[int(best_of(rates))]
+            row[f"{metric}_mean"] = rates.mean()
+            row[f"{metric}_std"] = rates.std(ddof=1) if len(rates) > 1 else 0.0
+            row[f"{metric}_best"] = best[f"{metric}_rate"]
+            row[f"{metric}_best_member"] = best.controller
+            row[f"{metric}_best_low"], row[f"{metric}_best_high"] = best[f"{metric}_low"], best[f"{metric}_high"]
+            for strategy in ("multiple", "single"):
+                e = summary[f"ensemble{label}_{strategy}"]
+                row[f"{metric}_{strategy}"] = e[f"{metric}_rate"]
+                row[f"{metric}_{strategy}_low"] = e[f"{metric}_low"]
+                row[f"{metric}_{strategy}_high"] = e[f"{metric}_high"]
+            paper = TABLE2.get(label, {}).get(metric)
+            (pm, ps), pb, pmu, psi = paper if paper else ((np.nan, np.nan), np.nan, np.nan, np.nan)
+            row.update({f"paper_{metric}_mean": pm, f"paper_{metric}_std": ps, f"paper_{metric}_best": pb,
+                        f"paper_{metric}_multiple": pmu, f"paper_{metric}_single": psi})
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _ci(r, key: str) -> str:
+    return f"{r[key]:.3f} [{r[key + '_low']:.3f}, {r[key + '_high']:.3f}]"
+
+
+def table2_markdown(t: pd.DataFrame) -> str:
+    trials = int(t.trials.iloc[0])
+    out = [f"Table 2 (tab:ensemble_comparison), alpha = {t.alpha.iloc[0]:g}: ours over {trials} trials per "
+           f"cell ({INTERVAL} intervals), paper over {PAPER_TRIALS} in parentheses.", ""]
+    for metric in ("violation", "success"):
+        out += [f"**{metric.capitalize()} rate**", "",
+                "| members | mean ± std (ours) | best (ours) | ensemble multiple (ours) | ensemble single (ours) |",
+                "|---|---|---|---|---|"]
+        for _, r in t.iterrows():
+            p = lambda k: _paper(r[f"paper_{metric}_{k}"])
+            out.append(
+                f"| {r.subset} | {r[f'{metric}_mean']:.3f} ± {r[f'{metric}_std']:.3f} "
+                f"({p('mean')} ± {p('std')}) | {_ci(r, f'{metric}_best')} {r[f'{metric}_best_member']} "
+                f"({p('best')}) | {_ci(r, f'{metric}_multiple')} ({p('multiple')}) "
+                f"| {_ci(r, f'{metric}_single')} ({p('single')}) |"
+            )
+        out.append("")
+    return "\n".join(out)
+
+
+def table2_latex(t: pd.DataFrame) -> str:
+    rows = []
+    for _, r in t.iterrows():
+        row = {"subset": r.subset}
+        for metric in ("violation", "success"):
+            row[f"{metric}_mean"] = f"{r[f'{metric}_mean']:.2f} $\\pm$ {r[f'{metric}_std']:.2f}"
+            for k in ("best", "multiple", "single"):
+                key = f"{metric}_{k}"
+                row[key] = f"{r[key]:.2f} [{r[key + '_low']:.2f}, {r[key + '_high']:.2f}]"
+        rows.append(row)
+    return _latex.get_template("table2.tex.j2").render(
+        rows=rows, trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL)
+
+
+def write_table(stem: str | os.PathLike, frame: pd.DataFrame, markdown: str, latex: str) -> None:
+    """``stem.csv``, ``stem.md`` and ``stem.tex``, each written atomically."""
+    stem = Path(stem)
+    atomic_write(stem.with_suffix(".csv"), lambda tmp: frame.to_csv(tmp, index=False, float_format="%.6g"))
+    atomic_write(stem.with_suffix(".md"), lambda tmp: Path(tmp).write_text(markdown))
+    atomic_write(stem.with_suffix(".tex"), lambda tmp: Path(tmp).write_text(latex))

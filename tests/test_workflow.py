@@ -1,0 +1,180 @@
+"""The Snakemake workflow: lint, planned jobs, config validation, and a real smoke run of the whole DAG."""
+
+import math
+import re
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "tests" / "smoke.yaml"
+
+
+def snakemake(*args, cwd=ROOT, check=True):
+    """Run snakemake; put --configfile last, since it takes every following word as a file."""
+    cmd = [sys.executable, "-m", "snakemake", *args]
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+    return proc
+
+
+def planned(*args, cwd=ROOT) -> Counter:
+    """Job counts of a dry run, read from its 'Job stats' block."""
+    out = snakemake("-n", *args, cwd=cwd).stdout
+    block = out[out.index("Job stats:"):]
+    counts = Counter()
+    for line in block.splitlines()[3:]:
+        parts = line.split()
+        if len(parts) != 2 or parts[0] == "total":
+            break
+        counts[parts[0]] = int(parts[1])
+    return counts
+
+
+def planned_outputs(*args, cwd=ROOT) -> list[str]:
+    out = snakemake("-n", *args, cwd=cwd).stdout
+    return re.findall(r"^    output: (.+)$", out, flags=re.M)
+
+
+def test_lint_passes():
+    proc = snakemake("--lint")
+    assert "Congratulations" in proc.stdout + proc.stderr
+
+
+def test_default_dry_run_job_counts():
+    config = yaml.safe_load((ROOT / "config.yaml").read_text())
+    n_seeds, n_alphas = len(config["seeds"]), len(config["alphas"])
+    n_ensembles = len(config["evaluation"]["subsets"]) * len(config["evaluation"]["strategies"])
+    counts = planned("all")
+    assert counts["train"] == 5 and counts["calibrate"] == 5
+    assert counts["quantile"] == n_seeds * n_alphas
+    assert counts["evaluate"] == n_alphas * (n_seeds + n_ensembles)  # one per alpha x controller cell
+    assert counts["evaluate_nominal"] == 1  # pi_nom does not depend on alpha
+    assert counts["certify"] == 1 + n_seeds  # the 1-5 ensemble and each member
+
+
+def test_single_table_target_plans_only_what_table1_needs():
+    counts = planned("results/tables/table1.md")
+    assert set(counts) == {"train", "calibrate", "quantile", "evaluate", "evaluate_nominal", "table1"}
+    assert counts["quantile"] == 5
+    assert counts["evaluate"] == 7  # five members and the ensemble under both strategies
+    outputs = planned_outputs("results/tables/table1.md")
+    cells = [o for o in outputs if "/eval/cells/" in o and "nominal" not in o]
+    assert cells and all(o.endswith("alpha0.06.csv") for o in cells)
+    assert not any("/figures/" in o for o in outputs)
+
+
+@pytest.mark.parametrize(
+    "override, names",
+    [
+        ({"alphas": [0.06, 1.5]}, ["alphas", "exclusiveMaximum"]),
+        ({"train": {"learning_rate": 1e-3}}, ["learning_rate", "additionalProperties"]),
+        ({"evaluation": {"trials": "many"}}, ["trials", "type"]),
+        ({"env": {"oncoming": "rear"}}, ["oncoming", "enum"]),
+        ({"seeds": []}, ["seeds", "minItems"]),
+        ({"tables": {"alpha": 0.05}}, ["tables.alpha", "not in alphas"]),
+        ({"evaluation": {"subsets": ["1-7"]}}, ["subsets", "1-7", "not in seeds"]),
+    ],
+)
+def test_bad_config_stops_before_any_job_and_names_key_and_rule(tmp_path, override, names):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(override))
+    proc = snakemake("-n", "all", "--configfile", str(path), check=False)
+    message = proc.stdout + proc.stderr
+    assert proc.returncode != 0
+    assert "Job stats" not in message
+    for name in names:
+        assert name in message, message[-3000:]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    work = tmp_path_factory.mktemp("smoke")
+    for item in ("Snakefile", "config.yaml", "workflow", "profiles", "src"):
+        src = ROOT / item
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
+    shutil.copy(SMOKE, work / "smoke.yaml")
+    snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work)
+    return work
+
+
+def test_smoke_run_writes_every_table_and_figure(smoke_run):
+    r = smoke_run / "results"
+    for table in ("table1", "table2"):
+        for ext in ("csv", "md", "tex"):
+            assert (r / "tables" / f"{table}.{ext}").stat().st_size > 0
+    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env"]
+    figures += [f"member{s}_{k}" for s in range(1, 6) for k in ("training", "scores")]
+    for fig in figures:
+        for ext in ("pdf", "png"):
+            assert (r / "figures" / f"{fig}.{ext}").stat().st_size > 1000
+    assert not list(r.rglob("*.tmp"))  # nothing half-written left behind
+
+
+def test_smoke_tables_have_the_papers_rows_and_columns(smoke_run):
+    t1 = pd.read_csv(smoke_run / "results/tables/table1.csv")
+    assert t1.controller.tolist() == [f"member{s}" for s in range(1, 6)] + [
+        "ensemble1-5_multiple", "ensemble1-5_single", "nominal"]
+    assert t1.paper_violation.tolist() == [0.08, 0.22, 0.02, 0.04, 0.06, 0.04, 0.06, 0.46]
+    tex = (smoke_run / "results/tables/table1.tex").read_text()
+    for row in ("Violation", "Success", r"$\hat{q}(\alpha=0.06)$", r"\toprule", r"\bottomrule"):
+        assert row in tex
+    t2 = pd.read_csv(smoke_run / "results/tables/table2.csv")
+    assert t2.subset.tolist() == ["1-2", "1-3", "1-4", "1-5"]
+    for metric in ("violation", "success"):
+        for col in ("mean", "std", "best", "multiple", "single"):
+            assert f"{metric}_{col}" in t2
+    md = (smoke_run / "results/tables/table1.md").read_text()
+    assert "(paper)" in md and "[" in md  # paper values beside ours, with intervals
+
+
+def test_smoke_rates_match_per_trial_outcomes(smoke_run):
+    r = smoke_run / "results"
+    summary = pd.read_csv(r / "eval/summary.csv", keep_default_na=False, na_values=[""])
+    for col in ("violation_rate", "success_rate", "violation_low", "violation_high", "safe_fraction"):
+        assert summary[col].between(0, 1).all()
+    assert (summary.violation_low <= summary.violation_rate).all()
+    assert (summary.violation_rate <= summary.violation_high).all()
+    for _, row in summary.iterrows():
+        if row.controller == "nominal":
+            cell = pd.read_csv(r / "eval/cells/nominal.csv")
+        else:
+            cell = pd.read_csv(r / f"eval/cells/{row.controller}/alpha{row.alpha!r}.csv")
+        assert row.trials == len(cell) == 40
+        assert row.violations == cell.violated.sum()
+        assert row.successes == cell.success.sum()
+        assert row.violations + row.successes + row.timeouts == row.trials
+        assert math.isclose(row.violation_rate, cell.violated.mean())
+    t1 = pd.read_csv(r / "tables/table1.csv")
+    s06 = summary[summary.alpha.isna() | (summary.alpha == 0.06)].set_index("controller")
+    for _, row in t1.iterrows():
+        assert math.isclose(row.violation_rate, s06.loc[row.controller, "violation_rate"])
+    cert = pd.read_csv(r / "certify/summary.csv")
+    assert set(cert.policy) == {"ensemble1-5_multiple"} | {f"member{s}" for s in range(1, 6)}
+    assert ((cert.beta_a == cert.n_cert - cert.k) & (cert.beta_b == cert.k + 1)).all()
+    assert (cert.lower_bound <= cert["mean"]).all()
+
+
+def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
+    config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
+    config["alphas"] = [0.06, 0.2, 0.1]
+    (smoke_run / "more_alphas.yaml").write_text(yaml.safe_dump(config))
+    counts = planned("all", "--configfile", "more_alphas.yaml", cwd=smoke_run)
+    assert "train" not in counts and "calibrate" not in counts and "certify" not in counts
+    assert counts["quantile"] == 5  # the new alpha only
+    assert counts["evaluate"] == 5 + 8  # one new cell per controller
+    assert "table1" not in counts and "table2" not in counts  # they use alpha 0.06 only
+
+    config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
+    config["evaluation"]["subsets"] = ["1-2", "1-3", "1-4", "1-5", "2+4"]
+    (smoke_run / "more_subsets.yaml").write_text(yaml.safe_dump(config))
+    counts = planned("all", "--configfile", "more_subsets.yaml", cwd=smoke_run)
+    assert set(counts) <= {"evaluate", "eval_summary", "table2", "all"}
+    assert counts["evaluate"] == 2 * 2  # the new subset, both strategies, at each alpha

@@ -1,0 +1,23 @@
+rule calibrate:
+    """Section 4.1.1: one visited state per q = 0 trajectory, its V* and its score."""
+    input:
+        member=member_file("{seed}"),
+    output:
+        f"{R}/calibration/seed{{seed}}.csv",
+    params:
+        n_cal=config["calibration"]["n_cal"],
+        horizon=config["calibration"]["horizon"],
+        env=ENV,
+        device=DEVICE,
+    log:
+        f"{R}/logs/calibrate/seed{{seed}}.log",
+    benchmark:
+        f"{R}/benchmarks/calibrate/seed{{seed}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    resources:
+        runtime=15,
+        mem_mb=3000,
+    script:
+        "../scripts/calibrate.py"

@@ -1,0 +1,37 @@
+rule certify:
+    """Theorem 1 for one policy at certify.alpha, on fresh trials for each N_cert."""
+    input:
+        unpack(policy_inputs),
+    output:
+        f"{R}/certify/{{controller}}_alpha{{alpha}}.csv",
+    params:
+        n_cert=config["certify"]["n_cert"],
+        delta=config["certify"]["delta"],
+        seed=config["certify"]["seed"],
+        env=ENV,
+        device=DEVICE,
+    log:
+        f"{R}/logs/certify/{{controller}}_alpha{{alpha}}.log",
+    benchmark:
+        f"{R}/benchmarks/certify/{{controller}}_alpha{{alpha}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/certify.py"
+
+
+rule certify_summary:
+    input:
+        [f"{R}/certify/{p}_alpha{CERT_ALPHA}.csv" for p in CERT_POLICIES],
+    output:
+        report(f"{R}/certify/summary.csv", category="Certification", caption="../report/certify.rst"),
+    log:
+        f"{R}/logs/certify/summary.log",
+    benchmark:
+        f"{R}/benchmarks/certify/summary.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/concat.py"

@@ -1,0 +1,128 @@
+# Names, paths and input functions shared by the stage files.
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(workflow.basedir) / "src"))
+
+from hjcp.evaluation import CONTROLLER_PATTERN, alpha_label, parse_controller, parse_subset, subset_label
+
+R = "results"
+SEEDS = [int(s) for s in config["seeds"]]
+ALPHAS = [alpha_label(a) for a in config["alphas"]]
+TABLE_ALPHA = alpha_label(config["tables"]["alpha"])
+CERT_ALPHA = alpha_label(config["certify"]["alpha"])
+SUBSETS = [subset_label(parse_subset(s)) for s in config["evaluation"]["subsets"]]
+STRATEGIES = list(config["evaluation"]["strategies"])
+FULL = subset_label(SEEDS)
+# Sorted, so that reordering keys in a config file does not count as a parameter change.
+TRAIN = dict(sorted(config["train"].items()))
+ENV = dict(sorted(config["env"].items()))
+DEVICE = config["device"]
+
+
+def _check_config():
+    problems = []
+    for name, alpha in (("tables.alpha", TABLE_ALPHA), ("certify.alpha", CERT_ALPHA)):
+        if alpha not in ALPHAS:
+            problems.append(f"{name} = {alpha} is not in alphas {ALPHAS}")
+    for label in config["evaluation"]["subsets"]:
+        unknown = sorted(set(parse_subset(label)) - set(SEEDS))
+        if unknown:
+            problems.append(f"evaluation.subsets entry {label!r} names seeds {unknown} that are not in seeds {SEEDS}")
+    for policy in config["certify"]["policies"]:
+        if policy == "members":
+            continue
+        unknown = sorted(set(parse_controller(policy).members) - set(SEEDS))
+        if unknown:
+            problems.append(f"certify.policies entry {policy!r} names seeds {unknown} that are not in seeds {SEEDS}")
+    if problems:
+        raise ValueError("invalid config:\n  " + "\n  ".join(problems))
+
+
+_check_config()
+
+MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
+ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES]
+CERT_POLICIES = []
+for _policy in config["certify"]["policies"]:
+    for _name in MEMBER_CONTROLLERS if _policy == "members" else [parse_controller(_policy).name]:
+        if _name not in CERT_POLICIES:
+            CERT_POLICIES.append(_name)
+
+
+wildcard_constraints:
+    seed=r"\d+",
+    alpha=r"\d+(\.\d+)?(e-?\d+)?",
+    controller=CONTROLLER_PATTERN,
+
+
+def member_file(seed):
+    return f"{R}/members/seed{seed}.pt"
+
+
+def quantile_file(seed, alpha):
+    return f"{R}/quantiles/seed{seed}/alpha{alpha}.json"
+
+
+def cell_file(controller, alpha):
+    if controller == "nominal":
+        return f"{R}/eval/cells/nominal.csv"
+    return f"{R}/eval/cells/{controller}/alpha{alpha}.csv"
+
+
+def controller_seeds(controller):
+    return list(parse_controller(controller).members)
+
+
+def policy_inputs(wildcards):
+    """Members and quantiles that a controller at one alpha reads."""
+    seeds = controller_seeds(wildcards.controller)
+    return {
+        "members": [member_file(s) for s in seeds],
+        "quantiles": [quantile_file(s, wildcards.alpha) for s in seeds],
+    }
+
+
+def evaluation_cells():
+    cells = [cell_file("nominal", None)]
+    for alpha in ALPHAS:
+        cells += [cell_file(c, alpha) for c in MEMBER_CONTROLLERS + ENSEMBLE_CONTROLLERS]
+    return cells
+
+
+TABLE_EXTS = ("csv", "md", "tex")
+FIG_EXTS = (".pdf", ".png")
+
+
+def table1_cells(wildcards):
+    controllers = MEMBER_CONTROLLERS + [f"ensemble{FULL}_multiple", f"ensemble{FULL}_single"]
+    return [cell_file(c, TABLE_ALPHA) for c in controllers] + [cell_file("nominal", None)]
+
+
+def table2_cells(wildcards):
+    cells = []
+    for subset in SUBSETS:
+        seeds = parse_subset(subset)
+        cells += [cell_file(f"member{s}", TABLE_ALPHA) for s in seeds]
+        cells += [cell_file(f"ensemble{subset}_{st}", TABLE_ALPHA) for st in ("multiple", "single")]
+    return sorted(set(cells))
+
+
+def table_names():
+    return ["table1", "table2"]
+
+
+def figure_names():
+    return ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env"] + [
+        f"member{s}_{kind}" for s in SEEDS for kind in ("training", "scores")
+    ]
+
+
+def all_outputs():
+    return (
+        [f"{R}/quantiles/seed{s}.json" for s in SEEDS]
+        + [f"{R}/eval/summary.csv", f"{R}/certify/summary.csv"]
+        + [f"{R}/tables/{t}.{ext}" for t in table_names() for ext in ("csv", "md", "tex")]
+        + [f"{R}/figures/{f}.{ext}" for f in figure_names() for ext in ("pdf", "png")]
+    )

@@ -1,0 +1,57 @@
+rule evaluate_nominal:
+    """pi_nom alone on the evaluation trials; it does not depend on alpha."""
+    output:
+        cell_file("nominal", None),
+    params:
+        trials=config["evaluation"]["trials"],
+        seed=config["evaluation"]["seed"],
+        env=ENV,
+        device=DEVICE,
+    log:
+        f"{R}/logs/eval/nominal.log",
+    benchmark:
+        f"{R}/benchmarks/eval/nominal.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/evaluate.py"
+
+
+rule evaluate:
+    """One cell: a member (Algorithm 1) or an ensemble (Algorithm 2) at one alpha, per-trial outcomes."""
+    input:
+        unpack(policy_inputs),
+    output:
+        f"{R}/eval/cells/{{controller}}/alpha{{alpha}}.csv",
+    params:
+        trials=config["evaluation"]["trials"],
+        seed=config["evaluation"]["seed"],
+        env=ENV,
+        device=DEVICE,
+    log:
+        f"{R}/logs/eval/{{controller}}_alpha{{alpha}}.log",
+    benchmark:
+        f"{R}/benchmarks/eval/{{controller}}_alpha{{alpha}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/evaluate.py"
+
+
+rule eval_summary:
+    """One row per cell with Wilson intervals."""
+    input:
+        evaluation_cells(),
+    output:
+        report(f"{R}/eval/summary.csv", category="Evaluation", caption="../report/summary.rst"),
+    log:
+        f"{R}/logs/eval/summary.log",
+    benchmark:
+        f"{R}/benchmarks/eval/summary.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/summarize.py"

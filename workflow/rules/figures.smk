@@ -1,0 +1,108 @@
+ENSEMBLE_MULTIPLE = f"ensemble{FULL}_multiple"
+ENSEMBLE_SINGLE = f"ensemble{FULL}_single"
+
+
+rule fig2_robustness:
+    input:
+        [cell_file(c, a) for c in [ENSEMBLE_MULTIPLE] + MEMBER_CONTROLLERS for a in ALPHAS],
+    output:
+        report(multiext(f"{R}/figures/fig2_robustness", *FIG_EXTS), category="Figures",
+               caption="../report/fig2.rst"),
+    params:
+        controllers=[ENSEMBLE_MULTIPLE] + MEMBER_CONTROLLERS,
+        titles=[f"ensemble {FULL} (multiple)"] + [f"member {s}" for s in SEEDS],
+    log:
+        f"{R}/logs/figures/fig2_robustness.log",
+    benchmark:
+        f"{R}/benchmarks/figures/fig2_robustness.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_robustness.py"
+
+
+rule fig3a_strategies:
+    input:
+        [cell_file(c, a) for c in (ENSEMBLE_MULTIPLE, ENSEMBLE_SINGLE) for a in ALPHAS],
+    output:
+        report(multiext(f"{R}/figures/fig3a_strategies", *FIG_EXTS), category="Figures",
+               caption="../report/fig3a.rst"),
+    params:
+        multiple=ENSEMBLE_MULTIPLE,
+        single=ENSEMBLE_SINGLE,
+    log:
+        f"{R}/logs/figures/fig3a_strategies.log",
+    benchmark:
+        f"{R}/benchmarks/figures/fig3a_strategies.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_strategies.py"
+
+
+rule fig3b_certificate:
+    input:
+        f"{R}/certify/{ENSEMBLE_MULTIPLE}_alpha{CERT_ALPHA}.csv",
+    output:
+        report(multiext(f"{R}/figures/fig3b_certificate", *FIG_EXTS), category="Figures",
+               caption="../report/fig3b.rst"),
+    params:
+        policy=ENSEMBLE_MULTIPLE,
+    log:
+        f"{R}/logs/figures/fig3b_certificate.log",
+    benchmark:
+        f"{R}/benchmarks/figures/fig3b_certificate.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_certificate.py"
+
+
+rule fig4_env:
+    input:
+        members=[member_file(s) for s in SEEDS],
+        quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
+    output:
+        report(multiext(f"{R}/figures/fig4_env", *FIG_EXTS), category="Figures", caption="../report/fig4.rst"),
+    params:
+        seeds=SEEDS,
+        alpha=float(TABLE_ALPHA),
+        strategy="multiple",
+        env=ENV,
+        figure_seed=config["figures"]["env_seed"],
+        device=DEVICE,
+    log:
+        f"{R}/logs/figures/fig4_env.log",
+    benchmark:
+        f"{R}/benchmarks/figures/fig4_env.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_env.py"
+
+
+rule member_figures:
+    input:
+        member=member_file("{seed}"),
+        history=f"{R}/members/seed{{seed}}.train.csv",
+        calibration=f"{R}/calibration/seed{{seed}}.csv",
+        quantiles=f"{R}/quantiles/seed{{seed}}.json",
+    output:
+        training=report(multiext(f"{R}/figures/member{{seed}}_training", *FIG_EXTS), category="Members",
+                        subcategory="Training", caption="../report/member_training.rst"),
+        scores=report(multiext(f"{R}/figures/member{{seed}}_scores", *FIG_EXTS), category="Members",
+                      subcategory="Calibration", caption="../report/member_scores.rst"),
+    params:
+    log:
+        f"{R}/logs/figures/member{{seed}}.log",
+    benchmark:
+        f"{R}/benchmarks/figures/member{{seed}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_member.py"

@@ -1,0 +1,47 @@
+rule table1:
+    """The paper's Table 1 at tables.alpha."""
+    input:
+        cells=table1_cells,
+        quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
+    output:
+        report(
+            multiext(f"{R}/tables/table1", *(f".{e}" for e in TABLE_EXTS)),
+            category="Tables",
+            caption="../report/table1.rst",
+        ),
+    params:
+        seeds=SEEDS,
+        alpha=float(TABLE_ALPHA),
+    log:
+        f"{R}/logs/tables/table1.log",
+    benchmark:
+        f"{R}/benchmarks/tables/table1.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/table1.py"
+
+
+rule table2:
+    """The paper's Table 2 at tables.alpha."""
+    input:
+        table2_cells,
+    output:
+        report(
+            multiext(f"{R}/tables/table2", *(f".{e}" for e in TABLE_EXTS)),
+            category="Tables",
+            caption="../report/table2.rst",
+        ),
+    params:
+        subsets=SUBSETS,
+        alpha=float(TABLE_ALPHA),
+    log:
+        f"{R}/logs/tables/table2.log",
+    benchmark:
+        f"{R}/benchmarks/tables/table2.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/table2.py"

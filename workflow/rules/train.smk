@@ -1,0 +1,21 @@
+rule train:
+    """One ensemble member per seed: DDPG on the discounted HJ safety backup."""
+    output:
+        member=f"{R}/members/seed{{seed}}.pt",
+        curve=f"{R}/members/seed{{seed}}.train.csv",
+    params:
+        train=TRAIN,
+        env=ENV,
+        device=DEVICE,
+    log:
+        f"{R}/logs/train/seed{{seed}}.log",
+    benchmark:
+        f"{R}/benchmarks/train/seed{{seed}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    resources:
+        runtime=30,
+        mem_mb=2000,
+    script:
+        "../scripts/train.py"

@@ -1,0 +1,132 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: hjcp workflow config
+description: >
+  Paper-reproduction settings for the hjcp Snakemake workflow. Every section is
+  closed (additionalProperties: false), so a misspelt key stops the run before any job.
+type: object
+additionalProperties: false
+properties:
+  device:
+    description: where tensors live; auto picks CUDA when torch sees a GPU
+    type: string
+    enum: [auto, cpu, cuda]
+    default: auto
+  seeds:
+    description: member seeds; the paper's members 1 to 5
+    type: array
+    items: {type: integer, minimum: 0}
+    minItems: 1
+    uniqueItems: true
+    default: [1, 2, 3, 4, 5]
+  env:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      oncoming:
+        description: front follows the public code (default); lateral follows the paper's prose
+        type: string
+        enum: [front, lateral]
+        default: front
+  train:
+    description: hjcp.DDPGConfig fields; unset fields take the dataclass defaults
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      hidden_sizes: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
+      gamma: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      gamma_start: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
+      gamma_anneal_fraction: {type: number, minimum: 0, maximum: 1}
+      actor_lr: {type: number, exclusiveMinimum: 0}
+      critic_lr: {type: number, exclusiveMinimum: 0}
+      weight_decay: {type: number, minimum: 0}
+      lr_schedule: {type: string, enum: [constant, cosine]}
+      lr_final_fraction: {type: number, minimum: 0, maximum: 1}
+      tau: {type: number, minimum: 0, maximum: 1}
+      batch_size: {type: integer, minimum: 1}
+      buffer_size: {type: integer, minimum: 1}
+      n_envs: {type: integer, minimum: 1}
+      switching_fraction: {type: number, minimum: 0, maximum: 1}
+      switching_threshold_max: {type: number, minimum: 0}
+      wide_reset_fraction: {type: number, minimum: 0, maximum: 1}
+      updates_per_step: {type: integer, minimum: 1}
+      total_updates: {type: integer, minimum: 1}
+      warmup_steps: {type: integer, minimum: 0}
+      exploration_noise: {type: number, minimum: 0}
+      random_action_prob: {type: number, minimum: 0, maximum: 1}
+      grad_clip: {type: number, minimum: 0}
+      twin_critics: {type: boolean}
+      eval_every: {type: integer, minimum: 1}
+      eval_trials: {type: integer, minimum: 1}
+      eval_threshold: {type: number}
+      eval_alpha: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
+      eval_calibration: {type: integer, minimum: 1}
+      select_after: {type: number, minimum: 0, maximum: 1}
+      log_every: {type: integer, minimum: 1}
+      probe_states: {type: integer, minimum: 1}
+  calibration:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      n_cal: {description: calibration trajectories per member, type: integer, minimum: 1, default: 10000}
+      horizon: {description: H of the V* rollout, type: integer, minimum: 1, default: 200}
+  alphas:
+    description: miscoverage levels evaluated; must include tables.alpha and certify.alpha
+    type: array
+    items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+    minItems: 1
+    uniqueItems: true
+    default: [0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2]
+  evaluation:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      trials: {description: trials per cell (the paper used 50), type: integer, minimum: 1, default: 1000}
+      seed: {description: seed of the evaluation stream of initial states, type: integer, minimum: 0, default: 0}
+      subsets:
+        description: ensemble subsets by member seed, as ranges "1-3" or lists "1+3+5"
+        type: array
+        items: {type: string, pattern: "^[0-9]+(-[0-9]+|(\\+[0-9]+)*)$"}
+        uniqueItems: true
+        default: ["1-2", "1-3", "1-4", "1-5"]
+      strategies:
+        type: array
+        items: {type: string, enum: [single, multiple]}
+        minItems: 1
+        uniqueItems: true
+        default: [single, multiple]
+  tables:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      alpha: {description: the alpha of Tables 1 and 2, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.06}
+  certify:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.06}
+      policies:
+        description: controller names; "members" expands to every member under Algorithm 1
+        type: array
+        items: {type: string, pattern: "^(members|nominal|member[0-9]+|ensemble[0-9]+((-|\\+)[0-9]+)*_(single|multiple))$"}
+        minItems: 1
+        default: ["ensemble1-5_multiple", "members"]
+      n_cert:
+        type: array
+        items: {type: integer, minimum: 1}
+        minItems: 1
+        uniqueItems: true
+        default: [50, 100, 500, 1000, 5000]
+      delta: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
+      seed: {type: integer, minimum: 0, default: 0}
+  figures:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      env_seed: {description: seed of the initial state drawn for fig4_env, type: integer, minimum: 0, default: 0}

@@ -1,0 +1,8 @@
+from hjcp.jobs import evaluate_job, job
+
+with job(snakemake):
+    wc, p = snakemake.wildcards, snakemake.params
+    controller = wc.get("controller", "nominal")
+    alpha = float(wc.alpha) if "alpha" in wc.keys() else None
+    evaluate_job(controller, snakemake.input.get("members", []), snakemake.input.get("quantiles", []),
+                 snakemake.output[0], alpha=alpha, trials=p.trials, seed=p.seed, env=p.env, device=p.device)

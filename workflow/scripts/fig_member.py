@@ -1,0 +1,6 @@
+from hjcp.jobs import stem, job, member_figures_job
+
+with job(snakemake):
+    i, o = snakemake.input, snakemake.output
+    member_figures_job(i.member, i.history, i.calibration, i.quantiles, stem(o.training[0]), stem(o.scores[0]),
+                       seed=int(snakemake.wildcards.seed))

@@ -1,0 +1,5 @@
+from hjcp.jobs import job, quantile_job
+
+with job(snakemake):
+    quantile_job(snakemake.input[0], snakemake.output[0], seed=int(snakemake.wildcards.seed),
+                 alpha=snakemake.params.alpha)
