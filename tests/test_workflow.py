@@ -48,11 +48,24 @@ def test_lint_passes():
     assert "Congratulations" in proc.stdout + proc.stderr
 
 
-def test_default_dry_run_job_counts():
+def copy_workflow(dest: Path) -> Path:
+    """The workflow without any results, as on a fresh clone."""
+    for item in ("Snakefile", "config.yaml", "workflow", "profiles", "src"):
+        src = ROOT / item
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, dest / item)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def fresh(tmp_path_factory):
+    return copy_workflow(tmp_path_factory.mktemp("fresh"))
+
+
+def test_default_dry_run_job_counts(fresh):
     config = yaml.safe_load((ROOT / "config.yaml").read_text())
     n_seeds, n_alphas = len(config["seeds"]), len(config["alphas"])
     n_ensembles = len(config["evaluation"]["subsets"]) * len(config["evaluation"]["strategies"])
-    counts = planned("all")
+    counts = planned("all", cwd=fresh)
     assert counts["train"] == 5 and counts["calibrate"] == 5
     assert counts["quantile"] == n_seeds * n_alphas
     assert counts["evaluate"] == n_alphas * (n_seeds + n_ensembles)  # one per alpha x controller cell
@@ -60,12 +73,12 @@ def test_default_dry_run_job_counts():
     assert counts["certify"] == 1 + n_seeds  # the 1-5 ensemble and each member
 
 
-def test_single_table_target_plans_only_what_table1_needs():
-    counts = planned("results/tables/table1.md")
+def test_single_table_target_plans_only_what_table1_needs(fresh):
+    counts = planned("results/tables/table1.md", cwd=fresh)
     assert set(counts) == {"train", "calibrate", "quantile", "evaluate", "evaluate_nominal", "table1"}
     assert counts["quantile"] == 5
     assert counts["evaluate"] == 7  # five members and the ensemble under both strategies
-    outputs = planned_outputs("results/tables/table1.md")
+    outputs = planned_outputs("results/tables/table1.md", cwd=fresh)
     cells = [o for o in outputs if "/eval/cells/" in o and "nominal" not in o]
     assert cells and all(o.endswith("alpha0.06.csv") for o in cells)
     assert not any("/figures/" in o for o in outputs)
@@ -83,10 +96,10 @@ def test_single_table_target_plans_only_what_table1_needs():
         ({"evaluation": {"subsets": ["1-7"]}}, ["subsets", "1-7", "not in seeds"]),
     ],
 )
-def test_bad_config_stops_before_any_job_and_names_key_and_rule(tmp_path, override, names):
+def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path, override, names):
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(override))
-    proc = snakemake("-n", "all", "--configfile", str(path), check=False)
+    proc = snakemake("-n", "all", "--configfile", str(path), cwd=fresh, check=False)
     message = proc.stdout + proc.stderr
     assert proc.returncode != 0
     assert "Job stats" not in message
@@ -96,10 +109,7 @@ def test_bad_config_stops_before_any_job_and_names_key_and_rule(tmp_path, overri
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
-    work = tmp_path_factory.mktemp("smoke")
-    for item in ("Snakefile", "config.yaml", "workflow", "profiles", "src"):
-        src = ROOT / item
-        (shutil.copytree if src.is_dir() else shutil.copy)(src, work / item)
+    work = copy_workflow(tmp_path_factory.mktemp("smoke"))
     shutil.copy(SMOKE, work / "smoke.yaml")
     snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work)
     return work
