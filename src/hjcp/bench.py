@@ -201,7 +201,7 @@ def bench_quality(args) -> None:
     from hjcp.conformal import conformal_quantile
     from hjcp.ddpg import DDPGConfig, train
     from hjcp.filters import SwitchingFilter
-    from hjcp.member import load_member
+    from hjcp.member import load_member, save_member
 
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
@@ -213,6 +213,8 @@ def bench_quality(args) -> None:
         if args.train is not None:
             result = train(DDPGConfig.from_dict(json.loads(args.train)), seed, env=env, log=lambda line: None)
             member = result.member
+            if args.save:
+                save_member(Path(args.save) / f"seed{seed}.pt", member)
             timing = f"  train {result.wall_s:.0f} s, {result.updates_per_s:.0f} updates/s"
         else:
             member = load_member(Path(args.members) / f"seed{seed}.pt")
@@ -277,6 +279,7 @@ def main(argv=None) -> None:
     q.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
     q.add_argument("--calibration", default=None, help="folder of seed{S}.csv (default: calibrate here)")
     q.add_argument("--train", default=None, help="JSON DDPGConfig overrides: train each seed here instead")
+    q.add_argument("--save", default=None, help="with --train: write the members to this folder")
     q.add_argument("--n-cal", type=int, default=10_000)
     q.add_argument("--alpha", type=float, default=0.06)
     q.add_argument("--trials", type=int, default=2000)

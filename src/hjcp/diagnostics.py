@@ -35,7 +35,11 @@ def handover_states(env: Highway, member, q: float, trials: int, limit: int) -> 
 
 
 def discounted_return(margins: torch.Tensor, gamma: float) -> torch.Tensor:
-    """The paper's recursion over a (T + 1, n) sequence of margins, ended by h at the last step."""
+    """The paper's recursion over a (T + 1, n) sequence of margins, ended by h at the last step.
+
+    Unlike V*, it does not stop at the first failure, so that it stays differentiable in the
+    controls; whether a plan failed is read from the margins, not from this value.
+    """
     v = margins[-1]
     for t in range(margins.shape[0] - 2, -1, -1):
         v = (1 - gamma) * margins[t] + gamma * torch.minimum(margins[t], v)
