@@ -197,7 +197,7 @@ def bench_quality(args) -> None:
     import json
     from pathlib import Path
 
-    from hjcp.calibration import calibrate
+    from hjcp.calibration import calibrate_seeded
     from hjcp.conformal import conformal_quantile
     from hjcp.ddpg import DDPGConfig, train
     from hjcp.filters import SwitchingFilter
@@ -221,8 +221,7 @@ def bench_quality(args) -> None:
         if args.calibration is not None:
             scores = __import__("pandas").read_csv(Path(args.calibration) / f"seed{seed}.csv").score.to_numpy()
         else:
-            scores = calibrate(env, member, args.n_cal, initial_generator=stream("calibration", seed),
-                               pick_generator=stream("calibration-pick", seed)).score.to_numpy()
+            scores = calibrate_seeded(env, member, args.n_cal, seed).score.to_numpy()
         q = conformal_quantile(scores, args.alpha)
         out = simulate(env, SwitchingFilter(member, q, env=env), x0)
         v, s = out.violated.double().mean().item(), out.success.double().mean().item()

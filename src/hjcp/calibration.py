@@ -89,3 +89,12 @@ def calibrate(
     table["v_star"] = v_star.double().cpu().numpy()
     table["score"] = score.double().cpu().numpy()
     return table
+
+
+def calibrate_seeded(env: Highway, member: Member, n_cal: int, seed: int, *, horizon: int = 200) -> pd.DataFrame:
+    """``calibrate`` on the workflow's calibration streams of member ``seed`` (its initial states and picks)."""
+    from hjcp.seeding import stream
+
+    device = getattr(member, "device", "cpu")
+    return calibrate(env, member, n_cal, initial_generator=stream("calibration", seed, device=device),
+                     pick_generator=stream("calibration-pick", seed, device=device), horizon=horizon)

@@ -39,19 +39,13 @@ def job(snakemake):
 
 
 def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int, env: dict, device: str) -> None:
-    from hjcp.calibration import calibrate
+    from hjcp.calibration import calibrate_seeded
     from hjcp.config import resolve_device
+    from hjcp.env import Highway
     from hjcp.member import load_member
-    from hjcp.seeding import stream
 
-    device = resolve_device(device)
-    member = load_member(member_path, device)
-    table = calibrate(
-        member.env if not env else type(member.env)(**env), member, n_cal,
-        initial_generator=stream("calibration", seed, device=device),
-        pick_generator=stream("calibration-pick", seed, device=device),
-        horizon=horizon,
-    )
+    member = load_member(member_path, resolve_device(device))
+    table = calibrate_seeded(Highway(**env), member, n_cal, seed, horizon=horizon)
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} calibration states, mean score {table.score.mean():.4f}")
 
@@ -106,11 +100,14 @@ def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
 
 
+def _read_cells(paths: Sequence[str]) -> pd.DataFrame:
+    return pd.concat([pd.read_csv(p, keep_default_na=False, na_values=[""]) for p in paths], ignore_index=True)
+
+
 def summary_job(cells: Sequence[str], out_csv) -> None:
     from hjcp.evaluation import summarize
 
-    trials = pd.concat([pd.read_csv(p, keep_default_na=False, na_values=[""]) for p in cells], ignore_index=True)
-    write_csv(out_csv, summarize(trials))
+    write_csv(out_csv, summarize(_read_cells(cells)))
 
 
 def certify_job(controller, members, quantiles, out_csv, *, alpha, n_cert, delta, seed, env, device) -> None:
@@ -129,10 +126,6 @@ def concat_job(inputs: Sequence[str], out_csv) -> None:
 
 
 # -- paper outputs ---------------------------------------------------------------------------------
-
-def _read_cells(paths: Sequence[str]) -> pd.DataFrame:
-    return pd.concat([pd.read_csv(p, keep_default_na=False, na_values=[""]) for p in paths], ignore_index=True)
-
 
 def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha) -> None:
     from hjcp.tables import table1, table1_latex, table1_markdown, write_table
