@@ -197,6 +197,8 @@ def bench_quality(args) -> None:
     import json
     from pathlib import Path
 
+    import pandas as pd
+
     from hjcp.calibration import calibrate_seeded
     from hjcp.conformal import conformal_quantile
     from hjcp.ddpg import DDPGConfig, train
@@ -219,7 +221,7 @@ def bench_quality(args) -> None:
         else:
             member = load_member(Path(args.members) / f"seed{seed}.pt")
         if args.calibration is not None:
-            scores = __import__("pandas").read_csv(Path(args.calibration) / f"seed{seed}.csv").score.to_numpy()
+            scores = pd.read_csv(Path(args.calibration) / f"seed{seed}.csv").score.to_numpy()
         else:
             scores = calibrate_seeded(env, member, args.n_cal, seed).score.to_numpy()
         q = conformal_quantile(scores, args.alpha)
@@ -259,7 +261,7 @@ def main(argv=None) -> None:
     p.add_argument("--loop-trials", type=int, default=20)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--switch-share", type=float, default=0.2,
-                   help="quantile of the random members' values used as q (sets how often pi_safe acts)")
+                   help="share of steps on which pi_safe should act; sets the random members' quantiles")
     p.add_argument("--threads", type=int, default=torch.get_num_threads())
     p.set_defaults(run=bench_rollout)
     d = sub.add_parser("ddpg", help="hjcp's DDPG against Stable-Baselines3's on the same environment")

@@ -70,7 +70,7 @@ def calibrate(
     """
     if int(n_cal) != n_cal or n_cal < 1:
         raise ValueError(f"n_cal must be a positive integer, got {n_cal!r}")
-    gamma = float(getattr(member, "gamma") if gamma is None else gamma)
+    gamma = float(member.gamma if gamma is None else gamma)
     x0 = env.sample_initial(int(n_cal), generator=initial_generator)
     rollout = simulate(env, SwitchingFilter(member, 0.0, env=env), x0, record=True)
     last = rollout.steps  # states 0..steps were visited

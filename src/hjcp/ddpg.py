@@ -63,7 +63,7 @@ class DDPGConfig:
     n_envs: int = 64
     switching_fraction: float = 0.5  # share of environments that run the q = 0 switching rule
     switching_threshold_max: float = 3.0  # switching envs draw q ~ U[0, max] per episode (0: the paper's q = 0)
-    wide_reset_fraction: float = 0.0  # share of resets drawn from WIDE_BOX instead of the paper's box
+    wide_reset_fraction: float = 0.0  # share of resets drawn from WIDE_LOW..WIDE_HIGH, not the paper's box
     updates_per_step: int = 4  # gradient updates per batched environment step
     total_updates: int = 45_000
     warmup_steps: int = 250  # batched steps of nominal/random data before the first update
@@ -237,7 +237,7 @@ def _validate(env: Highway, member: DDPGMember, cfg: DDPGConfig, val_x0: torch.T
         device = val_x0.device
         table = calibrate(env, member, cfg.eval_calibration,
                           initial_generator=stream("validation-calibration", seed, device=device),
-                          pick_generator=stream("validation-pick", seed, device=device), gamma=member.gamma)
+                          pick_generator=stream("validation-pick", seed, device=device))
         q = conformal_quantile(table.score.to_numpy(), cfg.eval_alpha)
     out = simulate(env, SwitchingFilter(member, q, env=env), val_x0)
     return {"val_q": q, "val_violation": out.violated.float().mean().item(),
