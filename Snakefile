@@ -11,7 +11,7 @@ min_version("9.0")
 configfile: "config.yaml"
 
 
-validate(config, "workflow/schemas/config.schema.yaml", set_default=True)
+validate(config, "src/hjcp/schemas/config.schema.yaml", set_default=True)
 
 
 include: "workflow/rules/common.smk"

@@ -22,7 +22,11 @@ calibration:
   n_cal: 10000          # |D_cal| of the paper
   horizon: 200          # H
 
-alphas: [0.01, 0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20]
+# Down to 0.001, which n_cal = 10,000 still supports (the conformal rank stays <= n_cal).
+alphas: [0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20]
+
+quality:
+  max_violation: 0.05   # a member's quality: its best success among alphas with violation <= this
 
 evaluation:
   trials: 1000          # per cell; the paper's protocol is trials: 50

@@ -1,3 +1,9 @@
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
 import torch
 
 from hjcp.env import V_F, V_L, X_F, X_L
@@ -31,3 +37,49 @@ def state_with(values, dtype=torch.float64):
             x[col] = v
         rows.append(x)
     return torch.stack(rows)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "tests" / "smoke.yaml"
+SMOKE_RESULTS = "results/smoke"  # the smoke config's `results:` folder
+
+
+def snakemake(*args, cwd=ROOT, check=True):
+    """Run snakemake; put --configfile last, since it takes every following word as a file."""
+    cmd = [sys.executable, "-m", "snakemake", *args]
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+    return proc
+
+
+def copy_workflow(dest: Path) -> Path:
+    """The workflow without any results, as on a fresh clone."""
+    for item in ("Snakefile", "config.yaml", "workflow", "profiles", "src"):
+        src = ROOT / item
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, dest / item)
+    return dest
+
+
+# Files of a full run, in the default results/ folder, that the smoke run must leave alone.
+REAL_RUN_SENTINELS = {
+    "results/members/seed1.pt": b"a full run's member",
+    "results/tables/table1.md": b"a full run's Table 1\n",
+    "results/eval/summary.csv": b"controller,trials\nmember1,1000\n",
+}
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory):
+    """A real run of the whole DAG on the smoke config, in a fresh copy of the workflow (shared by test modules).
+
+    The folder already holds some of a full run's files (REAL_RUN_SENTINELS), as the
+    checkout of a user who ran `make run` would.
+    """
+    work = copy_workflow(tmp_path_factory.mktemp("smoke"))
+    shutil.copy(SMOKE, work / "smoke.yaml")
+    for relative, content in REAL_RUN_SENTINELS.items():
+        (work / relative).parent.mkdir(parents=True, exist_ok=True)
+        (work / relative).write_bytes(content)
+    snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work)
+    return work

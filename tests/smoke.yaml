@@ -1,5 +1,7 @@
 # The whole DAG in a few minutes on 2 cores: tiny members, small calibration sets, few trials.
 # Same shape as the paper (five members, subsets 1-2 to 1-5) so the tables have the paper's rows.
+# Writes under results/smoke, so it never touches a full run's results/.
+results: results/smoke
 device: cpu
 seeds: [1, 2, 3, 4, 5]
 train:

@@ -2,27 +2,13 @@
 
 import math
 import re
-import shutil
-import subprocess
-import sys
 from collections import Counter
-from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-SMOKE = ROOT / "tests" / "smoke.yaml"
-
-
-def snakemake(*args, cwd=ROOT, check=True):
-    """Run snakemake; put --configfile last, since it takes every following word as a file."""
-    cmd = [sys.executable, "-m", "snakemake", *args]
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"{' '.join(cmd)} failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
-    return proc
+from conftest import ROOT, SMOKE_RESULTS, copy_workflow, snakemake
 
 
 def planned(*args, cwd=ROOT) -> Counter:
@@ -46,14 +32,6 @@ def planned_outputs(*args, cwd=ROOT) -> list[str]:
 def test_lint_passes():
     proc = snakemake("--lint")
     assert "Congratulations" in proc.stdout + proc.stderr
-
-
-def copy_workflow(dest: Path) -> Path:
-    """The workflow without any results, as on a fresh clone."""
-    for item in ("Snakefile", "config.yaml", "workflow", "profiles", "src"):
-        src = ROOT / item
-        (shutil.copytree if src.is_dir() else shutil.copy)(src, dest / item)
-    return dest
 
 
 @pytest.fixture(scope="module")
@@ -107,20 +85,12 @@ def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path,
         assert name in message, message[-3000:]
 
 
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    work = copy_workflow(tmp_path_factory.mktemp("smoke"))
-    shutil.copy(SMOKE, work / "smoke.yaml")
-    snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work)
-    return work
-
-
 def test_smoke_run_writes_every_table_and_figure(smoke_run):
-    r = smoke_run / "results"
+    r = smoke_run / SMOKE_RESULTS
     for table in ("table1", "table2"):
         for ext in ("csv", "md", "tex"):
             assert (r / "tables" / f"{table}.{ext}").stat().st_size > 0
-    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env"]
+    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves"]
     figures += [f"member{s}_{k}" for s in range(1, 6) for k in ("training", "scores")]
     for fig in figures:
         for ext in ("pdf", "png"):
@@ -129,24 +99,24 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
 
 
 def test_smoke_tables_have_the_papers_rows_and_columns(smoke_run):
-    t1 = pd.read_csv(smoke_run / "results/tables/table1.csv")
+    t1 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table1.csv")
     assert t1.controller.tolist() == [f"member{s}" for s in range(1, 6)] + [
         "ensemble1-5_multiple", "ensemble1-5_single", "nominal"]
     assert t1.paper_violation.tolist() == [0.08, 0.22, 0.02, 0.04, 0.06, 0.04, 0.06, 0.46]
-    tex = (smoke_run / "results/tables/table1.tex").read_text()
+    tex = (smoke_run / SMOKE_RESULTS / "tables/table1.tex").read_text()
     for row in ("Violation", "Success", r"$\hat{q}(\alpha=0.06)$", r"\toprule", r"\bottomrule"):
         assert row in tex
-    t2 = pd.read_csv(smoke_run / "results/tables/table2.csv")
+    t2 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table2.csv")
     assert t2.subset.tolist() == ["1-2", "1-3", "1-4", "1-5"]
     for metric in ("violation", "success"):
         for col in ("mean", "std", "best", "multiple", "single"):
             assert f"{metric}_{col}" in t2
-    md = (smoke_run / "results/tables/table1.md").read_text()
+    md = (smoke_run / SMOKE_RESULTS / "tables/table1.md").read_text()
     assert "(paper)" in md and "[" in md  # paper values beside ours, with intervals
 
 
 def test_smoke_rates_match_per_trial_outcomes(smoke_run):
-    r = smoke_run / "results"
+    r = smoke_run / SMOKE_RESULTS
     summary = pd.read_csv(r / "eval/summary.csv", keep_default_na=False, na_values=[""])
     for col in ("violation_rate", "success_rate", "violation_low", "violation_high", "safe_fraction"):
         assert summary[col].between(0, 1).all()

@@ -17,6 +17,7 @@ from torch.utils.flop_counter import FlopCounterMode
 from hjcp.env import Highway
 from hjcp.filters import EnsembleFilter
 from hjcp.member import DDPGMember, build_networks
+from hjcp.quality import CURVE_ALPHAS, MAX_VIOLATION
 from hjcp.rollout import simulate
 from hjcp.seeding import stream
 
@@ -193,46 +194,65 @@ def bench_ddpg(args) -> None:
 
 
 def bench_quality(args) -> None:
-    """The members issue's quality bar: Algorithm 1 at alpha on held-out trials, per member."""
+    """The members issue's quality bar, on the alpha curve: per member, the alpha of highest success among those
+    with violation <= --max-violation, chosen on a selection stream and reported on a disjoint one."""
     import json
     from pathlib import Path
 
     import pandas as pd
 
     from hjcp.calibration import calibrate_seeded
-    from hjcp.conformal import conformal_quantile
     from hjcp.ddpg import DDPGConfig, train
-    from hjcp.filters import SwitchingFilter
+    from hjcp.io import read_scores
     from hjcp.member import load_member, save_member
+    from hjcp.quality import judge
 
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
     env = Highway()
-    x0 = env.sample_initial(args.trials, generator=stream("quality", 0))
-    rows = []
+    selection_x0 = env.sample_initial(args.trials, generator=stream("quality-selection", 0))
+    report_x0 = env.sample_initial(args.trials, generator=stream("quality-report", 0))
+    rows, curves = [], []
     for seed in args.seeds:
-        timing = ""
+        row = {"seed": seed}
         if args.train is not None:
             result = train(DDPGConfig.from_dict(json.loads(args.train)), seed, env=env, log=lambda line: None)
             member = result.member
             if args.save:
                 save_member(Path(args.save) / f"seed{seed}.pt", member)
-            timing = f"  train {result.wall_s:.0f} s, {result.updates_per_s:.0f} updates/s"
+            row.update(train_s=result.wall_s, updates_per_s=result.updates_per_s)
         else:
             member = load_member(Path(args.members) / f"seed{seed}.pt")
+            timing = Path(args.members) / f"seed{seed}.json"  # written beside scratch members, if any
+            if timing.is_file():
+                row["train_s"] = json.loads(timing.read_text()).get("wall_s")
         if args.calibration is not None:
-            scores = pd.read_csv(Path(args.calibration) / f"seed{seed}.csv").score.to_numpy()
+            scores = read_scores(Path(args.calibration) / f"seed{seed}.csv")
         else:
             scores = calibrate_seeded(env, member, args.n_cal, seed).score.to_numpy()
-        q = conformal_quantile(scores, args.alpha)
-        out = simulate(env, SwitchingFilter(member, q, env=env), x0)
-        v, s = out.violated.double().mean().item(), out.success.double().mean().item()
-        rows.append((v, s))
-        print(f"member {seed}: q_hat({args.alpha:g}) = {q:.3f}  violation {v:.3f}  success {s:.3f}  "
-              f"timeouts {out.timed_out.double().mean().item():.3f}  ({args.trials} trials){timing}")
-    viols, succs = sorted(r[0] for r in rows), sorted(r[1] for r in rows)
-    print(f"median violation {statistics.median(viols):.3f}, worst {viols[-1]:.3f}; "
-          f"median success {statistics.median(succs):.3f}")
+        verdict = judge(env, member, scores, selection_x0, report_x0, args.alphas, args.max_violation)
+        curves.append(verdict.selection.assign(seed=seed))
+        row.update(verdict.row())
+        rows.append(row)
+        r = verdict.row()
+        print(f"member {seed}: alpha {r['alpha']}  q_hat {r['q_hat']:.3f}  violation {r['violation']:.3f}  "
+              f"success {r['success']:.3f}  timeouts {r['timeouts']:.3f}", flush=True)
+    table = pd.DataFrame(rows)
+    pd.set_option("display.width", 200)
+    if args.curves:
+        print("\nselection curves (" + f"{args.trials} trials per alpha):")
+        print(pd.concat(curves).pivot(index="alpha", columns="seed", values=["violation", "success"])
+              .round(3).to_string())
+    print(f"\nchosen on {args.trials} selection trials, reported on {args.trials} disjoint trials "
+          f"(violation <= {args.max_violation:g}); violation_high and success_low are 95% Wilson bounds:")
+    print(table.round(3).to_string(index=False))
+    ok = table.success >= args.goal
+    print(f"seeds reaching success >= {args.goal:g} at violation <= {args.max_violation:g}: {int(ok.sum())} of "
+          f"{len(table)}; median success {table.success.median():.3f}, spread "
+          f"{table.success.max() - table.success.min():.3f}")
+    if args.save_table:
+        table.to_csv(args.save_table, index=False)
+        pd.concat(curves).to_csv(Path(args.save_table).with_suffix(".curves.csv"), index=False)
 
 
 def bench_nominal(args) -> None:
@@ -275,15 +295,19 @@ def main(argv=None) -> None:
     nm.add_argument("--trials", type=int, default=20_000)
     nm.add_argument("--threads", type=int, default=torch.get_num_threads())
     nm.set_defaults(run=bench_nominal)
-    q = sub.add_parser("quality", help="Algorithm 1 at alpha on held-out trials for each member")
+    q = sub.add_parser("quality", help="each member judged on its alpha curve on held-out trials")
     q.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     q.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
     q.add_argument("--calibration", default=None, help="folder of seed{S}.csv (default: calibrate here)")
     q.add_argument("--train", default=None, help="JSON DDPGConfig overrides: train each seed here instead")
     q.add_argument("--save", default=None, help="with --train: write the members to this folder")
     q.add_argument("--n-cal", type=int, default=10_000)
-    q.add_argument("--alpha", type=float, default=0.06)
-    q.add_argument("--trials", type=int, default=2000)
+    q.add_argument("--alphas", type=float, nargs="+", default=list(CURVE_ALPHAS))
+    q.add_argument("--max-violation", type=float, default=MAX_VIOLATION)
+    q.add_argument("--goal", type=float, default=0.95, help="success goal counted in the last line")
+    q.add_argument("--trials", type=int, default=2000, help="trials of the selection and of the report stream")
+    q.add_argument("--curves", action="store_true", help="also print every member's selection curve")
+    q.add_argument("--save-table", default=None, help="write the table (and .curves.csv) here")
     q.add_argument("--threads", type=int, default=torch.get_num_threads())
     q.set_defaults(run=bench_quality)
     args = parser.parse_args(argv)

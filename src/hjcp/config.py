@@ -26,6 +26,27 @@ def load_config(path: str | os.PathLike) -> dict:
     return config
 
 
+SCHEMA = Path(__file__).with_name("schemas") / "config.schema.yaml"
+
+
+def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
+    """Check ``config`` against the workflow's schema and fill in its defaults, as the Snakefile does.
+
+    The same schema and the same validator (Snakemake's) serve the workflow and
+    the CLI, so a value one accepts the other accepts too. A failure is a
+    ConfigError naming ``source``, the key and the schema rule it broke.
+    """
+    from snakemake.exceptions import WorkflowError
+    from snakemake.utils import validate
+
+    try:
+        validate(config, str(SCHEMA), set_default=True)
+    except WorkflowError as exc:
+        detail = " ".join(str(exc).split())
+        raise ConfigError(f"{source}: {detail}") from None
+    return config
+
+
 def resolve_device(device: str | None) -> str:
     """``auto`` picks CUDA when it is available, else the CPU; ``cuda`` without a GPU is an error."""
     device = device or "auto"

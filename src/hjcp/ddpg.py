@@ -77,7 +77,7 @@ class DDPGConfig:
     eval_alpha: float | None = 0.06  # if set, validate at the calibrated q_hat(eval_alpha) instead
     eval_calibration: int = 1_000  # calibration trajectories behind that q_hat
     select_after: float = 0.3  # fraction of training before a checkpoint can be chosen
-    log_every: int = 500  # updates between CSV log rows
+    log_every: int = 500  # updates between CSV log rows (logging only: hjcp.provenance.LOGGING_ONLY)
     probe_states: int = 1_000
     threads: int = 1
     device: str = "cpu"
@@ -121,6 +121,53 @@ class DDPGConfig:
         if unknown:
             raise ValueError(f"unknown train config keys {unknown}; known keys: {sorted(known)}")
         return cls(**values)
+
+
+class TrainingDivergedError(RuntimeError):
+    """Training stopped because a loss, a weight or V left its finite, margin-derived range."""
+
+
+# A correct V is a discounted minimum of margins, so it lies within the range of h; the guard
+# allows this many times the largest |h| seen in the warm-up data before it calls training diverged.
+DIVERGENCE_FACTOR = 10.0
+
+
+class DivergenceGuard:
+    """Stops training as soon as a loss, a weight or V on the probe states is non-finite or out of bounds.
+
+    With ``B = DIVERGENCE_FACTOR * max |h|`` over the warm-up transitions:
+    ``|V| <= B``, ``|actor loss| <= B`` (it is ``-mean Q``) and the critic loss
+    ``<= critics * (2B)^2`` (a squared error between two values within ``B``).
+    """
+
+    def __init__(self, seed: int, margins: torch.Tensor, critics: int = 1):
+        self.seed = int(seed)
+        self.value_bound = DIVERGENCE_FACTOR * max(float(margins.abs().max()), 1.0)
+        self.loss_bounds = {"critic loss": critics * (2 * self.value_bound) ** 2, "actor loss": self.value_bound}
+
+    def _fail(self, update: int, quantity: str, value: float, bound: float) -> None:
+        raise TrainingDivergedError(
+            f"member {self.seed}: training diverged at update {update}: {quantity} = {value:.4g} "
+            f"(finite and within {bound:.4g} expected); no checkpoint was written. "
+            "Lower train.critic_lr or train.actor_lr, or raise train.grad_clip")
+
+    def losses(self, update: int, critic_loss: torch.Tensor, actor_loss: torch.Tensor) -> None:
+        for (name, bound), loss in zip(self.loss_bounds.items(), (critic_loss, actor_loss)):
+            value = float(loss.detach())
+            if not abs(value) <= bound:  # NaN fails too
+                self._fail(update, name, value, bound)
+
+    def weights(self, update: int, networks: dict[str, nn.Module]) -> None:
+        for label, net in networks.items():
+            for name, param in net.named_parameters():
+                bad = int((~torch.isfinite(param)).sum())
+                if bad:
+                    self._fail(update, f"{label} weight {name} ({bad} non-finite entries)", float("nan"), math.inf)
+
+    def values(self, update: int, v: torch.Tensor) -> None:
+        worst = float(v.abs().max()) if v.numel() else 0.0
+        if not worst <= self.value_bound:
+            self._fail(update, "max |V| on the probe states", worst, self.value_bound)
 
 
 def backup_target(h_x: torch.Tensor, h_next: torch.Tensor, v_next: torch.Tensor, gamma: float) -> torch.Tensor:
@@ -298,6 +345,8 @@ def train(
     if buffer.size == 0:
         buffer.add(*collector.step(None, None))
     actor.normalizer.fit(buffer.x[: buffer.size])
+    guard = DivergenceGuard(seed, torch.cat((env.margin(buffer.x[: buffer.size]),
+                                             env.margin(buffer.x_next[: buffer.size]))), len(critics))
     for module in [actor_target, *critic_targets]:
         module.normalizer.load_state_dict(actor.normalizer.state_dict())
 
@@ -327,6 +376,7 @@ def train(
             # Gradients for the actor only: the critic's weight gradients would be thrown away.
             actor_loss = -critic(x, actor(x)).mean()
             _descend(actor_opt, actor_params, actor_loss, cfg.grad_clip)
+            guard.losses(update + 1, critic_loss, actor_loss)
             with torch.no_grad():
                 torch._foreach_lerp_(target, online, cfg.tau)
                 loss_sums += torch.stack((critic_loss, actor_loss))
@@ -334,11 +384,14 @@ def train(
             update += 1
 
             if update % cfg.log_every == 0 or update % cfg.eval_every == 0 or update == cfg.total_updates:
+                guard.weights(update, {"actor": actor.net, **{f"critic {i + 1}": c.net for i, c in enumerate(critics)}})
+                probe_v = member.value(probe_x)
+                guard.values(update, probe_v)
                 row = {
                     "update": update,
                     "critic_loss": loss_sums[0].item() / loss_count,
                     "actor_loss": loss_sums[1].item() / loss_count,
-                    "probe_value": member.value(probe_x).mean().item(),
+                    "probe_value": probe_v.mean().item(),
                     "val_q": float("nan"),
                     "val_violation": float("nan"),
                     "val_success": float("nan"),

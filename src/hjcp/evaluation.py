@@ -117,14 +117,24 @@ def initial_states(env, trials: int, stream_name: str, *keys: int, device: str =
     return env.sample_initial(int(trials), generator=stream(stream_name, *keys, device=device))
 
 
-def _load_controller(spec, member_paths, quantile_paths, env_options, device):
+def _load_controller(spec, member_paths, quantile_paths, env_options, device, alpha=None):
     from hjcp.env import Highway
     from hjcp.member import load_member
 
     env = Highway(**(env_options or {}))
     members = {int(s): load_member(p, device) for s, p in member_paths.items()}
-    quantiles = {int(s): read_quantile(p) for s, p in quantile_paths.items()}
+    quantiles = {int(s): read_quantile(p, alpha) for s, p in quantile_paths.items()}
     return env, build_controller(spec, members, quantiles, env)
+
+
+def _named(spec: ControllerSpec, simulate, *args):
+    """``simulate(*args)``, with the controller's workflow name in a non-finite-state error."""
+    from hjcp.rollout import NonFiniteStateError
+
+    try:
+        return simulate(*args)
+    except NonFiniteStateError as exc:
+        raise NonFiniteStateError(f"controller {spec.name}: {exc}") from None
 
 
 def run_cell(
@@ -142,8 +152,8 @@ def run_cell(
     from hjcp.rollout import simulate
 
     spec = parse_controller(controller_name)
-    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device)
-    out = simulate(env, controller, initial_states(env, trials, "evaluation", seed, device=device))
+    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
+    out = _named(spec, simulate, env, controller, initial_states(env, trials, "evaluation", seed, device=device))
     frame = out.to_frame()
     frame.insert(0, "controller", spec.name)
     frame.insert(1, "kind", spec.kind)
@@ -190,11 +200,11 @@ def run_certification(
     from hjcp.rollout import simulate
 
     spec = parse_controller(controller_name)
-    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device)
+    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
     rows = []
     for n in n_cert:
         x0 = initial_states(env, int(n), "certification", seed, int(n), device=device)
-        out = simulate(env, controller, x0)
+        out = _named(spec, simulate, env, controller, x0)
         k = int((out.margin_min <= 0).sum())  # J <= 0: some visited state in the failure set
         c = certify(int(n), k, delta)
         rows.append({"policy": spec.name, "alpha": float(alpha), "n_cert": c.n, "k": c.k, "beta_a": c.a,

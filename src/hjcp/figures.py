@@ -61,6 +61,38 @@ def robustness(summary: pd.DataFrame, controllers: Sequence[str], titles: Sequen
     return fig
 
 
+def alpha_curves(summary: pd.DataFrame, controllers: Sequence[str], titles: Sequence[str],
+                 max_violation: float):
+    """Each member's violation and success against alpha (log scale), the violation bar, and the alpha of
+    highest success among those within it (``hjcp.quality.choose_alpha``, here on the plotted trials)."""
+    from hjcp.quality import choose_alpha
+
+    fig, axes = plt.subplots(1, len(controllers), figsize=(2.8 * len(controllers), 3.0), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, controller, title in zip(axes, controllers, titles):
+        cells = summary[summary.controller == controller].sort_values("alpha")
+        for metric, color in (("violation", VIOLATION), ("success", SUCCESS)):
+            ax.errorbar(cells.alpha, cells[f"{metric}_rate"], yerr=_yerr(cells, metric), marker=".", capsize=2,
+                        color=color, label=metric, lw=1)
+        ax.axhline(max_violation, color=VIOLATION, ls="--", lw=0.8)
+        chosen = choose_alpha(cells.rename(columns={"violation_rate": "violation", "success_rate": "success"}),
+                              max_violation)
+        if chosen is not None:
+            ax.axvline(chosen, color="0.4", ls=":", lw=1)
+            ax.set_title(f"{title}\nchosen alpha {chosen:g}", fontsize=8)
+        else:
+            ax.set_title(f"{title}\nno alpha within the bar", fontsize=8)
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$\alpha$")
+        ax.set_ylim(0, 1.05)
+    axes[0].set_ylabel(f"rate over {int(summary.trials.max())} trials")
+    axes[0].legend(loc="center left", fontsize=7)
+    fig.suptitle(f"Algorithm 1 across alpha, 95% Wilson intervals; dashed: violation {max_violation:g}",
+                 fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
 def strategies(summary: pd.DataFrame, multiple: str, single: str):
     """Fig. 3a: single against multiple across alpha, as line plots with intervals and as the paper's radar."""
     fig = plt.figure(figsize=(9, 7))

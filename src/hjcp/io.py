@@ -1,21 +1,50 @@
-"""Atomic file writing and the small JSON/CSV formats the workflow exchanges (no torch needed)."""
+"""Atomic file writing and checked readers of the files the workflow stages hand each other (no torch needed).
+
+Every reader checks the schema and the invariants of what it reads, and a file
+that fails them raises an ``ArtifactError`` naming the file, what is wrong and
+the fix: delete it, or rerun the rule that wrote it.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+
+class ArtifactError(ValueError):
+    """A stage's output file that is missing, unreadable or breaks an invariant; the message names it."""
+
+
+def artifact_error(path: str | os.PathLike, problem: str, rule: str) -> ArtifactError:
+    return ArtifactError(f"{path}: {problem}. Delete it, or rerun with --forcerun {rule}")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write(path: str | os.PathLike, write) -> None:
-    """Call ``write(tmp_path)`` then rename onto ``path``, so no reader ever sees half a file."""
+    """Call ``write(tmp_path)`` then rename onto ``path``, so no reader ever sees half a file.
+
+    The file gets the mode a plain ``open`` would give it (0666 less the umask),
+    not the 0600 of the temporary file.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -31,13 +60,176 @@ def write_csv(path: str | os.PathLike, frame) -> None:
     atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))
 
 
-def read_quantile(path: str | os.PathLike) -> float:
-    """q_hat from a per-alpha quantile file (``"inf"`` reads as ``float('inf')``)."""
+def read_table(path: str | os.PathLike, columns: Iterable[str], rule: str, **read_csv_args) -> pd.DataFrame:
+    """A CSV file with at least ``columns``; any pandas or decoding error names the file."""
     path = Path(path)
+    if not path.is_file():
+        raise artifact_error(path, "no such file", rule)
+    try:
+        frame = pd.read_csv(path, **read_csv_args)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as exc:
+        raise artifact_error(path, f"not a readable CSV file ({type(exc).__name__}: {exc})".rstrip(), rule) from exc
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise artifact_error(path, f"lacks the columns {missing}", rule)
+    return frame
+
+
+def _finite(frame: pd.DataFrame, column: str, path, rule: str) -> np.ndarray:
+    values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float)
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise artifact_error(path, f"column {column!r} has {bad.size} missing or non-finite value(s), "
+                                   f"first in data row {bad[0] + 1}", rule)
+    return values
+
+
+def _exact_indices(frame: pd.DataFrame, column: str, n: int, path, rule: str) -> None:
+    values = pd.to_numeric(frame[column], errors="coerce")
+    if values.isna().any() or sorted(values.astype(np.int64)) != list(range(n)):
+        raise artifact_error(path, f"column {column!r} must hold 0..{n - 1}, each once", rule)
+
+
+# -- calibration (rule calibrate) --------------------------------------------------------------
+
+CALIBRATION_COLUMNS = ("trajectory", "t", "v_theta", "v_star", "score")
+
+
+def read_calibration(path: str | os.PathLike, n_cal: int | None = None) -> pd.DataFrame:
+    """A calibration table: one row per trajectory, finite values, scores ``>= 0``, ``n_cal`` rows if given."""
+    frame = read_table(path, CALIBRATION_COLUMNS, "calibrate")
+    n = len(frame)
+    if n == 0:
+        raise artifact_error(path, "holds no calibration rows", "calibrate")
+    if n_cal is not None and n != n_cal:
+        raise artifact_error(path, f"holds {n} calibration rows, the config asks for n_cal = {n_cal}", "calibrate")
+    _exact_indices(frame, "trajectory", n, path, "calibrate")
+    for column in ("v_theta", "v_star"):
+        _finite(frame, column, path, "calibrate")
+    scores = _finite(frame, "score", path, "calibrate")
+    negative = np.flatnonzero(scores < 0)
+    if negative.size:
+        raise artifact_error(path, f"{negative.size} negative score(s) (first {scores[negative[0]]:g} in data row "
+                                   f"{negative[0] + 1}); a score max(0, V - V*) is >= 0", "calibrate")
+    return frame
+
+
+def read_scores(path: str | os.PathLike, n_cal: int | None = None) -> np.ndarray:
+    """The checked nonconformity scores of a calibration table."""
+    return read_calibration(path, n_cal).score.to_numpy(dtype=float)
+
+
+# -- quantiles (rule quantile) -----------------------------------------------------------------
+
+def read_quantile(path: str | os.PathLike, alpha: float | None = None) -> float:
+    """q_hat from a per-alpha quantile file: a number ``>= 0`` or ``"inf"``; ``alpha``, if given, must match."""
+    path = Path(path)
+    if not path.is_file():
+        raise artifact_error(path, "no such quantile file", "quantile")
     try:
         record = json.loads(path.read_text())
-        return float(record["q_hat"])
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such quantile file") from None
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{path}: not a quantile file ({exc})") from exc
+        raw = record["q_hat"]
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        raise artifact_error(path, f"not a quantile file ({type(exc).__name__}: {exc})", "quantile") from exc
+    if raw == "inf":
+        q = math.inf
+    elif isinstance(raw, (int, float)) and not isinstance(raw, bool):
+        q = float(raw)
+    else:
+        raise artifact_error(path, f"q_hat must be a number or \"inf\", got {raw!r}", "quantile")
+    if math.isnan(q) or q < 0:
+        raise artifact_error(path, f"q_hat = {q!r} is impossible: a quantile of scores >= 0 is >= 0 or +inf",
+                             "quantile")
+    if alpha is not None and record.get("alpha") != float(alpha):
+        raise artifact_error(path, f"is the quantile at alpha = {record.get('alpha')!r}, expected {float(alpha)!r}",
+                             "quantile")
+    return q
+
+
+# -- evaluation cells (rules evaluate and evaluate_nominal) -------------------------------------
+
+CELL_COLUMNS = ("controller", "kind", "members", "strategy", "alpha", "trial", "violated", "success", "timed_out",
+                "steps", "margin_min", "safe_steps", "safe_fraction", "switches")
+OUTCOMES = ("violated", "success", "timed_out")
+
+
+def cell_identity(path: str | os.PathLike) -> tuple[str, float | None]:
+    """``.../cells/member3/alpha0.06.csv`` -> ``("member3", 0.06)``; ``.../cells/nominal.csv`` -> ``("nominal", None)``."""
+    path = Path(path)
+    if path.name == "nominal.csv":
+        return "nominal", None
+    if not (path.name.startswith("alpha") and path.suffix == ".csv"):
+        raise ValueError(f"{path}: not an evaluation cell path (cells/<controller>/alpha<A>.csv or cells/nominal.csv)")
+    return path.parent.name, float(path.name[len("alpha"):-len(".csv")])
+
+
+def read_cell(path: str | os.PathLike, trials: int | None = None) -> pd.DataFrame:
+    """One evaluation cell: exactly ``trials`` trials, each once, one outcome each, and the path's controller and alpha."""
+    controller, alpha = cell_identity(path)
+    rule = "evaluate_nominal" if controller == "nominal" else "evaluate"
+    frame = read_table(path, CELL_COLUMNS, rule, keep_default_na=False, na_values=[""])
+    n = len(frame)
+    if n == 0 or (trials is not None and n != trials):
+        raise artifact_error(path, f"holds {n} trials, the config asks for {trials}", rule)
+    _exact_indices(frame, "trial", n, path, rule)
+    for column in OUTCOMES:
+        if frame[column].dtype != bool:
+            raise artifact_error(path, f"column {column!r} must be True/False in every row", rule)
+    per_trial = frame[list(OUTCOMES)].sum(axis=1)
+    if (per_trial != 1).any():
+        raise artifact_error(path, f"{int((per_trial != 1).sum())} trial(s) are not exactly one of "
+                                   "violated, success or timed out", rule)
+    if set(frame.controller) != {controller}:
+        raise artifact_error(path, f"holds controllers {sorted(map(str, set(frame.controller)))}, its path names "
+                                   f"{controller!r}", rule)
+    alphas = pd.to_numeric(frame.alpha, errors="coerce")
+    if alpha is None and alphas.notna().any() or alpha is not None and not (alphas == alpha).all():
+        raise artifact_error(path, f"its alpha column does not match the alpha {alpha!r} of its path", rule)
+    for column in ("steps", "margin_min", "safe_steps", "switches"):
+        _finite(frame, column, path, rule)
+    fraction = _finite(frame, "safe_fraction", path, rule)
+    if ((fraction < 0) | (fraction > 1)).any():
+        raise artifact_error(path, "column 'safe_fraction' leaves [0, 1]", rule)
+    return frame
+
+
+def read_cells(paths: Iterable[str | os.PathLike], trials: int | None = None) -> pd.DataFrame:
+    return pd.concat([read_cell(p, trials) for p in paths], ignore_index=True)
+
+
+# -- summaries and certificates ----------------------------------------------------------------
+
+def read_summary(path: str | os.PathLike, controllers: Iterable[str] | None = None,
+                 trials: int | None = None) -> pd.DataFrame:
+    """``eval/summary.csv``: counts that add up, and exactly the expected ``controllers`` if given."""
+    columns = ("controller", "alpha", "trials", "violations", "successes", "timeouts")
+    frame = read_table(path, columns, "eval_summary", keep_default_na=False, na_values=[""])
+    counts = frame[["violations", "successes", "timeouts"]].sum(axis=1)
+    if (counts != frame.trials).any():
+        raise artifact_error(path, "violations + successes + timeouts differ from trials", "eval_summary")
+    if trials is not None and (frame.trials != trials).any():
+        raise artifact_error(path, f"has cells whose trial count is not {trials}", "eval_summary")
+    if controllers is not None:
+        expected, found = set(controllers), set(frame.controller)
+        if found != expected:
+            raise artifact_error(path, f"controllers differ from the config's: missing {sorted(expected - found)}, "
+                                       f"unexpected {sorted(found - expected)}", "eval_summary")
+    return frame
+
+
+CERTIFICATE_COLUMNS = ("policy", "alpha", "n_cert", "k", "beta_a", "beta_b", "mean", "delta", "lower_bound")
+
+
+def read_certificate(path: str | os.PathLike, n_cert: Iterable[int] | None = None) -> pd.DataFrame:
+    """A certification file: ``0 <= k <= n_cert``, ``Beta(n - k, k + 1)``, and the configured N_cert values."""
+    frame = read_table(path, CERTIFICATE_COLUMNS, "certify")
+    for column in ("n_cert", "k", "beta_a", "beta_b", "mean", "lower_bound"):
+        _finite(frame, column, path, "certify")
+    if not ((frame.k >= 0) & (frame.k <= frame.n_cert)).all():
+        raise artifact_error(path, "a row has k outside [0, n_cert]", "certify")
+    if not ((frame.beta_a == frame.n_cert - frame.k) & (frame.beta_b == frame.k + 1)).all():
+        raise artifact_error(path, "a row's Beta parameters are not (n_cert - k, k + 1)", "certify")
+    if n_cert is not None and sorted(frame.n_cert) != sorted(int(n) for n in n_cert):
+        raise artifact_error(path, f"holds N_cert {sorted(frame.n_cert)}, the config asks for "
+                                   f"{sorted(int(n) for n in n_cert)}", "certify")
+    return frame

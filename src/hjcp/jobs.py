@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from hjcp.io import read_quantile, write_csv, write_json
+from hjcp.io import read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv, write_json
 
 
 TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "certify", "fig4_env"}
@@ -50,10 +50,10 @@ def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int, 
     print(f"member {seed}: {len(table)} calibration states, mean score {table.score.mean():.4f}")
 
 
-def quantile_job(calibration_csv, out_json, *, seed: int, alpha: float) -> None:
+def quantile_job(calibration_csv, out_json, *, seed: int, alpha: float, n_cal: int | None = None) -> None:
     from hjcp.conformal import quantile_record
 
-    scores = pd.read_csv(calibration_csv, usecols=["score"]).score.to_numpy()
+    scores = read_scores(calibration_csv, n_cal)
     record = quantile_record(scores, alpha, seed)
     write_json(out_json, record)
     print(json.dumps(record))
@@ -66,6 +66,7 @@ def quantiles_job(inputs: Sequence[str], out_json, *, seed: int) -> None:
 
     quantiles = {}
     for path in inputs:
+        read_quantile(path)  # checks q_hat before it is gathered
         record = json.loads(Path(path).read_text())
         entry = {"q_hat": record["q_hat"], "rank": record["rank"]}
         try:
@@ -100,14 +101,10 @@ def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
 
 
-def _read_cells(paths: Sequence[str]) -> pd.DataFrame:
-    return pd.concat([pd.read_csv(p, keep_default_na=False, na_values=[""]) for p in paths], ignore_index=True)
-
-
-def summary_job(cells: Sequence[str], out_csv) -> None:
+def summary_job(cells: Sequence[str], out_csv, *, trials: int | None = None) -> None:
     from hjcp.evaluation import summarize
 
-    write_csv(out_csv, summarize(_read_cells(cells)))
+    write_csv(out_csv, summarize(read_cells(cells, trials)))
 
 
 def certify_job(controller, members, quantiles, out_csv, *, alpha, n_cert, delta, seed, env, device) -> None:
@@ -121,48 +118,57 @@ def certify_job(controller, members, quantiles, out_csv, *, alpha, n_cert, delta
     print(frame.to_string(index=False))
 
 
-def concat_job(inputs: Sequence[str], out_csv) -> None:
-    write_csv(out_csv, pd.concat([pd.read_csv(p) for p in inputs], ignore_index=True))
+def certify_summary_job(inputs: Sequence[str], out_csv, *, n_cert: Sequence[int] | None = None) -> None:
+    write_csv(out_csv, pd.concat([read_certificate(p, n_cert) for p in inputs], ignore_index=True))
 
 
 # -- paper outputs ---------------------------------------------------------------------------------
 
-def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha) -> None:
+def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, trials=None) -> None:
     from hjcp.tables import table1, table1_latex, table1_markdown, write_table
 
-    qs = {int(s): read_quantile(p) for s, p in zip(seeds, quantiles)}
-    t = table1(_read_cells(cells), qs, seeds, alpha)
+    qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
+    t = table1(read_cells(cells, trials), qs, seeds, alpha)
     write_table(out_stem, t, table1_markdown(t), table1_latex(t))
     print(table1_markdown(t))
 
 
-def table2_job(cells: Sequence[str], out_stem, *, subsets, alpha) -> None:
+def table2_job(cells: Sequence[str], out_stem, *, subsets, alpha, trials=None) -> None:
     from hjcp.evaluation import parse_subset
     from hjcp.tables import table2, table2_latex, table2_markdown, write_table
 
-    t = table2(_read_cells(cells), [parse_subset(s) for s in subsets], alpha)
+    t = table2(read_cells(cells, trials), [parse_subset(s) for s in subsets], alpha)
     write_table(out_stem, t, table2_markdown(t), table2_latex(t))
     print(table2_markdown(t))
 
 
-def robustness_figure_job(cells: Sequence[str], out_stem, *, controllers, titles) -> None:
+def robustness_figure_job(cells: Sequence[str], out_stem, *, controllers, titles, trials=None) -> None:
     from hjcp import figures
     from hjcp.evaluation import summarize
 
-    figures.save(figures.robustness(summarize(_read_cells(cells)), controllers, titles), out_stem)
+    figures.save(figures.robustness(summarize(read_cells(cells, trials)), controllers, titles), out_stem)
 
 
-def strategies_figure_job(cells: Sequence[str], out_stem, *, multiple, single) -> None:
+def alpha_curves_figure_job(cells: Sequence[str], out_stem, *, controllers, titles, max_violation,
+                            trials=None) -> None:
     from hjcp import figures
     from hjcp.evaluation import summarize
 
-    figures.save(figures.strategies(summarize(_read_cells(cells)), multiple, single), out_stem)
+    figures.save(figures.alpha_curves(summarize(read_cells(cells, trials)), controllers, titles, max_violation),
+                 out_stem)
 
 
-def certificate_figure_job(cert_csv, out_stem, *, policy) -> None:
+def strategies_figure_job(cells: Sequence[str], out_stem, *, multiple, single, trials=None) -> None:
+    from hjcp import figures
+    from hjcp.evaluation import summarize
+
+    figures.save(figures.strategies(summarize(read_cells(cells, trials)), multiple, single), out_stem)
+
+
+def certificate_figure_job(cert_csv, out_stem, *, policy, n_cert=None) -> None:
     from hjcp import figures
 
-    figures.save(figures.certificate(pd.read_csv(cert_csv), policy), out_stem)
+    figures.save(figures.certificate(read_certificate(cert_csv, n_cert), policy), out_stem)
 
 
 def environment_figure_job(members: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha,
@@ -181,7 +187,7 @@ def environment_figure_job(members: Sequence[str], quantiles: Sequence[str], out
     device = resolve_device(device)
     environment = Highway(**(env or {}))
     loaded = [load_member(p, device) for p in members]
-    filt = EnsembleFilter(loaded, [read_quantile(p) for p in quantiles], strategy, env=environment)
+    filt = EnsembleFilter(loaded, [read_quantile(p, alpha) for p in quantiles], strategy, env=environment)
     candidates = environment.sample_initial(256, generator=stream("figure", figure_seed, device=device))
     nominal = simulate(environment, NominalController(), candidates)
     failing = nominal.violated.nonzero().squeeze(1)
@@ -202,10 +208,11 @@ def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json
     from hjcp.member import read_checkpoint
 
     selected = int(read_checkpoint(member_path)["selected_update"])
-    figures.save(figures.training_curves(pd.read_csv(history_csv), selected, seed), training_stem)
+    history = read_table(history_csv, ("update", "critic_loss", "val_success"), "train")
+    figures.save(figures.training_curves(history, selected, seed), training_stem)
     record = json.loads(Path(quantiles_json).read_text())
     qs = {a: float(v["q_hat"]) for a, v in record["quantiles"].items()}
-    scores = pd.read_csv(calibration_csv, usecols=["score"]).score.to_numpy()
+    scores = read_scores(calibration_csv)
     figures.save(figures.score_histogram(scores, qs, seed), scores_stem)
 
 

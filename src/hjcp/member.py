@@ -125,6 +125,11 @@ def load_member(path: str | os.PathLike, device: str | torch.device = "cpu") -> 
         actor.normalizer.load_state_dict(payload["normalizer"])
     except (RuntimeError, KeyError) as exc:
         raise MemberFileError(f"{path}: member weights do not match their stored shapes ({exc})") from exc
+    for part in ("actor", "critic", "normalizer"):
+        bad = sum(int((~torch.isfinite(t)).sum()) for t in payload[part].values() if t.is_floating_point())
+        if bad:
+            raise MemberFileError(f"{path}: the {part} holds {bad} non-finite weight(s); the member diverged. "
+                                  "Delete it, or rerun with --forcerun train")
     env_options = dict(payload["env"])
     env_options["road"] = tuple(env_options.get("road", (0.0, 2.0)))
     info = {k: v for k, v in payload.items() if k not in ("actor", "critic", "normalizer", "format", "format_version")}

@@ -13,6 +13,19 @@ from hjcp.env import Highway
 ENDED = -2  # source code recorded for the steps after a trial ended
 
 
+class NonFiniteStateError(RuntimeError):
+    """A trial reached a NaN or infinite state: neither a failure nor a success, so no outcome can be counted."""
+
+
+def _check_finite(x: torch.Tensor, controller, t: int) -> None:
+    bad = ~torch.isfinite(x).all(dim=-1)
+    if bool(bad.any()):
+        where = "in the initial states" if t == 0 else f"after step {t}"
+        raise NonFiniteStateError(
+            f"{controller!r}: {int(bad.sum())} trial(s) have a non-finite state {where}; a NaN or infinite control "
+            "(a diverged member?) cannot be counted as a failure, a success or a timeout")
+
+
 @dataclass
 class Rollout:
     """Per-trial outcomes of ``simulate``; every tensor has the batch size as its first dimension.
@@ -77,7 +90,8 @@ def simulate(
     first, and timed out when neither happens within ``horizon`` steps
     (default: the environment's). Ended trials are left out of all later
     computation and the loop stops once all have ended. Pass the same ``x0``
-    to every controller compared (common random numbers).
+    to every controller compared (common random numbers). A non-finite state
+    raises ``NonFiniteStateError``: it would otherwise count as a timeout.
     """
     horizon = env.horizon if horizon is None else int(horizon)
     n = x0.shape[0]
@@ -85,6 +99,7 @@ def simulate(
     controller.reset(n)
 
     x = x0.clone()
+    _check_finite(x, controller, 0)
     h = env.margin(x)
     margin_min = h.clone()
     violated = h <= 0
@@ -108,6 +123,7 @@ def simulate(
             break
         decision = controller.decide(x[alive], alive)
         x_alive = env.step(x[alive], decision.action)
+        _check_finite(x_alive, controller, t + 1)
         x[alive] = x_alive
         h_alive = env.margin(x_alive)
 

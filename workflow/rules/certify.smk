@@ -9,6 +9,7 @@ rule certify:
         delta=config["certify"]["delta"],
         seed=config["certify"]["seed"],
         env=ENV,
+        code=library_code("hjcp.jobs:certify_job"),
         device=DEVICE,
     log:
         f"{R}/logs/certify/{{controller}}_alpha{{alpha}}.log",
@@ -26,6 +27,9 @@ rule certify_summary:
         [f"{R}/certify/{p}_alpha{CERT_ALPHA}.csv" for p in CERT_POLICIES],
     output:
         report(f"{R}/certify/summary.csv", category="Certification", caption="../report/certify.rst"),
+    params:
+        n_cert=config["certify"]["n_cert"],
+        code=library_code("hjcp.jobs:certify_summary_job"),
     log:
         f"{R}/logs/certify/summary.log",
     benchmark:
@@ -34,4 +38,4 @@ rule certify_summary:
     conda:
         "../envs/hjcp.yaml"
     script:
-        "../scripts/concat.py"
+        "../scripts/certify_summary.py"

@@ -6,8 +6,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
 from hjcp.evaluation import CONTROLLER_PATTERN, alpha_label, parse_controller, parse_subset, subset_label
+from hjcp.provenance import code_digest, tracked
 
-R = "results"
+R = config["results"].rstrip("/")
 SEEDS = [int(s) for s in config["seeds"]]
 ALPHAS = [alpha_label(a) for a in config["alphas"]]
 TABLE_ALPHA = alpha_label(config["tables"]["alpha"])
@@ -15,10 +16,17 @@ CERT_ALPHA = alpha_label(config["certify"]["alpha"])
 SUBSETS = [subset_label(parse_subset(s)) for s in config["evaluation"]["subsets"]]
 STRATEGIES = list(config["evaluation"]["strategies"])
 FULL = subset_label(SEEDS)
-# Sorted, so that reordering keys in a config file does not count as a parameter change.
-TRAIN = dict(sorted(config["train"].items()))
-ENV = dict(sorted(config["env"].items()))
+TRIALS = config["evaluation"]["trials"]
+# Sorted, so that reordering keys in a config file does not count as a parameter change;
+# logging-only keys (train.log_every) are no parameter at all.
+TRAIN = tracked("train", config["train"])
+ENV = tracked("env", config["env"])
 DEVICE = config["device"]
+
+
+def library_code(entry):
+    """A rule's ``code`` parameter: the hjcp code its job runs, so that a change there reruns it."""
+    return code_digest(entry, "hjcp.jobs:job")
 
 
 def _check_config():
@@ -114,7 +122,7 @@ def table_names():
 
 
 def figure_names():
-    return ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env"] + [
+    return ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves"] + [
         f"member{s}_{kind}" for s in SEEDS for kind in ("training", "scores")
     ]
 

@@ -7,6 +7,7 @@ rule evaluate_nominal:
         seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
+        code=library_code("hjcp.jobs:evaluate_job"),
     log:
         f"{R}/logs/eval/nominal.log",
     benchmark:
@@ -29,6 +30,7 @@ rule evaluate:
         seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
+        code=library_code("hjcp.jobs:evaluate_job"),
     log:
         f"{R}/logs/eval/{{controller}}_alpha{{alpha}}.log",
     benchmark:
@@ -46,6 +48,9 @@ rule eval_summary:
         evaluation_cells(),
     output:
         report(f"{R}/eval/summary.csv", category="Evaluation", caption="../report/summary.rst"),
+    params:
+        trials=TRIALS,
+        code=library_code("hjcp.jobs:summary_job"),
     log:
         f"{R}/logs/eval/summary.log",
     benchmark:

@@ -11,6 +11,8 @@ rule fig2_robustness:
     params:
         controllers=[ENSEMBLE_MULTIPLE] + MEMBER_CONTROLLERS,
         titles=[f"ensemble {FULL} (multiple)"] + [f"member {s}" for s in SEEDS],
+        trials=TRIALS,
+        code=library_code("hjcp.jobs:robustness_figure_job"),
     log:
         f"{R}/logs/figures/fig2_robustness.log",
     benchmark:
@@ -22,6 +24,30 @@ rule fig2_robustness:
         "../scripts/fig_robustness.py"
 
 
+rule member_curves:
+    """Each member's violation and success across alpha, with the curve's quality rule marked."""
+    input:
+        [cell_file(c, a) for c in MEMBER_CONTROLLERS for a in ALPHAS],
+    output:
+        report(multiext(f"{R}/figures/member_curves", *FIG_EXTS), category="Members",
+               caption="../report/member_curves.rst"),
+    params:
+        controllers=MEMBER_CONTROLLERS,
+        titles=[f"member {s}" for s in SEEDS],
+        max_violation=config["quality"]["max_violation"],
+        trials=TRIALS,
+        code=library_code("hjcp.jobs:alpha_curves_figure_job"),
+    log:
+        f"{R}/logs/figures/member_curves.log",
+    benchmark:
+        f"{R}/benchmarks/figures/member_curves.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_member_curves.py"
+
+
 rule fig3a_strategies:
     input:
         [cell_file(c, a) for c in (ENSEMBLE_MULTIPLE, ENSEMBLE_SINGLE) for a in ALPHAS],
@@ -31,6 +57,8 @@ rule fig3a_strategies:
     params:
         multiple=ENSEMBLE_MULTIPLE,
         single=ENSEMBLE_SINGLE,
+        trials=TRIALS,
+        code=library_code("hjcp.jobs:strategies_figure_job"),
     log:
         f"{R}/logs/figures/fig3a_strategies.log",
     benchmark:
@@ -50,6 +78,8 @@ rule fig3b_certificate:
                caption="../report/fig3b.rst"),
     params:
         policy=ENSEMBLE_MULTIPLE,
+        n_cert=config["certify"]["n_cert"],
+        code=library_code("hjcp.jobs:certificate_figure_job"),
     log:
         f"{R}/logs/figures/fig3b_certificate.log",
     benchmark:
@@ -74,6 +104,7 @@ rule fig4_env:
         env=ENV,
         figure_seed=config["figures"]["env_seed"],
         device=DEVICE,
+        code=library_code("hjcp.jobs:environment_figure_job"),
     log:
         f"{R}/logs/figures/fig4_env.log",
     benchmark:
@@ -97,6 +128,7 @@ rule member_figures:
         scores=report(multiext(f"{R}/figures/member{{seed}}_scores", *FIG_EXTS), category="Members",
                       subcategory="Calibration", caption="../report/member_scores.rst"),
     params:
+        code=library_code("hjcp.jobs:member_figures_job"),
     log:
         f"{R}/logs/figures/member{{seed}}.log",
     benchmark:

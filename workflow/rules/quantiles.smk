@@ -6,6 +6,8 @@ rule quantile:
         quantile_file("{seed}", "{alpha}"),
     params:
         alpha=lambda wc: float(wc.alpha),
+        n_cal=config["calibration"]["n_cal"],
+        code=library_code("hjcp.jobs:quantile_job"),
     log:
         f"{R}/logs/quantiles/seed{{seed}}_alpha{{alpha}}.log",
     benchmark:
@@ -23,6 +25,8 @@ rule quantiles:
         lambda wc: [quantile_file(wc.seed, a) for a in ALPHAS],
     output:
         f"{R}/quantiles/seed{{seed}}.json",
+    params:
+        code=library_code("hjcp.jobs:quantiles_job"),
     log:
         f"{R}/logs/quantiles/seed{{seed}}.log",
     benchmark:

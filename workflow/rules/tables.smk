@@ -12,6 +12,8 @@ rule table1:
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
+        trials=TRIALS,
+        code=library_code("hjcp.jobs:table1_job"),
     log:
         f"{R}/logs/tables/table1.log",
     benchmark:
@@ -36,6 +38,8 @@ rule table2:
     params:
         subsets=SUBSETS,
         alpha=float(TABLE_ALPHA),
+        trials=TRIALS,
+        code=library_code("hjcp.jobs:table2_job"),
     log:
         f"{R}/logs/tables/table2.log",
     benchmark:

@@ -7,6 +7,7 @@ rule train:
         train=TRAIN,
         env=ENV,
         device=DEVICE,
+        code=library_code("hjcp.training"),
     log:
         f"{R}/logs/train/seed{{seed}}.log",
     benchmark:

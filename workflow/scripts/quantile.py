@@ -2,4 +2,5 @@ from hjcp.jobs import job, quantile_job
 
 with job(snakemake):
     quantile_job(snakemake.input[0], snakemake.output[0], seed=int(snakemake.wildcards.seed),
-                 alpha=snakemake.params.alpha)
+                 alpha=snakemake.params.alpha,
+                 n_cal=snakemake.params.n_cal)

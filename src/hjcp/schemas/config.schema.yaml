@@ -6,6 +6,14 @@ description: >
 type: object
 additionalProperties: false
 properties:
+  results:
+    description: >
+      folder that every output goes under; a run with another folder (the smoke config's
+      results/smoke) can never overwrite this one
+    type: string
+    pattern: "^[^{}*?]+$"
+    minLength: 1
+    default: results
   device:
     description: where tensors live; auto picks CUDA when torch sees a GPU
     type: string
@@ -63,7 +71,7 @@ properties:
       eval_alpha: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
       eval_calibration: {type: integer, minimum: 1}
       select_after: {type: number, minimum: 0, maximum: 1}
-      log_every: {type: integer, minimum: 1}
+      log_every: {description: "logging only, not a parameter; changing it reruns nothing", type: integer, minimum: 1}
       probe_states: {type: integer, minimum: 1}
   calibration:
     type: object
@@ -78,7 +86,7 @@ properties:
     items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
     minItems: 1
     uniqueItems: true
-    default: [0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2]
+    default: [0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2]
   evaluation:
     type: object
     additionalProperties: false
@@ -124,6 +132,17 @@ properties:
         default: [50, 100, 500, 1000, 5000]
       delta: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
       seed: {type: integer, minimum: 0, default: 0}
+  quality:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      max_violation:
+        description: a member's quality is its best success among the alphas whose violation is at most this
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.05
   figures:
     type: object
     additionalProperties: false

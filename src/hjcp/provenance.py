@@ -1,0 +1,153 @@
+"""What a workflow stage's outputs depend on: the library code it runs, and which config keys are parameters.
+
+Snakemake reruns a job when its rule's script or parameters change, but it does
+not see the library the script imports. Each rule therefore carries
+``code_digest(entry)`` as a parameter: a hash of the code its entry point can
+reach inside ``hjcp``, read statically from the source (no torch import). The
+hash is taken over the syntax tree with docstrings dropped, so comments,
+formatting and documentation do not rerun anything, while any change to what
+the code does reruns exactly the stages that run it, and what depends on them.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import functools
+import hashlib
+import importlib.util
+from pathlib import Path
+
+PACKAGE = "hjcp"
+
+# Config keys that only change what is logged, never an output's numbers. Changing one
+# must not rerun a stage, so the rules leave them out of their parameters.
+LOGGING_ONLY = {"train": ("log_every",)}
+
+
+def tracked(section: str, values: dict) -> dict:
+    """``values`` of a config section without its logging-only keys, sorted so that key order is no change."""
+    skip = LOGGING_ONLY.get(section, ())
+    return {k: values[k] for k in sorted(values) if k not in skip}
+
+
+def logging_only(section: str, values: dict) -> dict:
+    """The logging-only keys of a config section that ``values`` sets."""
+    return {k: values[k] for k in LOGGING_ONLY.get(section, ()) if k in values}
+
+
+@functools.cache
+def _module_tree(module: str) -> tuple[Path, ast.Module]:
+    spec = importlib.util.find_spec(module)
+    if spec is None or spec.origin is None:
+        raise ValueError(f"code_digest: no module {module!r}")
+    path = Path(spec.origin)
+    return path, ast.parse(path.read_text(), filename=str(path))
+
+
+def _strip_docstrings(tree: ast.AST) -> ast.AST:
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+def _imported_modules(node: ast.AST, current: str) -> set[str]:
+    """The ``hjcp`` modules that the imports anywhere inside ``node`` name."""
+    found = set()
+    for sub in ast.walk(node):
+        if isinstance(sub, ast.Import):
+            found |= {a.name for a in sub.names}
+        elif isinstance(sub, ast.ImportFrom):
+            base = sub.module or ""
+            if sub.level:
+                parent = current.rsplit(".", sub.level)[0]
+                base = f"{parent}.{base}" if base else parent
+            found.add(base)
+            # `from hjcp import figures` names a module, where `from hjcp.io import x` names a function.
+            found |= {f"{base}.{a.name}" for a in sub.names if importlib.util.find_spec(f"{base}.{a.name}")} \
+                if base == PACKAGE else set()
+    return {m for m in found if m == PACKAGE or m.startswith(PACKAGE + ".")}
+
+
+def _top_level_names(tree: ast.Module) -> dict[str, ast.stmt]:
+    names = {}
+    for stmt in tree.body:
+        if isinstance(stmt, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names[stmt.name] = stmt
+        elif isinstance(stmt, (ast.Assign, ast.AnnAssign)):
+            for target in stmt.targets if isinstance(stmt, ast.Assign) else [stmt.target]:
+                for name in ast.walk(target):
+                    if isinstance(name, ast.Name):
+                        names[name.id] = stmt
+    return names
+
+
+def _function_closure(module: str, functions: set[str]) -> list[ast.stmt]:
+    """The functions' definitions, the module-level definitions they reach by name, and the module's imports."""
+    _, tree = _module_tree(module)
+    definitions = _top_level_names(tree)
+    missing = sorted(functions - set(definitions))
+    if missing:
+        raise ValueError(f"code_digest: {module} has no top-level {missing}")
+    chosen, todo = {}, sorted(functions)
+    while todo:
+        name = todo.pop()
+        stmt = definitions.get(name)
+        if stmt is None or id(stmt) in chosen:
+            continue
+        chosen[id(stmt)] = stmt
+        todo += [n.id for n in ast.walk(stmt) if isinstance(n, ast.Name)]
+    imports = [s for s in tree.body if isinstance(s, (ast.Import, ast.ImportFrom))]
+    return imports + [s for s in tree.body if id(s) in chosen]
+
+
+def _closure(entries: tuple[str, ...]) -> dict[str, list[ast.stmt]]:
+    """Module name -> the statements of it that ``entries`` can reach (docstrings dropped)."""
+    functions: dict[str, set[str]] = {}
+    whole = set()
+    for entry in entries:
+        module, _, function = entry.partition(":")
+        if function:
+            functions.setdefault(module, set()).add(function)
+        else:
+            whole.add(module)
+    reached: dict[str, list[ast.stmt]] = {}
+    todo = [*functions, *whole, PACKAGE]
+    while todo:
+        name = todo.pop()
+        if name in reached:
+            continue
+        if name in functions and name not in whole:
+            body = _function_closure(name, functions[name])
+        else:
+            body = _module_tree(name)[1].body
+        tree = _strip_docstrings(ast.Module(body=copy.deepcopy(body), type_ignores=[]))
+        reached[name] = tree.body
+        for stmt in tree.body:
+            todo += sorted(_imported_modules(stmt, name) - set(reached))
+    return reached
+
+
+@functools.cache
+def code_digest(*entries: str) -> str:
+    """A hash of the ``hjcp`` code reachable from ``entries``: ``"hjcp.training"``, ``"hjcp.jobs:calibrate_job"``.
+
+    A module entry covers the whole module; a ``module:function`` entry covers
+    that function and the module-level definitions it uses. Both follow every
+    ``hjcp`` import they contain, transitively, whole modules from there on,
+    and always include the package's ``__init__`` (its version goes into
+    checkpoints).
+    """
+    digest = hashlib.sha256()
+    for name, body in sorted(_closure(entries).items()):
+        digest.update(name.encode() + b"\0" + "\n".join(ast.dump(s) for s in body).encode() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def reached_modules(*entries: str) -> list[str]:
+    """The modules that ``code_digest(*entries)`` covers (for reading and testing what a stage depends on)."""
+    return sorted(_closure(entries))

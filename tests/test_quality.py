@@ -1,0 +1,58 @@
+import math
+
+import numpy as np
+import pandas as pd
+
+from conftest import ColumnMember
+from hjcp.conformal import conformal_quantile
+from hjcp.env import X_L, Highway
+from hjcp.filters import SwitchingFilter
+from hjcp.quality import alpha_curve, choose_alpha, judge
+from hjcp.rollout import simulate
+from hjcp.seeding import stream
+
+
+def curve(alphas, violations, successes):
+    return pd.DataFrame({"alpha": alphas, "violation": violations, "success": successes})
+
+
+def test_choose_alpha_takes_the_best_success_among_safe_enough_alphas():
+    c = curve([0.01, 0.05, 0.1, 0.2], [0.01, 0.04, 0.05, 0.2], [0.5, 0.9, 0.92, 0.99])
+    assert choose_alpha(c) == 0.1  # 0.05 violation is allowed; 0.2 is not
+    assert choose_alpha(c, max_violation=0.045) == 0.05
+    assert choose_alpha(c, max_violation=0.001) is None
+    tie = curve([0.02, 0.01, 0.05], [0.0, 0.0, 0.0], [0.9, 0.9, 0.8])
+    assert choose_alpha(tie) == 0.01  # equal success: the more conservative alpha
+
+
+def test_alpha_curve_and_report_agree_with_direct_rollouts():
+    env = Highway()
+    # V reads x_l in [1.6, 2.0], so q_hat decides how many trials ever hand over to pi_safe.
+    member = ColumnMember(X_L, 0.0, offset=1.0)
+    scores = np.random.default_rng(0).uniform(0.0, 1.0, 500)
+    x_sel = env.sample_initial(300, generator=stream("test-selection", 0))
+    x_rep = env.sample_initial(300, generator=stream("test-report", 0))
+    alphas = [0.01, 0.1, 0.5]
+    c = alpha_curve(env, member, scores, alphas, x_sel)
+    for row in c.itertuples():
+        q = conformal_quantile(scores, row.alpha)
+        out = simulate(env, SwitchingFilter(member, q, env=env), x_sel)
+        assert row.q_hat == q
+        assert row.violation == out.violated.double().mean().item()
+        assert row.success == out.success.double().mean().item()
+        assert math.isclose(row.violation + row.success + row.timeouts, 1.0)
+    assert list(c.q_hat) == sorted(c.q_hat, reverse=True)  # smaller alpha, larger q_hat
+
+    verdict = judge(env, member, scores, x_sel, x_rep, alphas, max_violation=1.0)
+    assert verdict.alpha == choose_alpha(verdict.selection, 1.0)
+    direct = alpha_curve(env, member, scores, [verdict.alpha], x_rep).iloc[0]
+    assert verdict.row()["success"] == direct.success and verdict.row()["violation"] == direct.violation
+    assert verdict.row()["violation_high"] >= direct.violation
+
+
+def test_no_eligible_alpha_reports_nan():
+    env = Highway()
+    member = ColumnMember(X_L, 0.0, offset=1.0)
+    x0 = env.sample_initial(50, generator=stream("test-selection", 1))
+    verdict = judge(env, member, np.zeros(100), x0, x0, [0.1], max_violation=-1.0)
+    assert verdict.alpha is None and math.isnan(verdict.row()["success"])
