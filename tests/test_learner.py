@@ -173,6 +173,22 @@ def test_loader_errors_name_file_and_problem(tiny_runs, tmp_path):
         load_member(tmp_path / "missing.pt")
 
 
+def test_config_fields_and_schema_keys_agree():
+    import dataclasses
+
+    from hjcp.config import schema_keys
+    from hjcp.ddpg import RUNTIME_FIELDS
+
+    fields = {f.name for f in dataclasses.fields(DDPGConfig)}
+    assert fields - set(RUNTIME_FIELDS) == schema_keys("train")
+    DDPGConfig()  # the defaults pass the schema's bounds
+    for bad in ({"gamma": 0.0}, {"batch_size": 0}, {"tau": 1.5}, {"eval_alpha": 1.0}, {"total_updates": 10.0},
+                {"twin_critics": "yes"}, {"lr_schedule": "linear"}):
+        key = next(iter(bad))
+        with pytest.raises(ValueError, match=f"train.{key}: .*schema rule"):
+            DDPGConfig(**bad)
+
+
 def test_unknown_train_key_is_named():
     with pytest.raises(ValueError, match="unknown train config keys \\['learning_rate'\\]"):
         DDPGConfig.from_dict({"learning_rate": 1e-3})
@@ -193,3 +209,24 @@ def test_train_member_writes_checkpoint_and_log_with_auto_device(tmp_path):
     assert member.info["versions"]["torch"] == str(torch.__version__)
     assert member.info["config"]["device"] in ("cpu", "cuda")
     assert timing["updates_per_s"] > 0
+
+
+def test_injected_validator_chooses_the_checkpoint_and_the_learner_stands_alone():
+    from hjcp.provenance import reached_modules
+
+    assert not {"hjcp.calibration", "hjcp.filters", "hjcp.rollout"} & set(reached_modules("hjcp.ddpg"))
+
+    class SecondIsBest:
+        columns = ("val_success", "val_violation")
+        calls = 0
+
+        def __call__(self, member):
+            self.calls += 1
+            return {"val_success": 1.0 if self.calls == 2 else 0.5, "val_violation": 0.0}
+
+    cfg = DDPGConfig(**{**TINY, "total_updates": 400, "eval_every": 100, "select_after": 0.0})
+    result = train(cfg, 3, log=lambda line: None, validate=SecondIsBest())
+    assert result.selected_update == 200
+    assert result.history.dropna(subset=["val_success"])["update"].tolist() == [100, 200, 300, 400]
+    last = train(cfg, 3, log=lambda line: None)  # no validator: the last checkpoint
+    assert last.selected_update == 400 and "val_success" not in last.history

@@ -202,10 +202,11 @@ def bench_quality(args) -> None:
     import pandas as pd
 
     from hjcp.calibration import calibrate_seeded
-    from hjcp.ddpg import DDPGConfig, train
+    from hjcp.ddpg import DDPGConfig
     from hjcp.io import read_scores
     from hjcp.member import load_member, save_member
     from hjcp.quality import judge
+    from hjcp.training import fit
 
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
@@ -216,7 +217,7 @@ def bench_quality(args) -> None:
     for seed in args.seeds:
         row = {"seed": seed}
         if args.train is not None:
-            result = train(DDPGConfig.from_dict(json.loads(args.train)), seed, env=env, log=lambda line: None)
+            result = fit(DDPGConfig.from_dict(json.loads(args.train)), seed, env=env, log=lambda line: None)
             member = result.member
             if args.save:
                 save_member(Path(args.save) / f"seed{seed}.pt", member)

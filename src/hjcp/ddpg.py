@@ -22,19 +22,16 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import pandas as pd
 import torch
 from torch import nn
 
-from hjcp.calibration import calibrate
-from hjcp.conformal import conformal_quantile
 from hjcp.env import Highway
-from hjcp.filters import SwitchingFilter
 from hjcp.member import DDPGMember, build_networks
 from hjcp.networks import Critic
 from hjcp.nominal import nominal_action
-from hjcp.rollout import simulate
 from hjcp.seeding import stream
 
 
@@ -44,74 +41,63 @@ WIDE_LOW = (0.0, 0.0, 0.5, 0.0, 0.0, 0.5, math.pi / 4, 1.6, 0.0, 0.5)
 WIDE_HIGH = (1.0, 20.0, 2.0, 2.0, 20.0, 3.0, 3 * math.pi / 4, 2.0, 20.0, 1.5)
 
 
+# Fields set by the job that runs the training, not by the config's `train:` section.
+RUNTIME_FIELDS = ("threads", "device")
+
+
 @dataclass
 class DDPGConfig:
-    """Every hyperparameter of a member's training; field names are the config's ``train:`` keys."""
+    """Every hyperparameter of a member's training; field names are the config's ``train:`` keys.
 
-    hidden_sizes: list[int] = field(default_factory=lambda: [256, 256])
-    gamma: float = 0.99
+    Each field says what it does beside it; the types and bounds of all but the
+    runtime fields are the schema's (``src/hjcp/schemas/config.schema.yaml``).
+    """
+
+    hidden_sizes: list[int] = field(default_factory=lambda: [256, 256])  # ReLU layers of actor and critic
+    gamma: float = 0.99  # discount of the safety backup; 0.95 is too myopic here (README)
     gamma_start: float | None = None  # if set, gamma rises linearly from this to `gamma` ...
     gamma_anneal_fraction: float = 0.5  # ... over this fraction of the updates
-    actor_lr: float = 1e-4
+    actor_lr: float = 1e-4  # AdamW learning rates at the start of the schedule
     critic_lr: float = 1e-3
-    weight_decay: float = 0.0
+    weight_decay: float = 0.0  # AdamW's decoupled weight decay, both networks
     lr_schedule: str = "cosine"  # "constant" or "cosine" (decays to lr_final_fraction of the start)
-    lr_final_fraction: float = 0.1
-    tau: float = 0.005
-    batch_size: int = 256
-    buffer_size: int = 1_000_000
-    n_envs: int = 64
+    lr_final_fraction: float = 0.1  # cosine schedule's last learning rate, as a share of the first
+    tau: float = 0.005  # soft target update: target <- (1 - tau) target + tau online, every update
+    batch_size: int = 256  # transitions per gradient update, drawn uniformly from the buffer
+    buffer_size: int = 1_000_000  # replay capacity in transitions (a ring: the oldest go first)
+    n_envs: int = 64  # environments stepped in one batch by the collector
     switching_fraction: float = 0.5  # share of environments that run the q = 0 switching rule
     switching_threshold_max: float = 3.0  # switching envs draw q ~ U[0, max] per episode (0: the paper's q = 0)
     wide_reset_fraction: float = 0.0  # share of resets drawn from WIDE_LOW..WIDE_HIGH, not the paper's box
     updates_per_step: int = 4  # gradient updates per batched environment step
-    total_updates: int = 45_000
+    total_updates: int = 45_000  # gradient updates of the whole run (the budget)
     warmup_steps: int = 250  # batched steps of nominal/random data before the first update
-    exploration_noise: float = 0.1
-    random_action_prob: float = 0.1
+    exploration_noise: float = 0.1  # std of the Gaussian noise on pi_safe in the exploring envs
+    random_action_prob: float = 0.1  # chance that an exploring env takes a uniform random action
     grad_clip: float = 10.0  # max gradient norm; 0 disables clipping
     twin_critics: bool = False  # clipped double-Q (as in TD3): the target takes the min of two critics
     eval_every: int = 2_500  # updates between validations (and checkpoint candidates)
-    eval_trials: int = 500
+    eval_trials: int = 500  # held-out trials of each validation
     eval_threshold: float = 0.0  # switching threshold q of the validation filter (when eval_alpha is null)
     eval_alpha: float | None = 0.06  # if set, validate at the calibrated q_hat(eval_alpha) instead
     eval_calibration: int = 1_000  # calibration trajectories behind that q_hat
     select_after: float = 0.3  # fraction of training before a checkpoint can be chosen
     log_every: int = 500  # updates between CSV log rows (logging only: hjcp.provenance.LOGGING_ONLY)
-    probe_states: int = 1_000
-    threads: int = 1
-    device: str = "cpu"
+    probe_states: int = 1_000  # fixed states whose mean V is logged and whose |V| the guard bounds
+    threads: int = 1  # torch threads (runtime: set by the job, not the config)
+    device: str = "cpu"  # where tensors live (runtime: the config's top-level device)
 
     def __post_init__(self):
         self.validate()
 
     def validate(self) -> None:
-        positive_ints = ("batch_size", "buffer_size", "n_envs", "updates_per_step", "total_updates",
-                         "eval_every", "eval_trials", "eval_calibration", "log_every", "probe_states", "threads")
-        for name in positive_ints:
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"train.{name} must be a positive integer, got {value!r}")
-        if not isinstance(self.warmup_steps, int) or self.warmup_steps < 0:
-            raise ValueError(f"train.warmup_steps must be a non-negative integer, got {self.warmup_steps!r}")
-        if not self.hidden_sizes or any(not isinstance(h, int) or h < 1 for h in self.hidden_sizes):
-            raise ValueError(f"train.hidden_sizes must be a list of positive integers, got {self.hidden_sizes!r}")
-        if not 0 < self.gamma < 1:
-            raise ValueError(f"train.gamma must be in (0, 1), got {self.gamma!r}")
-        if self.eval_alpha is not None and not 0 < self.eval_alpha < 1:
-            raise ValueError(f"train.eval_alpha must be in (0, 1) or null, got {self.eval_alpha!r}")
-        if self.gamma_start is not None and not 0 < self.gamma_start < 1:
-            raise ValueError(f"train.gamma_start must be in (0, 1) or null, got {self.gamma_start!r}")
-        if not self.switching_threshold_max >= 0:
-            raise ValueError(f"train.switching_threshold_max must be >= 0, got {self.switching_threshold_max!r}")
-        for name in ("tau", "switching_fraction", "wide_reset_fraction", "gamma_anneal_fraction", "random_action_prob", "select_after", "lr_final_fraction"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"train.{name} must be in [0, 1], got {getattr(self, name)!r}")
-        if self.lr_schedule not in ("constant", "cosine"):
-            raise ValueError(f"train.lr_schedule must be 'constant' or 'cosine', got {self.lr_schedule!r}")
-        for name in ("actor_lr", "critic_lr"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"train.{name} must be positive, got {getattr(self, name)!r}")
+        """Types and bounds come from the workflow schema's ``train`` section, the one place that states them."""
+        from hjcp.config import check_section
+
+        if not isinstance(self.threads, int) or isinstance(self.threads, bool) or self.threads < 1:
+            raise ValueError(f"train.threads must be a positive integer, got {self.threads!r}")
+        check_section("train", {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                                if f.name not in RUNTIME_FIELDS})
 
     @classmethod
     def from_dict(cls, values: dict) -> "DDPGConfig":
@@ -277,20 +263,6 @@ def _gamma(cfg: DDPGConfig, update: int) -> float:
     return cfg.gamma_start + (cfg.gamma - cfg.gamma_start) * progress
 
 
-def _validate(env: Highway, member: DDPGMember, cfg: DDPGConfig, val_x0: torch.Tensor, seed: int) -> dict:
-    """Algorithm 1 on held-out trials, at a fixed threshold or at the member's own calibrated q_hat."""
-    q = cfg.eval_threshold
-    if cfg.eval_alpha is not None:
-        device = val_x0.device
-        table = calibrate(env, member, cfg.eval_calibration,
-                          initial_generator=stream("validation-calibration", seed, device=device),
-                          pick_generator=stream("validation-pick", seed, device=device))
-        q = conformal_quantile(table.score.to_numpy(), cfg.eval_alpha)
-    out = simulate(env, SwitchingFilter(member, q, env=env), val_x0)
-    return {"val_q": q, "val_violation": out.violated.float().mean().item(),
-            "val_success": out.success.float().mean().item()}
-
-
 def _lr_factor(cfg: DDPGConfig, update: int) -> float:
     if cfg.lr_schedule == "constant":
         return 1.0
@@ -298,59 +270,118 @@ def _lr_factor(cfg: DDPGConfig, update: int) -> float:
     return cfg.lr_final_fraction + (1 - cfg.lr_final_fraction) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
+class _Learner:
+    """The actor, the critic(s), their targets and optimisers, and one gradient update of each."""
+
+    def __init__(self, cfg: DDPGConfig, env: Highway, generator: torch.Generator, device: torch.device):
+        self.cfg, self.env = cfg, env
+        self.actor, critic = build_networks(cfg.hidden_sizes, generator)
+        self.critics = [critic]
+        if cfg.twin_critics:
+            self.critics.append(Critic(self.actor.normalizer, cfg.hidden_sizes, generator))
+        self.actor.to(device), [c.to(device) for c in self.critics]
+        self.actor_target, self.critic_targets = copy.deepcopy((self.actor, self.critics))
+        self.actor_params = list(self.actor.net.parameters())
+        self.critic_params = [p for c in self.critics for p in c.net.parameters()]
+        self.actor_opt = torch.optim.AdamW(self.actor_params, lr=cfg.actor_lr, weight_decay=cfg.weight_decay)
+        self.critic_opt = torch.optim.AdamW(self.critic_params, lr=cfg.critic_lr, weight_decay=cfg.weight_decay)
+        self.online = self.actor_params + self.critic_params
+        self.target = list(self.actor_target.net.parameters()) + [
+            p for c in self.critic_targets for p in c.net.parameters()]
+
+    @property
+    def critic(self) -> Critic:
+        return self.critics[0]
+
+    def networks(self) -> dict[str, nn.Module]:
+        return {"actor": self.actor.net, **{f"critic {i + 1}": c.net for i, c in enumerate(self.critics)}}
+
+    def fit_normalizer(self, states: torch.Tensor) -> None:
+        """Fix the input map on warm-up states, for the online networks and their targets alike."""
+        self.actor.normalizer.fit(states)
+        for module in [self.actor_target, *self.critic_targets]:
+            module.normalizer.load_state_dict(self.actor.normalizer.state_dict())
+
+    def step(self, batch: tuple[torch.Tensor, ...], update: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """One critic and one actor update on ``batch``; returns the two losses."""
+        cfg = self.cfg
+        factor = _lr_factor(cfg, update)
+        for opt, lr in ((self.actor_opt, cfg.actor_lr), (self.critic_opt, cfg.critic_lr)):
+            for group in opt.param_groups:
+                group["lr"] = lr * factor
+        x, u, x_next = batch
+        with torch.no_grad():
+            u_next = self.actor_target(x_next)
+            v_next = torch.stack([c(x_next, u_next) for c in self.critic_targets]).min(0).values
+            y = backup_target(self.env.margin(x), self.env.margin(x_next), v_next, _gamma(cfg, update))
+        critic_loss = sum(nn.functional.mse_loss(c(x, u), y) for c in self.critics)
+        _descend(self.critic_opt, self.critic_params, critic_loss, cfg.grad_clip)
+        # Gradients for the actor only: the critic's weight gradients would be thrown away.
+        actor_loss = -self.critic(x, self.actor(x)).mean()
+        _descend(self.actor_opt, self.actor_params, actor_loss, cfg.grad_clip)
+        with torch.no_grad():
+            torch._foreach_lerp_(self.target, self.online, cfg.tau)
+        return critic_loss, actor_loss
+
+    def snapshot(self):
+        return copy.deepcopy((self.actor.net.state_dict(), self.critic.net.state_dict()))
+
+    def restore(self, snapshot) -> None:
+        self.actor.net.load_state_dict(snapshot[0])
+        self.critic.net.load_state_dict(snapshot[1])
+
+
+class Validator(Protocol):
+    """The injected validate step: metrics of the current networks, logged in ``columns`` of the training log."""
+
+    columns: tuple[str, ...]
+
+    def __call__(self, member: DDPGMember) -> dict[str, float]: ...
+
+
+def best_success(metrics: dict[str, float], update: int) -> tuple:
+    """The default checkpoint ranking: highest validation success, then lower violation, then later."""
+    return (metrics["val_success"], -metrics["val_violation"], update)
+
+
 def train(
     cfg: DDPGConfig,
     seed: int,
     env: Highway | None = None,
     log: Callable[[str], None] = print,
+    validate: Validator | None = None,
+    rank: Callable[[dict[str, float], int], tuple] = best_success,
 ) -> TrainResult:
-    """Train one member with seed ``seed``; return the checkpoint chosen on held-out validation.
+    """Train one member with seed ``seed``; return the checkpoint that ``rank`` puts first.
 
-    Every ``eval_every`` updates the current networks drive Algorithm 1 on
-    ``eval_trials`` held-out initial states, at ``q = eval_threshold`` or, when
-    ``eval_alpha`` is set, at the q_hat(eval_alpha) of a calibration on their own
-    held-out stream (the deployed metric); past
-    ``select_after`` of the budget the checkpoint with the highest validation
-    success rate (ties: lower violation, then later) becomes the member.
+    Every ``eval_every`` updates (and at the last one) ``validate`` scores the
+    current networks; past ``select_after`` of the budget the checkpoint that
+    ``rank(metrics, update)`` orders highest becomes the member. Without a
+    validator the last checkpoint is kept. ``hjcp.training.fit`` injects the
+    workflow's validator: Algorithm 1 at the member's own calibrated q_hat on
+    held-out trials.
     """
     env = env or Highway()
     device = torch.device(cfg.device)
     torch.set_num_threads(cfg.threads)
     # Weights that decay towards zero turn into denormals, which slow CPU float math several-fold.
     torch.set_flush_denormal(True)
-    g_init = stream("init", seed, device=device)
     g_data = stream("train", seed, device=device)
-    g_val = stream("validation", seed, device=device)
-    g_probe = stream("probe", seed, device=device)
+    learner = _Learner(cfg, env, stream("init", seed, device=device), device)
+    probe_x = env.sample_initial(cfg.probe_states, generator=stream("probe", seed, device=device))
 
-    actor, critic = build_networks(cfg.hidden_sizes, g_init)
-    critics = [critic]
-    if cfg.twin_critics:
-        critics.append(Critic(actor.normalizer, cfg.hidden_sizes, g_init))
-    actor.to(device), [c.to(device) for c in critics]
-    actor_target, critic_targets = copy.deepcopy((actor, critics))
-    actor_params = list(actor.net.parameters())
-    critic_params = [p for c in critics for p in c.net.parameters()]
-    actor_opt = torch.optim.AdamW(actor_params, lr=cfg.actor_lr, weight_decay=cfg.weight_decay)
-    critic_opt = torch.optim.AdamW(critic_params, lr=cfg.critic_lr, weight_decay=cfg.weight_decay)
-    online = actor_params + critic_params
-    target = list(actor_target.net.parameters()) + [p for c in critic_targets for p in c.net.parameters()]
-
-    val_x0 = env.sample_initial(cfg.eval_trials, generator=g_val)
-    probe_x = env.sample_initial(cfg.probe_states, generator=g_probe)
     buffer = ReplayBuffer(cfg.buffer_size, device)
     collector = _Collector(env, cfg, g_data)
     for _ in range(cfg.warmup_steps):
         buffer.add(*collector.step(None, None))
     if buffer.size == 0:
         buffer.add(*collector.step(None, None))
-    actor.normalizer.fit(buffer.x[: buffer.size])
+    learner.fit_normalizer(buffer.x[: buffer.size])
     guard = DivergenceGuard(seed, torch.cat((env.margin(buffer.x[: buffer.size]),
-                                             env.margin(buffer.x_next[: buffer.size]))), len(critics))
-    for module in [actor_target, *critic_targets]:
-        module.normalizer.load_state_dict(actor.normalizer.state_dict())
+                                             env.margin(buffer.x_next[: buffer.size]))), len(learner.critics))
 
-    member = DDPGMember(actor, critic, env, cfg.gamma)
+    member = DDPGMember(learner.actor, learner.critic, env, cfg.gamma)
+    columns = validate.columns if validate is not None else ()
     rows: list[dict] = []
     best: tuple | None = None
     best_state = None
@@ -360,31 +391,18 @@ def train(
     last_log_time, last_log_update = start, 0
     update = 0
     while update < cfg.total_updates:
-        buffer.add(*collector.step(actor, critic))
+        buffer.add(*collector.step(learner.actor, learner.critic))
         for _ in range(cfg.updates_per_step):
-            factor = _lr_factor(cfg, update)
-            for opt, lr in ((actor_opt, cfg.actor_lr), (critic_opt, cfg.critic_lr)):
-                for group in opt.param_groups:
-                    group["lr"] = lr * factor
-            x, u, x_next = buffer.sample(cfg.batch_size, g_data)
-            with torch.no_grad():
-                u_next = actor_target(x_next)
-                v_next = torch.stack([c(x_next, u_next) for c in critic_targets]).min(0).values
-                y = backup_target(env.margin(x), env.margin(x_next), v_next, _gamma(cfg, update))
-            critic_loss = sum(nn.functional.mse_loss(c(x, u), y) for c in critics)
-            _descend(critic_opt, critic_params, critic_loss, cfg.grad_clip)
-            # Gradients for the actor only: the critic's weight gradients would be thrown away.
-            actor_loss = -critic(x, actor(x)).mean()
-            _descend(actor_opt, actor_params, actor_loss, cfg.grad_clip)
+            critic_loss, actor_loss = learner.step(buffer.sample(cfg.batch_size, g_data), update)
             guard.losses(update + 1, critic_loss, actor_loss)
             with torch.no_grad():
-                torch._foreach_lerp_(target, online, cfg.tau)
                 loss_sums += torch.stack((critic_loss, actor_loss))
             loss_count += 1
             update += 1
 
-            if update % cfg.log_every == 0 or update % cfg.eval_every == 0 or update == cfg.total_updates:
-                guard.weights(update, {"actor": actor.net, **{f"critic {i + 1}": c.net for i, c in enumerate(critics)}})
+            validating = update % cfg.eval_every == 0 or update == cfg.total_updates
+            if update % cfg.log_every == 0 or validating:
+                guard.weights(update, learner.networks())
                 probe_v = member.value(probe_x)
                 guard.values(update, probe_v)
                 row = {
@@ -392,44 +410,45 @@ def train(
                     "critic_loss": loss_sums[0].item() / loss_count,
                     "actor_loss": loss_sums[1].item() / loss_count,
                     "probe_value": probe_v.mean().item(),
-                    "val_q": float("nan"),
-                    "val_violation": float("nan"),
-                    "val_success": float("nan"),
+                    **dict.fromkeys(columns, float("nan")),
                 }
                 loss_sums.zero_()
                 loss_count = 0
-                if update % cfg.eval_every == 0 or update == cfg.total_updates:
-                    row.update(_validate(env, member, cfg, val_x0, seed))
-                    key = (row["val_success"], -row["val_violation"], update)
+                if validating:
+                    key = (update,)
+                    if validate is not None:
+                        metrics = validate(member)
+                        row.update(metrics)
+                        key = rank(metrics, update)
                     if update >= cfg.select_after * cfg.total_updates and (best is None or key > best):
-                        best = key
-                        best_state = copy.deepcopy((actor.net.state_dict(), critic.net.state_dict()))
+                        best, best_update = key, update
+                        best_state = learner.snapshot()
                 rows.append(row)
-                now = time.perf_counter()
-                if update % cfg.eval_every == 0 or update == cfg.total_updates:
+                if validating:
+                    now = time.perf_counter()
                     rate = (update - last_log_update) / max(now - last_log_time, 1e-9)
-                    log(
-                        f"update {update}/{cfg.total_updates}  {rate:.0f} updates/s  "
-                        f"critic_loss {row['critic_loss']:.4f}  actor_loss {row['actor_loss']:.3f}  "
-                        f"probe_V {row['probe_value']:.3f}  val_q {row['val_q']:.3f}  "
-                        f"val_violation {row['val_violation']:.3f}  "
-                        f"val_success {row['val_success']:.3f}"
-                    )
+                    log(f"update {update}/{cfg.total_updates}  {rate:.0f} updates/s  "
+                        + "  ".join(f"{k} {row[k]:.4g}" for k in ("critic_loss", "actor_loss", "probe_value",
+                                                                  *columns)))
                     last_log_time, last_log_update = now, update
             if update >= cfg.total_updates:
                 break
     wall = time.perf_counter() - start
 
     # The last update is always validated and is past select_after, so a checkpoint was chosen.
-    actor.net.load_state_dict(best_state[0])
-    critic.net.load_state_dict(best_state[1])
-    selected = int(best[2])
-    log(f"selected update {selected}: val_success {best[0]:.3f}  val_violation {-best[1]:.3f}")
+    learner.restore(best_state)
+    log(f"selected update {best_update}: " + "  ".join(f"{k} {v:.4g}" for k, v in rows_at(rows, best_update).items()
+                                                       if k in columns))
     history = pd.DataFrame(rows)
     member.info.update(
         seed=int(seed),
         config=dataclasses.asdict(cfg),
-        selected_update=selected,
+        selected_update=best_update,
         history=history.to_dict(orient="list"),
     )
-    return TrainResult(member, history, selected, wall, update / wall)
+    return TrainResult(member, history, best_update, wall, update / wall)
+
+
+def rows_at(rows: list[dict], update: int) -> dict:
+    """The training-log row of ``update``."""
+    return next(r for r in rows if r["update"] == update)

@@ -11,10 +11,51 @@ import torch
 
 from hjcp import __version__
 from hjcp.config import resolve_device
-from hjcp.ddpg import DDPGConfig, train
+from hjcp.ddpg import DDPGConfig, TrainResult, train
 from hjcp.env import Highway
 from hjcp.io import atomic_write
 from hjcp.member import save_member
+from hjcp.seeding import stream
+
+
+class ConformalValidation:
+    """The workflow's validate step: Algorithm 1 on held-out trials, at the member's own calibrated q_hat.
+
+    With ``eval_alpha`` set, the current networks are calibrated on
+    ``eval_calibration`` held-out trajectories (their own streams) and run at
+    q_hat(eval_alpha), the deployed metric; otherwise at ``q = eval_threshold``.
+    Its streams are disjoint from the calibration and evaluation streams.
+    """
+
+    columns = ("val_q", "val_violation", "val_success")
+
+    def __init__(self, env: Highway, cfg: DDPGConfig, seed: int):
+        device = torch.device(cfg.device)
+        self.env, self.cfg, self.seed = env, cfg, int(seed)
+        self.x0 = env.sample_initial(cfg.eval_trials, generator=stream("validation", seed, device=device))
+
+    def __call__(self, member) -> dict[str, float]:
+        from hjcp.calibration import calibrate
+        from hjcp.conformal import conformal_quantile
+        from hjcp.filters import SwitchingFilter
+        from hjcp.rollout import simulate
+
+        cfg, env, device = self.cfg, self.env, self.x0.device
+        q = cfg.eval_threshold
+        if cfg.eval_alpha is not None:
+            table = calibrate(env, member, cfg.eval_calibration,
+                              initial_generator=stream("validation-calibration", self.seed, device=device),
+                              pick_generator=stream("validation-pick", self.seed, device=device))
+            q = conformal_quantile(table.score.to_numpy(), cfg.eval_alpha)
+        out = simulate(env, SwitchingFilter(member, q, env=env), self.x0)
+        return {"val_q": q, "val_violation": out.violated.float().mean().item(),
+                "val_success": out.success.float().mean().item()}
+
+
+def fit(cfg: DDPGConfig, seed: int, env: Highway | None = None, log=print) -> TrainResult:
+    """``ddpg.train`` with the workflow's checkpoint choice (``ConformalValidation``, ranked by ``best_success``)."""
+    env = env or Highway()
+    return train(cfg, seed, env=env, log=log, validate=ConformalValidation(env, cfg, seed))
 
 
 def default_log_path(out: str | os.PathLike) -> Path:
@@ -42,7 +83,7 @@ def train_member(
     cfg = dataclasses.replace(cfg, device=resolve_device(cfg.device))
     env = Highway(**(env_options or {}))
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
-    result = train(cfg, seed, env=env, log=log)
+    result = fit(cfg, seed, env=env, log=log)
     save_member(out, result.member, extra={"versions": {"hjcp": __version__, "torch": str(torch.__version__)}})
     csv = default_log_path(out) if csv is None else Path(csv)
     atomic_write(csv, lambda tmp: result.history.to_csv(tmp, index=False, float_format="%.6g"))
