@@ -88,3 +88,17 @@ def test_bad_arguments_name_the_problem():
         Highway().margin(torch.zeros(3, 9))
     with pytest.raises(ValueError, match="u must have shape"):
         Highway().step(torch.zeros(3, 10), torch.zeros(3, 3))
+
+
+def test_progress_is_the_forward_speed_after_the_step():
+    from hjcp.env import THETA_E, V_E
+
+    env = Highway()
+    x = env.sample_initial(64, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+    u = torch.rand(64, 2, generator=torch.Generator().manual_seed(4), dtype=torch.float64) * 2 - 1
+    after = env.step(x, u)
+    assert torch.allclose(env.progress(x, u), after[:, V_E] * torch.sin(after[:, THETA_E]), rtol=0, atol=1e-12)
+    u = u.clone().requires_grad_(True)
+    env.progress(x, u).sum().backward()
+    # more throttle is more forward speed whenever the ego points forward (all headings of the box do)
+    assert bool((u.grad[:, 0] > 0).all())

@@ -76,6 +76,9 @@ class DDPGConfig:
     random_action_prob: float = 0.1  # chance that an exploring env takes a uniform random action
     grad_clip: float = 10.0  # max gradient norm; 0 disables clipping
     twin_critics: bool = False  # clipped double-Q (as in TD3): the target takes the min of two critics
+    # The actor maximises Q + progress_weight * (forward speed after its control): where Q is flat, as
+    # far from every hazard, pi_safe drives on instead of idling; 0 is the paper's pure safety maximiser.
+    progress_weight: float = 0.0
     eval_every: int = 2_500  # updates between validations (and checkpoint candidates)
     eval_trials: int = 500  # held-out trials of each validation
     eval_threshold: float = 0.0  # switching threshold q of the validation filter (when eval_alpha is null)
@@ -317,7 +320,10 @@ class _Learner:
         critic_loss = sum(nn.functional.mse_loss(c(x, u), y) for c in self.critics)
         _descend(self.critic_opt, self.critic_params, critic_loss, cfg.grad_clip)
         # Gradients for the actor only: the critic's weight gradients would be thrown away.
-        actor_loss = -self.critic(x, self.actor(x)).mean()
+        u_safe = self.actor(x)
+        actor_loss = -self.critic(x, u_safe).mean()
+        if cfg.progress_weight:
+            actor_loss = actor_loss - cfg.progress_weight * self.env.progress(x, u_safe).mean()
         _descend(self.actor_opt, self.actor_params, actor_loss, cfg.grad_clip)
         with torch.no_grad():
             torch._foreach_lerp_(self.target, self.online, cfg.tau)

@@ -127,6 +127,17 @@ class Highway:
         nxt[..., Y_L] += self._lateral_dir * dt * x[..., V_L]
         return nxt
 
+    def progress(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """The ego's forward speed ``v_e sin(theta_e)`` one step after control ``u``; differentiable in ``u``.
+
+        The task's progress towards the goal, for breaking ties in pi_safe's
+        training objective where every control is equally safe.
+        """
+        u = u.clamp(-1.0, 1.0)
+        v = x[..., V_E] + self.dt * 2.0 * u[..., 0]
+        theta = x[..., THETA_E] + self.dt * 2.0 * u[..., 1]
+        return v * torch.sin(theta)
+
     def margin(self, x: torch.Tensor) -> torch.Tensor:
         """The failure margin h(x); the failure set is ``h <= 0``."""
         _check_state(x)

@@ -65,6 +65,7 @@ properties:
       random_action_prob: {type: number, minimum: 0, maximum: 1}
       grad_clip: {type: number, minimum: 0}
       twin_critics: {type: boolean}
+      progress_weight: {description: "weight of forward speed in pi_safe's objective (0: pure safety)", type: number, minimum: 0}
       eval_every: {type: integer, minimum: 1}
       eval_trials: {type: integer, minimum: 1}
       eval_threshold: {type: number}
