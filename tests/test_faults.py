@@ -414,7 +414,7 @@ def _edit(path: Path, old: str, new: str):
     return text
 
 
-DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "eval_summary", "certify",
+DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_selection", "eval_summary", "certify",
                        "certify_summary", "table1", "table2", "fig2_robustness", "fig3a_strategies",
                        "fig3b_certificate", "fig4_env", "member_figures", "member_curves", "all"}
 FIGURES = {"fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_figures", "member_curves",
@@ -422,9 +422,10 @@ FIGURES = {"fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env
 
 TRIGGERS = {
     "nothing changed": (None, {}),
-    "a DDPGConfig default": (("src/hjcp/ddpg.py", "    tau: float = 0.005\n", "    tau: float = 0.006\n"),
+    "a DDPGConfig default": (("src/hjcp/ddpg.py", "    tau: float = 0.005  #", "    tau: float = 0.006  #"),
                              DOWNSTREAM_OF_TRAIN),
-    "a comment in ddpg.py": (("src/hjcp/ddpg.py", "    tau: float = 0.005\n", "    tau: float = 0.005  # soft\n"), {}),
+    "a comment in ddpg.py": (("src/hjcp/ddpg.py", "    tau: float = 0.005  #", "    tau: float = 0.005  # edited:"),
+                             {}),
     "a docstring in ddpg.py": (("src/hjcp/ddpg.py", '"""The discounted safety backup,', '"""The discounted backup,'),
                                {}),
     "the table code": (("src/hjcp/tables.py", 'INTERVAL = "95% Wilson"', 'INTERVAL = "95 % Wilson"'),

@@ -56,3 +56,18 @@ def test_no_eligible_alpha_reports_nan():
     x0 = env.sample_initial(50, generator=stream("test-selection", 1))
     verdict = judge(env, member, np.zeros(100), x0, x0, [0.1], max_violation=-1.0)
     assert verdict.alpha is None and math.isnan(verdict.row()["success"])
+
+
+def summary_rows(rates):
+    return pd.DataFrame([{"controller": name, "violation_rate": v, "success_rate": s} for name, v, s in rates])
+
+
+def test_best_member_rule_by_hand():
+    from hjcp.quality import best_member
+
+    rows = summary_rows([("member1", 0.06, 0.99), ("member2", 0.02, 0.90), ("member3", 0.05, 0.93)])
+    assert best_member(rows) == "member3"  # member1 succeeds more but violates past 0.05
+    assert best_member(rows, max_violation=0.03) == "member2"
+    assert best_member(rows, max_violation=0.01) == "member2"  # none within: the lowest violation
+    tie = summary_rows([("member4", 0.03, 0.9), ("member5", 0.01, 0.9), ("member6", 0.01, 0.9)])
+    assert best_member(tie) == "member5"  # equal success: lower violation, then the first listed

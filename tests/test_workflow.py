@@ -111,6 +111,20 @@ def test_smoke_tables_have_the_papers_rows_and_columns(smoke_run):
     for metric in ("violation", "success"):
         for col in ("mean", "std", "best", "multiple", "single"):
             assert f"{metric}_{col}" in t2
+    # one best member per row, chosen on the selection stream, with both of its evaluation rates
+    from hjcp.evaluation import summarize
+    from hjcp.io import read_cells
+    from hjcp.quality import best_member
+
+    r = smoke_run / SMOKE_RESULTS
+    evaluation = summarize(read_cells(sorted((r / "eval/cells").glob("member*/alpha0.06.csv")))).set_index("controller")
+    selection = summarize(read_cells(sorted((r / "eval/selection").glob("member*/alpha0.06.csv"))))
+    for row in t2.itertuples():
+        names = [f"member{s}" for s in range(1, int(row.subset.split("-")[1]) + 1)]
+        assert row.best_member == best_member(selection.set_index("controller").loc[names].reset_index())
+        assert row.violation_best == evaluation.loc[row.best_member, "violation_rate"]
+        assert row.success_best == evaluation.loc[row.best_member, "success_rate"]
+    assert "selection trials disjoint" in (r / "tables/table2.md").read_text()
     md = (smoke_run / SMOKE_RESULTS / "tables/table1.md").read_text()
     assert "(paper)" in md and "[" in md  # paper values beside ours, with intervals
 

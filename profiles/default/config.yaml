@@ -7,4 +7,5 @@ set-threads:
   calibrate: 1
   evaluate: 1
   evaluate_nominal: 1
+  evaluate_selection: 1
   certify: 1

@@ -15,6 +15,8 @@ set-threads:
   train: 1
   calibrate: 1
   evaluate: 1
+  evaluate_nominal: 1
+  evaluate_selection: 1
   certify: 1
 set-resources:
   train:
@@ -24,6 +26,9 @@ set-resources:
     runtime: 15
     mem_mb: 3000
   evaluate:
+    runtime: 10
+    mem_mb: 2000
+  evaluate_selection:
     runtime: 10
     mem_mb: 2000
   certify:

@@ -256,6 +256,58 @@ def bench_quality(args) -> None:
         pd.concat(curves).to_csv(Path(args.save_table).with_suffix(".curves.csv"), index=False)
 
 
+def bench_risk(args) -> None:
+    """Risk-controlled alpha (hjcp.risk): per member and for the full ensemble, the alpha chosen by Learn then
+    Test on a selection stream for a trial violation target epsilon, then Phase 2 on a fresh stream."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from hjcp.calibration import calibrate_seeded
+    from hjcp.conformal import certify, conformal_quantile
+    from hjcp.evaluation import subset_label
+    from hjcp.member import load_member
+    from hjcp.quality import controller_curve
+    from hjcp.risk import learn_then_test
+
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    env = Highway()
+    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in args.seeds}
+    scores = {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
+    selection_x0 = env.sample_initial(args.trials, generator=stream("risk-selection", 0))
+    fresh_x0 = env.sample_initial(args.n_cert, generator=stream("risk-certification", 0))
+
+    def policy(seeds, strategy):
+        def make(alpha):
+            qs = [conformal_quantile(scores[s], alpha) for s in seeds]
+            ctrl = EnsembleFilter([members[s] for s in seeds], qs, strategy, env=env)
+            return ctrl, qs[0] if len(seeds) == 1 else float("nan")
+        return make
+
+    policies = {f"member{s}": policy([s], "multiple") for s in args.seeds}
+    for strategy in ("multiple", "single"):
+        policies[f"ensemble{subset_label(args.seeds)}_{strategy}"] = policy(list(args.seeds), strategy)
+    rows = []
+    for name, make in policies.items():
+        curve = controller_curve(env, make, args.alphas, selection_x0)
+        ltt = learn_then_test(curve.alpha, curve.violations, args.trials, args.epsilon, args.delta)
+        row = {"policy": name, "alpha": ltt.alpha}
+        if ltt.alpha is not None:
+            chosen = curve[curve.alpha == ltt.alpha].iloc[0]
+            fresh = controller_curve(env, make, [ltt.alpha], fresh_x0).iloc[0]
+            cert = certify(args.n_cert, int(fresh.violations), args.delta)
+            row.update(selection_violation=chosen.violation, fresh_violation=fresh.violation,
+                       certified_safe=cert.lower, success=fresh.success, timeouts=fresh.timeouts)
+        rows.append(row)
+        print(f"{name}: alpha {ltt.alpha}", flush=True)
+    table = pd.DataFrame(rows)
+    print(f"\nepsilon {args.epsilon:g}, delta {args.delta:g}: alpha by fixed-sequence Clopper-Pearson tests on "
+          f"{args.trials} selection trials; fresh rates and the Phase 2 (1 - delta) lower bound on P(safe) over "
+          f"{args.n_cert} fresh trials")
+    print(table.round(4).to_string(index=False))
+
+
 def bench_nominal(args) -> None:
     """pi_nom alone under each oncoming convention, with 95% Wilson intervals."""
     from hjcp.conformal import wilson_interval
@@ -311,6 +363,17 @@ def main(argv=None) -> None:
     q.add_argument("--save-table", default=None, help="write the table (and .curves.csv) here")
     q.add_argument("--threads", type=int, default=torch.get_num_threads())
     q.set_defaults(run=bench_quality)
+    r = sub.add_parser("risk", help="risk-controlled alpha (Learn then Test) and its Phase 2 certificate")
+    r.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    r.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    r.add_argument("--n-cal", type=int, default=10_000)
+    r.add_argument("--alphas", type=float, nargs="+", default=list(CURVE_ALPHAS))
+    r.add_argument("--epsilon", type=float, default=0.05, help="target trial violation rate")
+    r.add_argument("--delta", type=float, default=0.05)
+    r.add_argument("--trials", type=int, default=2000, help="selection trials")
+    r.add_argument("--n-cert", type=int, default=2000, help="fresh certification trials")
+    r.add_argument("--threads", type=int, default=torch.get_num_threads())
+    r.set_defaults(run=bench_risk)
     args = parser.parse_args(argv)
     args.run(args)
 

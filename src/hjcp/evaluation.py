@@ -147,13 +147,15 @@ def run_cell(
     alpha: float | None,
     env_options: dict | None = None,
     device: str = "cpu",
+    stream_name: str = "evaluation",
 ) -> pd.DataFrame:
-    """Per-trial outcomes of one evaluation cell, on the evaluation stream's initial states."""
+    """Per-trial outcomes of one cell, on the initial states of ``stream_name`` (``"evaluation"``, or
+    ``"selection"`` for the disjoint trials on which Table 2 chooses its best member)."""
     from hjcp.rollout import simulate
 
     spec = parse_controller(controller_name)
     env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
-    out = _named(spec, simulate, env, controller, initial_states(env, trials, "evaluation", seed, device=device))
+    out = _named(spec, simulate, env, controller, initial_states(env, trials, stream_name, seed, device=device))
     frame = out.to_frame()
     frame.insert(0, "controller", spec.name)
     frame.insert(1, "kind", spec.kind)

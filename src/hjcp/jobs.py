@@ -17,7 +17,7 @@ import pandas as pd
 from hjcp.io import read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv, write_json
 
 
-TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "certify", "fig4_env"}
+TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "evaluate_selection", "certify", "fig4_env"}
 
 
 @contextlib.contextmanager
@@ -90,12 +90,14 @@ def _seeded(controller: str, paths: Sequence[str]) -> dict[int, str]:
     return dict(zip(seeds, paths))
 
 
-def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed, env, device) -> None:
+def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed, env, device,
+                 stream_name="evaluation") -> None:
     from hjcp.config import resolve_device
     from hjcp.evaluation import run_cell
 
     frame = run_cell(controller, _seeded(controller, members), _seeded(controller, quantiles),
-                     trials=trials, seed=seed, alpha=alpha, env_options=env, device=resolve_device(device))
+                     trials=trials, seed=seed, alpha=alpha, env_options=env, device=resolve_device(device),
+                     stream_name=stream_name)
     write_csv(out_csv, frame)
     print(f"{controller} alpha={alpha}: {int(frame.violated.sum())} violations, {int(frame.success.sum())} "
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
@@ -133,11 +135,13 @@ def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seed
     print(table1_markdown(t))
 
 
-def table2_job(cells: Sequence[str], out_stem, *, subsets, alpha, trials=None) -> None:
+def table2_job(cells: Sequence[str], selection: Sequence[str], out_stem, *, subsets, alpha, max_violation,
+               trials=None) -> None:
     from hjcp.evaluation import parse_subset
     from hjcp.tables import table2, table2_latex, table2_markdown, write_table
 
-    t = table2(read_cells(cells, trials), [parse_subset(s) for s in subsets], alpha)
+    t = table2(read_cells(cells, trials), read_cells(selection, trials), [parse_subset(s) for s in subsets], alpha,
+               max_violation)
     write_table(out_stem, t, table2_markdown(t), table2_latex(t))
     print(table2_markdown(t))
 

@@ -13,28 +13,45 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-import torch
 
 from hjcp.conformal import conformal_quantile, wilson_interval
-from hjcp.filters import SwitchingFilter
-from hjcp.rollout import simulate
+
+# Rollouts need torch; the selection rules below do not (the table jobs use them).
 
 # The workflow's alphas plus the small ones that n_cal = 10,000 supports (rank <= n for alpha >= 1/(n+1)).
 CURVE_ALPHAS = (0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2)
 MAX_VIOLATION = 0.05
 
 
-def alpha_curve(env, member, scores, alphas: Sequence[float], x0: torch.Tensor) -> pd.DataFrame:
-    """Algorithm 1 at each alpha's q_hat on the trials ``x0``: one row per alpha."""
+def controller_curve(env, make_controller, alphas: Sequence[float], x0) -> pd.DataFrame:
+    """One row per alpha: the rates of ``make_controller(alpha)`` on the trials ``x0``.
+
+    ``make_controller(alpha)`` returns ``(controller, q_hat)``; ``q_hat`` is
+    recorded (NaN for an ensemble, which has one per member). Violations are
+    also given as a count, for exact tests.
+    """
+    from hjcp.rollout import simulate
+
     rows = []
     for alpha in alphas:
-        q = conformal_quantile(scores, alpha)
-        out = simulate(env, SwitchingFilter(member, q, env=env), x0)
+        controller, q = make_controller(alpha)
+        out = simulate(env, controller, x0)
         n = len(out)
         v, s, t = (int(m.sum()) for m in (out.violated, out.success, out.timed_out))
-        rows.append({"alpha": float(alpha), "q_hat": q, "trials": n, "violation": v / n, "success": s / n,
-                     "timeouts": t / n, "safe_fraction": float(out.safe_fraction.double().mean())})
+        rows.append({"alpha": float(alpha), "q_hat": q, "trials": n, "violations": v, "violation": v / n,
+                     "success": s / n, "timeouts": t / n, "safe_fraction": float(out.safe_fraction.double().mean())})
     return pd.DataFrame(rows)
+
+
+def alpha_curve(env, member, scores, alphas: Sequence[float], x0) -> pd.DataFrame:
+    """Algorithm 1 at each alpha's q_hat on the trials ``x0``: one row per alpha."""
+    from hjcp.filters import SwitchingFilter
+
+    def make(alpha):
+        q = conformal_quantile(scores, alpha)
+        return SwitchingFilter(member, q, env=env), q
+
+    return controller_curve(env, make, alphas, x0)
 
 
 def choose_alpha(curve: pd.DataFrame, max_violation: float = MAX_VIOLATION) -> float | None:
@@ -44,6 +61,25 @@ def choose_alpha(curve: pd.DataFrame, max_violation: float = MAX_VIOLATION) -> f
         return None
     best = eligible.sort_values(["success", "alpha"], ascending=[False, True]).iloc[0]
     return float(best.alpha)
+
+
+def best_member(summary: pd.DataFrame, max_violation: float = MAX_VIOLATION) -> str:
+    """The one rule by which Table 2 names a group's best member, applied to its members' summary rows.
+
+    Highest success among the members whose violation is at most
+    ``max_violation`` (ties: lower violation, then the first listed); if none
+    is within it, the lowest violation (ties: higher success). Apply it to
+    trials disjoint from the ones reported.
+    """
+    if summary.empty:
+        raise ValueError("best_member needs at least one member's summary row")
+    rows = summary.reset_index(drop=True).assign(order=lambda f: range(len(f)))
+    eligible = rows[rows.violation_rate <= max_violation]
+    if len(eligible):
+        ranked = eligible.sort_values(["success_rate", "violation_rate", "order"], ascending=[False, True, True])
+    else:
+        ranked = rows.sort_values(["violation_rate", "success_rate", "order"], ascending=[True, False, True])
+    return str(ranked.iloc[0].controller)
 
 
 @dataclass(frozen=True)
@@ -67,7 +103,7 @@ class CurveJudgement:
                 "success_low": wilson_interval(round(r.success * n), n)[0]}
 
 
-def judge(env, member, scores, selection_x0: torch.Tensor, report_x0: torch.Tensor,
+def judge(env, member, scores, selection_x0, report_x0,
           alphas: Sequence[float] = CURVE_ALPHAS, max_violation: float = MAX_VIOLATION) -> CurveJudgement:
     """Choose alpha on ``selection_x0``'s curve, then report it on ``report_x0`` (disjoint trials)."""
     selection = alpha_curve(env, member, scores, alphas, selection_x0)

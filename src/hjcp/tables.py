@@ -110,21 +110,37 @@ def table1_latex(t: pd.DataFrame) -> str:
     )
 
 
-def table2(cells: pd.DataFrame, subsets: Sequence[Sequence[int]], alpha: float) -> pd.DataFrame:
-    """Per subset: members' mean +- std and best, and the ensemble under multiple and single."""
-    summary = _cell_rows(cells)
+BEST_RULE = ("best: the member with the highest success among those with violation <= {max_violation:g} "
+             "(else the lowest violation), chosen on {trials} selection trials disjoint from the reported ones")
+
+
+def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Sequence[int]], alpha: float,
+           max_violation: float = 0.05) -> pd.DataFrame:
+    """Per subset: members' mean +- std, one best member, and the ensemble under multiple and single.
+
+    The best member is chosen by ``hjcp.quality.best_member`` on ``selection``
+    (the same members on disjoint trials), and both of its rates are then read
+    from ``cells``, so neither column is an oracle's pick on the reported trials.
+    """
+    from hjcp.quality import best_member
+
+    summary, chosen_on = _cell_rows(cells), summarize(selection)
     rows = []
     for seeds in subsets:
         label = subset_label(seeds)
-        members = [summary[f"member{s}"] for s in seeds]
-        row = {"subset": label, "alpha": float(alpha), "trials": int(members[0].trials)}
-        for metric, best_of in (("violation", np.argmin), ("success", np.argmax)):
+        names = [f"member{s}" for s in seeds]
+        missing = [n for n in names if n not in set(chosen_on.controller)]
+        if missing:
+            raise ValueError(f"table2: no selection cells for {missing}")
+        best = summary[best_member(chosen_on.set_index("controller").loc[names].reset_index(), max_violation)]
+        members = [summary[n] for n in names]
+        row = {"subset": label, "alpha": float(alpha), "trials": int(members[0].trials),
+               "selection_trials": int(chosen_on.trials.iloc[0]), "best_member": best.controller}
+        for metric in ("violation", "success"):
             rates = np.array([m[f"{metric}_rate"] for m in members])
-            best = members[int(best_of(rates))]
             row[f"{metric}_mean"] = rates.mean()
             row[f"{metric}_std"] = rates.std(ddof=1) if len(rates) > 1 else 0.0
             row[f"{metric}_best"] = best[f"{metric}_rate"]
-            row[f"{metric}_best_member"] = best.controller
             row[f"{metric}_best_low"], row[f"{metric}_best_high"] = best[f"{metric}_low"], best[f"{metric}_high"]
             for strategy in ("multiple", "single"):
                 e = summary[f"ensemble{label}_{strategy}"]
@@ -136,7 +152,7 @@ def table2(cells: pd.DataFrame, subsets: Sequence[Sequence[int]], alpha: float) 
             row.update({f"paper_{metric}_mean": pm, f"paper_{metric}_std": ps, f"paper_{metric}_best": pb,
                         f"paper_{metric}_multiple": pmu, f"paper_{metric}_single": psi})
         rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows).assign(max_violation=float(max_violation))
 
 
 def _ci(r, key: str) -> str:
@@ -145,8 +161,10 @@ def _ci(r, key: str) -> str:
 
 def table2_markdown(t: pd.DataFrame) -> str:
     trials = int(t.trials.iloc[0])
+    rule = BEST_RULE.format(max_violation=t.max_violation.iloc[0], trials=int(t.selection_trials.iloc[0]))
     out = [f"Table 2 (tab:ensemble_comparison), alpha = {t.alpha.iloc[0]:g}: ours over {trials} trials per "
-           f"cell ({INTERVAL} intervals), paper over {PAPER_TRIALS} in parentheses.", ""]
+           f"cell ({INTERVAL} intervals), paper over {PAPER_TRIALS} in parentheses. The {rule}; both tables "
+           "report that one member per row.", ""]
     for metric in ("violation", "success"):
         out += [f"**{metric.capitalize()} rate**", "",
                 "| members | mean ± std (ours) | best (ours) | ensemble multiple (ours) | ensemble single (ours) |",
@@ -155,7 +173,7 @@ def table2_markdown(t: pd.DataFrame) -> str:
             p = lambda k: _paper(r[f"paper_{metric}_{k}"])
             out.append(
                 f"| {r.subset} | {r[f'{metric}_mean']:.3f} ± {r[f'{metric}_std']:.3f} "
-                f"({p('mean')} ± {p('std')}) | {_ci(r, f'{metric}_best')} {r[f'{metric}_best_member']} "
+                f"({p('mean')} ± {p('std')}) | {_ci(r, f'{metric}_best')} {r.best_member} "
                 f"({p('best')}) | {_ci(r, f'{metric}_multiple')} ({p('multiple')}) "
                 f"| {_ci(r, f'{metric}_single')} ({p('single')}) |"
             )
@@ -166,15 +184,17 @@ def table2_markdown(t: pd.DataFrame) -> str:
 def table2_latex(t: pd.DataFrame) -> str:
     rows = []
     for _, r in t.iterrows():
-        row = {"subset": r.subset}
+        row = {"subset": r.subset, "best_member": r.best_member.removeprefix("member")}
         for metric in ("violation", "success"):
             row[f"{metric}_mean"] = f"{r[f'{metric}_mean']:.2f} $\\pm$ {r[f'{metric}_std']:.2f}"
             for k in ("best", "multiple", "single"):
                 key = f"{metric}_{k}"
                 row[key] = f"{r[key]:.2f} [{r[key + '_low']:.2f}, {r[key + '_high']:.2f}]"
         rows.append(row)
+    rule = BEST_RULE.format(max_violation=t.max_violation.iloc[0], trials=int(t.selection_trials.iloc[0]))
     return _latex.get_template("table2.tex.j2").render(
-        rows=rows, trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL)
+        rows=rows, trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL,
+        rule=rule.replace("<=", r"$\le$"))
 
 
 def write_table(stem: str | os.PathLike, frame: pd.DataFrame, markdown: str, latex: str) -> None:

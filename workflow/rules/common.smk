@@ -117,6 +117,11 @@ def table2_cells(wildcards):
     return sorted(set(cells))
 
 
+def table2_selection_cells(wildcards):
+    seeds = sorted({s for subset in SUBSETS for s in parse_subset(subset)})
+    return [f"{R}/eval/selection/member{s}/alpha{TABLE_ALPHA}.csv" for s in seeds]
+
+
 def table_names():
     return ["table1", "table2"]
 

@@ -42,6 +42,31 @@ rule evaluate:
         "../scripts/evaluate.py"
 
 
+rule evaluate_selection:
+    """A member at one alpha on the selection stream: trials disjoint from the evaluation cells, on which
+    Table 2 chooses each group's best member before it reports that member's evaluation cells."""
+    input:
+        unpack(policy_inputs),
+    output:
+        f"{R}/eval/selection/{{controller}}/alpha{{alpha}}.csv",
+    params:
+        trials=config["evaluation"]["trials"],
+        seed=config["evaluation"]["seed"],
+        env=ENV,
+        device=DEVICE,
+        stream_name="selection",
+        code=library_code("hjcp.jobs:evaluate_job"),
+    log:
+        f"{R}/logs/eval/selection_{{controller}}_alpha{{alpha}}.log",
+    benchmark:
+        f"{R}/benchmarks/eval/selection_{{controller}}_alpha{{alpha}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/evaluate.py"
+
+
 rule eval_summary:
     """One row per cell with Wilson intervals."""
     input:

@@ -26,9 +26,10 @@ rule table1:
 
 
 rule table2:
-    """The paper's Table 2 at tables.alpha."""
+    """The paper's Table 2 at tables.alpha, each group's best member chosen on the selection stream."""
     input:
-        table2_cells,
+        cells=table2_cells,
+        selection=table2_selection_cells,
     output:
         report(
             multiext(f"{R}/tables/table2", *(f".{e}" for e in TABLE_EXTS)),
@@ -38,6 +39,7 @@ rule table2:
     params:
         subsets=SUBSETS,
         alpha=float(TABLE_ALPHA),
+        max_violation=config["quality"]["max_violation"],
         trials=TRIALS,
         code=library_code("hjcp.jobs:table2_job"),
     log:
