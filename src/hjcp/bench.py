@@ -308,6 +308,58 @@ def bench_risk(args) -> None:
     print(table.round(4).to_string(index=False))
 
 
+def bench_coverage(args) -> None:
+    """The coverage audit (hjcp.coverage) at each alpha: (a) on fresh calibration-like states, (b) at the x_next
+    states where the deployed filter's bound released pi_nom; members, and the full ensemble calibrated per
+    member (the paper) or at alpha / M (Bonferroni)."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    from hjcp.calibration import calibrate, calibrate_seeded
+    from hjcp.conformal import conformal_quantile, wilson_interval
+    from hjcp.coverage import deployment_coverage, fresh_coverage
+    from hjcp.evaluation import subset_label
+    from hjcp.member import load_member
+
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    env = Highway()
+    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in args.seeds}
+    scores = {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
+    fresh = {s: calibrate(env, m, args.n_fresh, initial_generator=stream("coverage-calibration", s),
+                          pick_generator=stream("coverage-pick", s)).score.to_numpy() for s, m in members.items()}
+    x0 = env.sample_initial(args.trials, generator=stream("coverage-deployment", 0))
+    full = subset_label(args.seeds)
+    rows = []
+    for alpha in args.alphas:
+        policies = {f"member{s}": ([s], [conformal_quantile(scores[s], alpha)]) for s in args.seeds}
+        m = len(args.seeds)
+        policies[f"ensemble{full}_multiple (per member)"] = (
+            list(args.seeds), [conformal_quantile(scores[s], alpha) for s in args.seeds])
+        policies[f"ensemble{full}_multiple (bonferroni)"] = (
+            list(args.seeds), [conformal_quantile(scores[s], alpha / m) for s in args.seeds])
+        for name, (seeds, qs) in policies.items():
+            filt = EnsembleFilter([members[s] for s in seeds], qs, "multiple", env=env)
+            a = [fresh_coverage(fresh[s], q) for s, q in zip(seeds, qs)]
+            b = deployment_coverage(env, filt, x0, stream("coverage-pick", 0))
+            a_cov, a_n = sum(c.covered for c in a), sum(c.n for c in a)
+            a_lo, a_hi = wilson_interval(a_cov, a_n)
+            b_lo, b_hi = b.interval
+            rows.append({"alpha": alpha, "policy": name, "target": 1 - alpha,
+                         "fresh": a_cov / a_n, "fresh_low": a_lo, "fresh_high": a_hi,
+                         "deployed": b.rate, "deployed_low": b_lo, "deployed_high": b_hi, "deployed_n": b.n})
+        print(f"alpha {alpha:g} done", flush=True)
+    table = pd.DataFrame(rows)
+    pd.set_option("display.width", 220)
+    print(f"\ncoverage of the bound V_j - q_j <= V*_j, 95% Wilson intervals: fresh = {args.n_fresh} calibration-like "
+          f"states per member (pooled over members for an ensemble), deployed = one x_next per trial of "
+          f"{args.trials} where pi_nom acted (the releasing member's bound)")
+    print(table.round(4).to_string(index=False))
+    if args.save_table:
+        table.to_csv(args.save_table, index=False)
+
+
 def bench_nominal(args) -> None:
     """pi_nom alone under each oncoming convention, with 95% Wilson intervals."""
     from hjcp.conformal import wilson_interval
@@ -363,6 +415,16 @@ def main(argv=None) -> None:
     q.add_argument("--save-table", default=None, help="write the table (and .curves.csv) here")
     q.add_argument("--threads", type=int, default=torch.get_num_threads())
     q.set_defaults(run=bench_quality)
+    c = sub.add_parser("coverage", help="coverage audit of the conformal bound, fresh and at deployment")
+    c.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    c.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    c.add_argument("--n-cal", type=int, default=10_000)
+    c.add_argument("--n-fresh", type=int, default=2000, help="fresh calibration-like states per member")
+    c.add_argument("--alphas", type=float, nargs="+", default=[0.01, 0.06, 0.15])
+    c.add_argument("--trials", type=int, default=2000, help="deployment trials")
+    c.add_argument("--save-table", default=None)
+    c.add_argument("--threads", type=int, default=torch.get_num_threads())
+    c.set_defaults(run=bench_coverage)
     r = sub.add_parser("risk", help="risk-controlled alpha (Learn then Test) and its Phase 2 certificate")
     r.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     r.add_argument("--members", default="results/members", help="folder of seed{S}.pt")

@@ -1,0 +1,63 @@
+import pytest
+import torch
+
+from conftest import ColumnMember
+from hjcp.calibration import safe_return
+from hjcp.coverage import deployment_coverage, deployment_states, fresh_coverage
+from hjcp.env import X_F, X_L, Highway
+from hjcp.filters import EnsembleFilter
+from hjcp.nominal import nominal_action
+from hjcp.rollout import simulate
+from hjcp.seeding import stream
+
+
+def test_fresh_coverage_by_hand():
+    c = fresh_coverage([0.0, 0.5, 1.0, 2.0], 1.0)
+    assert (c.covered, c.n, c.rate) == (3, 4, 0.75)
+    lo, hi = c.interval
+    assert lo < 0.75 < hi
+
+
+def members():
+    # V reads a coordinate that one step leaves unchanged, so the bound's sign is known per trial.
+    a, b = ColumnMember(X_L, 0.3, offset=1.0), ColumnMember(X_F, 0.7, offset=-0.2)
+    a.gamma = b.gamma = 0.95
+    return [a, b]
+
+
+def test_deployment_states_are_next_states_of_nominal_steps_drawn_uniformly():
+    env = Highway()
+    # q makes member a's bound x_l - 1.9 (positive on a quarter of the box) and b's x_f - 0.6
+    filt = EnsembleFilter(members(), [0.9, 0.8], "multiple", env=env)
+    x0 = env.sample_initial(400, generator=stream("test", 5))
+    x_next, member, trials, steps = deployment_states(env, filt, x0, stream("test-pick", 5))
+    out = simulate(env, filt, x0, record=True)
+    assert trials.numel() > 50
+    assert torch.equal(x_next, out.states[steps + 1, trials])
+    before = out.states[steps, trials]
+    assert torch.allclose(x_next, env.step(before, nominal_action(before)))  # pi_nom acted at that step
+    assert bool((out.sources[steps, trials] == -1).all())
+    bounds = filt.lower_bounds(x_next)
+    assert torch.equal(member, bounds.argmax(0)) and bool((bounds.max(0).values > 0).all())
+    # uniform over each trial's nominal steps: the picked step's relative rank averages 1/2
+    nominal = out.sources[:, trials] == -1
+    rank = torch.stack([nominal[: s, i].sum() for i, s in enumerate(steps)]).double()
+    rel = (rank + 0.5) / nominal.sum(0).double()
+    assert abs(rel.mean().item() - 0.5) < 4 * (1 / 12) ** 0.5 / trials.numel() ** 0.5
+
+
+def test_deployment_coverage_counts_the_releasing_members_bound():
+    env = Highway()
+    filt = EnsembleFilter(members(), [0.9, 0.8], "multiple", env=env)
+    x0 = env.sample_initial(300, generator=stream("test", 6))
+    c = deployment_coverage(env, filt, x0, stream("test-pick", 6), horizon=40)
+    x_next, member, _, _ = deployment_states(env, filt, x0, stream("test-pick", 6))
+    held = 0
+    for i in range(x_next.shape[0]):
+        m, q = filt.members[member[i]], filt.quantiles[member[i]]
+        v_star = safe_return(env, m, x_next[i : i + 1], m.gamma, 40)
+        held += int(m.value(x_next[i : i + 1]).item() - q <= v_star.item())
+    assert (c.covered, c.n) == (held, x_next.shape[0])
+    # a huge quantile never releases pi_nom: nothing to audit
+    silent = EnsembleFilter(members(), [50.0, 50.0], "multiple", env=env)
+    assert deployment_coverage(env, silent, x0, stream("test-pick", 6)).n == 0
