@@ -264,7 +264,8 @@ def bench_risk(args) -> None:
     import pandas as pd
 
     from hjcp.calibration import calibrate_seeded
-    from hjcp.conformal import certify, conformal_quantile
+    from hjcp.conformal import certify
+    from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
     from hjcp.evaluation import subset_label
     from hjcp.member import load_member
     from hjcp.quality import controller_curve
@@ -278,16 +279,21 @@ def bench_risk(args) -> None:
     selection_x0 = env.sample_initial(args.trials, generator=stream("risk-selection", 0))
     fresh_x0 = env.sample_initial(args.n_cert, generator=stream("risk-certification", 0))
 
-    def policy(seeds, strategy):
+    joint = joint_calibration(residuals(env, [members[s] for s in args.seeds], args.n_cal,
+                                        initial_generator=stream("joint-calibration", 0),
+                                        pick_generator=stream("joint-pick", 0)))
+
+    def policy(seeds, strategy, mode="per_member"):
         def make(alpha):
-            qs = [conformal_quantile(scores[s], alpha) for s in seeds]
+            qs = MODES[mode]([scores[s] for s in seeds], joint, alpha)
             ctrl = EnsembleFilter([members[s] for s in seeds], qs, strategy, env=env)
             return ctrl, qs[0] if len(seeds) == 1 else float("nan")
         return make
 
     policies = {f"member{s}": policy([s], "multiple") for s in args.seeds}
     for strategy in ("multiple", "single"):
-        policies[f"ensemble{subset_label(args.seeds)}_{strategy}"] = policy(list(args.seeds), strategy)
+        for mode in MODES:
+            policies[f"ensemble{subset_label(args.seeds)}_{strategy} {mode}"] = policy(list(args.seeds), strategy, mode)
     rows = []
     for name, make in policies.items():
         curve = controller_curve(env, make, args.alphas, selection_x0)
@@ -310,51 +316,56 @@ def bench_risk(args) -> None:
 
 def bench_coverage(args) -> None:
     """The coverage audit (hjcp.coverage) at each alpha: (a) on fresh calibration-like states, (b) at the x_next
-    states where the deployed filter's bound released pi_nom; members, and the full ensemble calibrated per
-    member (the paper) or at alpha / M (Bonferroni)."""
+    states where the deployed filter's bound released pi_nom; for members, and for the full ensemble in every
+    calibration mode (hjcp.ensemble_calibration.MODES). An ensemble's (a) is simultaneous: all M bounds hold."""
     from pathlib import Path
 
     import pandas as pd
 
     from hjcp.calibration import calibrate, calibrate_seeded
-    from hjcp.conformal import conformal_quantile, wilson_interval
-    from hjcp.coverage import deployment_coverage, fresh_coverage
+    from hjcp.conformal import conformal_quantile
+    from hjcp.coverage import Coverage, deployment_coverage, fresh_coverage
+    from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
     from hjcp.evaluation import subset_label
     from hjcp.member import load_member
 
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
     env = Highway()
-    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in args.seeds}
+    seeds = list(args.seeds)
+    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in seeds}
     scores = {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
     fresh = {s: calibrate(env, m, args.n_fresh, initial_generator=stream("coverage-calibration", s),
                           pick_generator=stream("coverage-pick", s)).score.to_numpy() for s, m in members.items()}
+    ensemble = [members[s] for s in seeds]
+    joint = joint_calibration(residuals(env, ensemble, args.n_cal, initial_generator=stream("joint-calibration", 0),
+                                        pick_generator=stream("joint-pick", 0)))
+    fresh_r = residuals(env, ensemble, args.n_fresh, initial_generator=stream("coverage-joint", 0),
+                        pick_generator=stream("coverage-joint-pick", 0)).double()
     x0 = env.sample_initial(args.trials, generator=stream("coverage-deployment", 0))
-    full = subset_label(args.seeds)
+    full = subset_label(seeds)
     rows = []
     for alpha in args.alphas:
-        policies = {f"member{s}": ([s], [conformal_quantile(scores[s], alpha)]) for s in args.seeds}
-        m = len(args.seeds)
-        policies[f"ensemble{full}_multiple (per member)"] = (
-            list(args.seeds), [conformal_quantile(scores[s], alpha) for s in args.seeds])
-        policies[f"ensemble{full}_multiple (bonferroni)"] = (
-            list(args.seeds), [conformal_quantile(scores[s], alpha / m) for s in args.seeds])
-        for name, (seeds, qs) in policies.items():
-            filt = EnsembleFilter([members[s] for s in seeds], qs, "multiple", env=env)
-            a = [fresh_coverage(fresh[s], q) for s, q in zip(seeds, qs)]
+        policies = {f"member{s}": ([s], [conformal_quantile(scores[s], alpha)], None) for s in seeds}
+        for mode, quantiles in MODES.items():
+            qs = quantiles([scores[s] for s in seeds], joint, alpha)
+            simultaneous = (fresh_r <= torch.tensor(qs, dtype=torch.float64)).all(dim=1)
+            policies[f"ensemble{full}_multiple {mode}"] = (seeds, qs, Coverage(int(simultaneous.sum()),
+                                                                                 simultaneous.numel()))
+        for name, (policy_seeds, qs, a) in policies.items():
+            filt = EnsembleFilter([members[s] for s in policy_seeds], qs, "multiple", env=env)
+            a = a or fresh_coverage(fresh[policy_seeds[0]], qs[0])
             b = deployment_coverage(env, filt, x0, stream("coverage-pick", 0))
-            a_cov, a_n = sum(c.covered for c in a), sum(c.n for c in a)
-            a_lo, a_hi = wilson_interval(a_cov, a_n)
-            b_lo, b_hi = b.interval
+            (a_lo, a_hi), (b_lo, b_hi) = a.interval, b.interval
             rows.append({"alpha": alpha, "policy": name, "target": 1 - alpha,
-                         "fresh": a_cov / a_n, "fresh_low": a_lo, "fresh_high": a_hi,
+                         "fresh": a.rate, "fresh_low": a_lo, "fresh_high": a_hi,
                          "deployed": b.rate, "deployed_low": b_lo, "deployed_high": b_hi, "deployed_n": b.n})
         print(f"alpha {alpha:g} done", flush=True)
     table = pd.DataFrame(rows)
     pd.set_option("display.width", 220)
-    print(f"\ncoverage of the bound V_j - q_j <= V*_j, 95% Wilson intervals: fresh = {args.n_fresh} calibration-like "
-          f"states per member (pooled over members for an ensemble), deployed = one x_next per trial of "
-          f"{args.trials} where pi_nom acted (the releasing member's bound)")
+    print(f"\ncoverage of the bound V_j - q_j <= V*_j, 95% Wilson intervals. fresh: {args.n_fresh} calibration-like "
+          "states (an ensemble's: of its own q = 0 rollouts, all M bounds at once); deployed: one x_next per "
+          f"trial of {args.trials} where pi_nom acted, the releasing member's bound")
     print(table.round(4).to_string(index=False))
     if args.save_table:
         table.to_csv(args.save_table, index=False)

@@ -46,6 +46,19 @@ def safe_return(
 
 
 @torch.inference_mode()
+def visited_states(env: Highway, controller, n: int, *, initial_generator: torch.Generator,
+                   pick_generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """``n`` trajectories of ``controller`` from ``initial_generator``'s states, and one visited state of each
+    (the initial and the final one included) drawn uniformly with ``pick_generator``: ``(states, t)``."""
+    x0 = env.sample_initial(int(n), generator=initial_generator)
+    rollout = simulate(env, controller, x0, record=True)
+    last = rollout.steps  # states 0..steps were visited
+    u = torch.rand(int(n), generator=pick_generator, device=pick_generator.device, dtype=torch.float64)
+    t = torch.minimum((u * (last + 1).to(u.device).double()).long(), last.to(u.device)).to(x0.device)
+    return rollout.states[t, torch.arange(int(n), device=x0.device)], t
+
+
+@torch.inference_mode()
 def calibrate(
     env: Highway,
     member: Member,
@@ -71,13 +84,9 @@ def calibrate(
     if int(n_cal) != n_cal or n_cal < 1:
         raise ValueError(f"n_cal must be a positive integer, got {n_cal!r}")
     gamma = float(member.gamma if gamma is None else gamma)
-    x0 = env.sample_initial(int(n_cal), generator=initial_generator)
-    rollout = simulate(env, SwitchingFilter(member, 0.0, env=env), x0, record=True)
-    last = rollout.steps  # states 0..steps were visited
-    u = torch.rand(int(n_cal), generator=pick_generator, device=pick_generator.device, dtype=torch.float64)
-    t = torch.minimum((u * (last + 1).to(u.device).double()).long(), last.to(u.device)).to(x0.device)
-    trials = torch.arange(int(n_cal), device=x0.device)
-    picked = rollout.states[t, trials]
+    picked, t = visited_states(env, SwitchingFilter(member, 0.0, env=env), int(n_cal),
+                               initial_generator=initial_generator, pick_generator=pick_generator)
+    trials = torch.arange(int(n_cal), device=picked.device)
     v_theta = member.value(picked)
     v_star = safe_return(env, member, picked, gamma, horizon)
     score = nonconformity_scores(v_theta, v_star)

@@ -1,0 +1,79 @@
+"""How an ensemble's members get their quantiles: one registry entry per calibration mode.
+
+In Algorithm 2, pi_nom acts when *any* member's bound ``V_j(x_next) - q_j`` is
+positive, so the step is covered only if the releasing member's bound holds.
+Calibrated one by one at alpha (the paper's mode), each bound holds with
+probability >= 1 - alpha, and all of them together only with >= 1 - M alpha.
+
+* ``per_member``: the paper; member j at alpha on its own calibration set.
+* ``bonferroni``: member j at alpha / M on its own set: all M bounds hold
+  together with probability >= 1 - alpha (a union bound).
+* ``joint``: one set of states from the ensemble's own q = 0 switching
+  rollouts; each member's residual ``r_j = V_j - V*_j`` (V* from its own
+  pi_safe); scales ``sigma_j`` fixed on a first split; on the second, one score
+  per state ``s = max(0, max_j r_j / sigma_j)`` and one quantile q_hat at alpha.
+  Every bound ``V_j - sigma_j q_hat`` then holds simultaneously with
+  probability >= 1 - alpha for a state drawn like the calibration states.
+
+Every mode ends in one quantile per member, so Algorithm 2 runs unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from hjcp.calibration import safe_return, visited_states
+from hjcp.conformal import conformal_quantile
+from hjcp.filters import EnsembleFilter
+
+
+@dataclass(frozen=True)
+class JointCalibration:
+    """The joint mode's scales (one per member) and its scores, one per state of the scoring split."""
+
+    sigma: np.ndarray
+    scores: np.ndarray
+
+    def quantiles(self, alpha: float) -> list[float]:
+        q = conformal_quantile(self.scores, alpha)
+        return [float(s * q) for s in self.sigma]
+
+
+@torch.inference_mode()
+def residuals(env, members: Sequence, n: int, *, initial_generator: torch.Generator,
+              pick_generator: torch.Generator, horizon: int = 200) -> torch.Tensor:
+    """``(n, M)`` residuals ``V_j(x) - V*_j(x)`` at one visited state of each of ``n`` trajectories of the
+    ensemble's training-time switching rule (Algorithm 2 with every q = 0, multiple)."""
+    switching = EnsembleFilter(list(members), [0.0] * len(members), "multiple", env=env)
+    x, _ = visited_states(env, switching, n, initial_generator=initial_generator, pick_generator=pick_generator)
+    return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
+
+
+def joint_calibration(r: torch.Tensor, scale_share: float = 0.5) -> JointCalibration:
+    """Scales from the first ``scale_share`` of the rows of ``r`` (their standard deviation), scores from the rest."""
+    n = r.shape[0]
+    k = int(round(scale_share * n))
+    if not 0 < k < n:
+        raise ValueError(f"joint calibration needs states for both splits, got {n} states and share {scale_share}")
+    r = r.double().cpu().numpy()
+    sigma = np.maximum(r[:k].std(axis=0), 1e-6)
+    scores = np.maximum(0.0, (r[k:] / sigma).max(axis=1))
+    return JointCalibration(sigma=sigma, scores=scores)
+
+
+def _joint(scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: float) -> list[float]:
+    if joint is None:
+        raise ValueError("the joint mode needs a JointCalibration of the ensemble's own states")
+    return joint.quantiles(alpha)
+
+
+# name -> (per-member scores, the ensemble's joint calibration or None, alpha) -> one quantile per member
+MODES: Mapping[str, Callable[[Sequence[np.ndarray], JointCalibration | None, float], list[float]]] = {
+    "per_member": lambda scores, joint, alpha: [conformal_quantile(s, alpha) for s in scores],
+    "bonferroni": lambda scores, joint, alpha: [conformal_quantile(s, alpha / len(scores)) for s in scores],
+    "joint": _joint,
+}
