@@ -371,6 +371,80 @@ def bench_coverage(args) -> None:
         table.to_csv(args.save_table, index=False)
 
 
+def bench_ensembles(args) -> None:
+    """Every subset of two or more members at one alpha, both strategies, every calibration mode, against its
+    mean member and its best member (chosen on a selection stream by hjcp.quality.best_member, reported on the
+    evaluation stream). An ensemble is 'no worse' when its violation's upper 95% bound is at most the best
+    member's and its success is at least the best member's minus 0.02."""
+    import itertools
+    from pathlib import Path
+
+    import pandas as pd
+
+    from hjcp.calibration import calibrate_seeded
+    from hjcp.conformal import conformal_quantile, wilson_interval
+    from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
+    from hjcp.evaluation import subset_label
+    from hjcp.member import load_member
+    from hjcp.quality import best_member
+
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    env = Highway()
+    seeds = list(args.seeds)
+    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in seeds}
+    scores = {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
+    streams = {name: env.sample_initial(args.trials, generator=stream(name, 0)) for name in ("selection", "evaluation")}
+
+    def rates(controller, x0) -> dict:
+        out = simulate(env, controller, x0)
+        n, v, s = len(out), int(out.violated.sum()), int(out.success.sum())
+        return {"violation_rate": v / n, "violation_high": wilson_interval(v, n)[1], "success_rate": s / n,
+                "success_low": wilson_interval(s, n)[0]}
+
+    single = {(s, name): rates(EnsembleFilter([members[s]], [conformal_quantile(scores[s], args.alpha)], env=env), x0)
+              for s in seeds for name, x0 in streams.items()}
+    rows = []
+    for size in range(2, len(seeds) + 1):
+        for subset in itertools.combinations(seeds, size):
+            chosen_on = pd.DataFrame([{"controller": f"member{s}", **single[(s, "selection")]} for s in subset])
+            best = int(best_member(chosen_on, args.max_violation).removeprefix("member"))
+            b = single[(best, "evaluation")]
+            mean_v = sum(single[(s, "evaluation")]["violation_rate"] for s in subset) / size
+            mean_s = sum(single[(s, "evaluation")]["success_rate"] for s in subset) / size
+            joint = joint_calibration(residuals(env, [members[s] for s in subset], args.n_cal,
+                                                initial_generator=stream("joint-calibration", *subset),
+                                                pick_generator=stream("joint-pick", *subset)))
+            for mode, quantiles in MODES.items():
+                qs = quantiles([scores[s] for s in subset], joint, args.alpha)
+                for strategy in ("multiple", "single"):
+                    e = rates(EnsembleFilter([members[s] for s in subset], qs, strategy, env=env),
+                              streams["evaluation"])
+                    rows.append({"subset": subset_label(subset), "mode": mode, "strategy": strategy,
+                                 "violation": e["violation_rate"], "violation_high": e["violation_high"],
+                                 "success": e["success_rate"], "best": f"member{best}",
+                                 "best_violation": b["violation_rate"], "best_violation_high": b["violation_high"],
+                                 "best_success": b["success_rate"], "mean_violation": mean_v,
+                                 "mean_success": mean_s,
+                                 "no_worse": e["violation_high"] <= b["violation_high"]
+                                 and e["success_rate"] >= b["success_rate"] - 0.02})
+        print(f"subsets of {size} done", flush=True)
+    table = pd.DataFrame(rows)
+    pd.set_option("display.width", 250)
+    print(f"\nalpha {args.alpha:g}, {args.trials} evaluation trials per cell; best member chosen on {args.trials} "
+          "disjoint selection trials")
+    if args.save_table:
+        table.to_csv(args.save_table, index=False)
+    summary = table.groupby(["mode", "strategy"]).agg(
+        subsets=("subset", "size"), no_worse=("no_worse", "sum"),
+        mean_violation_gap=("violation", lambda v: (v - table.loc[v.index, "best_violation"]).mean()),
+        mean_success_gap=("success", lambda v: (v - table.loc[v.index, "best_success"]).mean()))
+    print(summary.round(4).to_string())
+    full = table[table.subset == subset_label(seeds)]
+    print(f"\nthe full ensemble {subset_label(seeds)} (best member {full.best.iloc[0]}):")
+    print(full.round(4).to_string(index=False))
+
+
 def bench_nominal(args) -> None:
     """pi_nom alone under each oncoming convention, with 95% Wilson intervals."""
     from hjcp.conformal import wilson_interval
@@ -436,6 +510,16 @@ def main(argv=None) -> None:
     c.add_argument("--save-table", default=None)
     c.add_argument("--threads", type=int, default=torch.get_num_threads())
     c.set_defaults(run=bench_coverage)
+    e = sub.add_parser("ensembles", help="every subset's ensemble, both strategies, every mode, vs its best member")
+    e.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    e.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    e.add_argument("--n-cal", type=int, default=10_000)
+    e.add_argument("--alpha", type=float, default=0.06)
+    e.add_argument("--max-violation", type=float, default=MAX_VIOLATION, help="the best-member rule's bound")
+    e.add_argument("--trials", type=int, default=2000)
+    e.add_argument("--save-table", default=None)
+    e.add_argument("--threads", type=int, default=torch.get_num_threads())
+    e.set_defaults(run=bench_ensembles)
     r = sub.add_parser("risk", help="risk-controlled alpha (Learn then Test) and its Phase 2 certificate")
     r.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     r.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
