@@ -445,6 +445,32 @@ def bench_ensembles(args) -> None:
     print(full.round(4).to_string(index=False))
 
 
+def bench_failures(args) -> None:
+    """Anatomy of the full ensemble's failures on trials where every member alone passes (hjcp.ensemble_failures)."""
+    from pathlib import Path
+
+    from hjcp.calibration import calibrate_seeded
+    from hjcp.conformal import conformal_quantile
+    from hjcp.ensemble_failures import diagnose
+    from hjcp.member import load_member
+
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    env = Highway()
+    seeds = list(args.seeds)
+    members = [load_member(Path(args.members) / f"seed{s}.pt") for s in seeds]
+    qs = [conformal_quantile(calibrate_seeded(env, m, args.n_cal, s).score.to_numpy(), args.alpha)
+          for s, m in zip(seeds, members)]
+    x0 = env.sample_initial(args.trials, generator=stream("evaluation", 0))
+    alone = [EnsembleFilter([m], [q], env=env) for m, q in zip(members, qs)]
+    for strategy in ("multiple", "single"):
+        d = diagnose(env, EnsembleFilter(members, qs, strategy, env=env), alone, x0, args.window)
+        by_seed = ", ".join(f"member{seeds[j]} {d.releases.get(j, 0)}" for j in range(len(seeds)))
+        print(f"{strategy}: {d.trials} of {args.trials} trials fail under the ensemble while every member alone "
+              f"passes; in their last {d.window} steps pi_nom was released {d.released_steps} times, by {by_seed}; "
+              f"{d.switches} policy switches and {d.member_changes} changes of the active member over those trials")
+
+
 def bench_nominal(args) -> None:
     """pi_nom alone under each oncoming convention, with 95% Wilson intervals."""
     from hjcp.conformal import wilson_interval
@@ -520,6 +546,15 @@ def main(argv=None) -> None:
     e.add_argument("--save-table", default=None)
     e.add_argument("--threads", type=int, default=torch.get_num_threads())
     e.set_defaults(run=bench_ensembles)
+    f = sub.add_parser("failures", help="the full ensemble's failures where every member alone passes, in counts")
+    f.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    f.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    f.add_argument("--n-cal", type=int, default=10_000)
+    f.add_argument("--alpha", type=float, default=0.06)
+    f.add_argument("--window", type=int, default=10, help="steps before the failure whose releases are counted")
+    f.add_argument("--trials", type=int, default=2000)
+    f.add_argument("--threads", type=int, default=torch.get_num_threads())
+    f.set_defaults(run=bench_failures)
     r = sub.add_parser("risk", help="risk-controlled alpha (Learn then Test) and its Phase 2 certificate")
     r.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     r.add_argument("--members", default="results/members", help="folder of seed{S}.pt")

@@ -1,0 +1,72 @@
+"""Why an ensemble fails where each of its members alone succeeds: counts, on common initial states.
+
+A trial is diagnosed when the ensemble violates from an initial state from
+which every member, alone under Algorithm 1, does not. For each such trial we
+count which member's bound released pi_nom (the argmax member at
+``x_next``) on the nominal steps among the last ``window`` steps before the
+failure, how often control switched between policies, and how often the
+active safe member changed (consecutive safe steps of different members,
+with nominal steps between them skipped).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+
+from hjcp.controller import NOMINAL
+from hjcp.filters import EnsembleFilter
+from hjcp.rollout import simulate
+
+
+def active_member_changes(sources: torch.Tensor) -> int:
+    """In one trial's per-step sources, how often the safe member differs from the previous safe step's."""
+    safe = sources[sources >= 0]
+    return int((safe[1:] != safe[:-1]).sum()) if safe.numel() > 1 else 0
+
+
+def releases(filt: EnsembleFilter, states: torch.Tensor, sources: torch.Tensor, first: int, last: int) -> Counter:
+    """Per member, the nominal steps in ``[first, last)`` of one trial that its bound released.
+
+    ``states`` is the trial's ``(horizon + 1, 10)`` record; after a nominal step
+    ``t`` the trial was at ``x_next = states[t + 1]``, where the releasing
+    member is the argmax of the lower bounds.
+    """
+    steps = [t for t in range(max(first, 0), last) if int(sources[t]) == NOMINAL]
+    if not steps:
+        return Counter()
+    bounds = filt.lower_bounds(states[torch.tensor(steps) + 1])
+    return Counter(int(j) for j in bounds.argmax(0))
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    trials: int  # trials the ensemble fails and every member passes
+    releases: Counter  # member index -> nominal steps it released in the window before failure
+    released_steps: int  # nominal steps in those windows
+    switches: int  # changes of the acting policy, over the diagnosed trials
+    member_changes: int  # changes of the active safe member, over the diagnosed trials
+    window: int
+
+
+@torch.inference_mode()
+def diagnose(env, ensemble: EnsembleFilter, members: Sequence[EnsembleFilter], x0: torch.Tensor,
+             window: int = 10) -> Diagnosis:
+    """Run the ensemble and each member alone on ``x0`` and count the ensemble-only failures' anatomy."""
+    out = simulate(env, ensemble, x0, record=True)
+    alone_pass = torch.ones_like(out.violated)
+    for m in members:
+        alone_pass &= ~simulate(env, m, x0).violated
+    picked = (out.violated & alone_pass).nonzero().squeeze(1)
+    total, released, member_changes = Counter(), 0, 0
+    for i in picked.tolist():
+        end = int(out.steps[i])  # the failure is the state after the last step
+        counts = releases(ensemble, out.states[:, i], out.sources[:, i], end - window, end)
+        total.update(counts)
+        released += sum(counts.values())
+        member_changes += active_member_changes(out.sources[:end, i])
+    return Diagnosis(trials=int(picked.numel()), releases=total, released_steps=released,
+                     switches=int(out.switches[picked].sum()), member_changes=member_changes, window=window)
