@@ -107,43 +107,6 @@ def bench_rollout(args) -> None:
     print(f"matmul peak: {peak:.1f} GFLOP/s (2048^3 fp32); achieved/peak: {achieved / peak:.0%}")
 
 
-def make_gym_env(seed: int):
-    """A gymnasium-style, one-trial-at-a-time view of ``Highway`` (what an SB3 user would write).
-
-    Observation: the 10-D state; action: the normalised control; reward: h of the
-    next state (SB3 maximises a discounted sum, not the HJ backup: this wrapper
-    measures training machinery, not the objective); terminated on failure,
-    truncated on success or after the horizon.
-    """
-    import gymnasium as gym
-    import numpy as np
-
-    class HighwayGym(gym.Env):
-        observation_space = gym.spaces.Box(-np.inf, np.inf, (10,), np.float32)
-        action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-
-        def __init__(self):
-            self.env = Highway()
-            self.generator = stream("bench-gym", seed)
-            self.x, self.t = None, 0
-
-        def reset(self, *, seed=None, options=None):
-            super().reset(seed=seed)
-            self.x, self.t = self.env.sample_initial(1, generator=self.generator), 0
-            return self.x[0].numpy(), {}
-
-        def step(self, action):
-            u = torch.as_tensor(np.asarray(action, dtype=np.float32)).view(1, 2)
-            self.x = self.env.step(self.x, u)
-            self.t += 1
-            h = float(self.env.margin(self.x)[0])
-            terminated = h <= 0
-            truncated = bool(self.env.reached_goal(self.x)[0]) or self.t >= self.env.horizon
-            return self.x[0].numpy(), h, terminated, truncated, {}
-
-    return HighwayGym()
-
-
 def bench_ddpg(args) -> None:
     try:
         from stable_baselines3 import DDPG
@@ -167,7 +130,11 @@ def bench_ddpg(args) -> None:
         return time.perf_counter() - start
 
     def sb3() -> float:
-        env = make_gym_env(0)
+        # SB3 maximises a discounted sum of rewards (here h), not the HJ backup: this measures the training
+        # machinery on the same environment, not the objective.
+        from hjcp.gym_env import HighwayEnv
+
+        env = HighwayEnv()
         model = DDPG("MlpPolicy", env, learning_rate=1e-4, buffer_size=100_000, learning_starts=args.batch_size,
                      batch_size=args.batch_size, tau=0.005, gamma=0.95, train_freq=1, gradient_steps=1,
                      action_noise=NormalActionNoise(np.zeros(2), 0.1 * np.ones(2)),
