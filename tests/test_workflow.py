@@ -172,3 +172,28 @@ def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     counts = planned("all", "--configfile", "more_subsets.yaml", cwd=smoke_run)
     assert set(counts) <= {"evaluate", "eval_summary", "table2", "all"}
     assert counts["evaluate"] == 2 * 2  # the new subset, both strategies, at each alpha
+
+
+def test_cli_jobs_reproduce_the_workflows_bytes(smoke_run, tmp_path):
+    """`hjcp calibrate`, `evaluate` and `certify` run the workflow's jobs: same inputs, same config, same bytes."""
+    import subprocess
+    import sys
+
+    r = smoke_run / SMOKE_RESULTS
+
+    def hjcp(*args):
+        proc = subprocess.run([sys.executable, "-m", "hjcp", *args, "--config", str(smoke_run / "smoke.yaml")],
+                              capture_output=True, text=True, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+
+    hjcp("calibrate", "--member", str(r / "members/seed2.pt"), "--seed", "2", "--out", str(tmp_path / "cal.csv"))
+    assert (tmp_path / "cal.csv").read_bytes() == (r / "calibration/seed2.csv").read_bytes()
+    policy = ["--members", str(r / "members/seed1.pt"), str(r / "members/seed2.pt"),
+              "--quantiles", str(r / "quantiles/seed1/alpha0.06.json"), str(r / "quantiles/seed2/alpha0.06.json"),
+              "--alpha", "0.06", "--controller", "ensemble1-2_single"]
+    hjcp("evaluate", *policy, "--out", str(tmp_path / "cell.csv"))
+    assert (tmp_path / "cell.csv").read_bytes() == (r / "eval/cells/ensemble1-2_single/alpha0.06.csv").read_bytes()
+    policy = ["--members", str(r / "members/seed3.pt"), "--quantiles", str(r / "quantiles/seed3/alpha0.06.json"),
+              "--alpha", "0.06", "--controller", "member3"]
+    hjcp("certify", *policy, "--out", str(tmp_path / "cert.csv"))
+    assert (tmp_path / "cert.csv").read_bytes() == (r / "certify/member3_alpha0.06.csv").read_bytes()

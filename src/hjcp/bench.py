@@ -454,7 +454,7 @@ def bench_nominal(args) -> None:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m hjcp.bench", description=__doc__)
+    parser = argparse.ArgumentParser(prog="hjcp bench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="batched filter rollouts against a per-trial Python loop")
     p.add_argument("--members", type=int, default=5)

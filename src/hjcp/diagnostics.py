@@ -88,7 +88,7 @@ def myopia(args) -> None:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m hjcp.diagnostics", description=__doc__)
+    parser = argparse.ArgumentParser(prog="hjcp diagnostics", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("myopia", help="does the discounted objective reward escaping?")
     p.add_argument("member")
