@@ -24,6 +24,22 @@ include: "workflow/rules/tables.smk"
 include: "workflow/rules/figures.smk"
 
 
+# Seconds of pandas or matplotlib each: on a cluster they run where snakemake runs, not as jobs.
+localrules:
+    all,
+    quantile,
+    quantiles,
+    eval_summary,
+    certify_summary,
+    table1,
+    table2,
+    fig2_robustness,
+    fig3a_strategies,
+    fig3b_certificate,
+    member_curves,
+    member_figures,
+
+
 rule all:
     default_target: True
     input:

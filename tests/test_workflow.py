@@ -197,3 +197,15 @@ def test_cli_jobs_reproduce_the_workflows_bytes(smoke_run, tmp_path):
               "--alpha", "0.06", "--controller", "member3"]
     hjcp("certify", *policy, "--out", str(tmp_path / "cert.csv"))
     assert (tmp_path / "cert.csv").read_bytes() == (r / "certify/member3_alpha0.06.csv").read_bytes()
+
+
+def test_slurm_profile_dry_run_bundles_cells_and_keeps_trivial_rules_local(fresh):
+    pytest.importorskip("snakemake_executor_plugin_slurm", reason="the slurm executor plugin is not installed")
+    out = snakemake("-n", "--profile", "profiles/slurm", "all", cwd=fresh).stdout
+    assert "Job stats:" in out
+    counts = planned("--profile", "profiles/slurm", "all", cwd=fresh)
+    assert counts["train"] == 5
+    cells = counts["evaluate"] + counts["evaluate_selection"] + counts["evaluate_nominal"]
+    assert out.count("Group job cells") == math.ceil(cells / 20)  # 20 cells to one cluster job
+    lint = snakemake("--lint", cwd=fresh)
+    assert "Congratulations" in lint.stdout + lint.stderr

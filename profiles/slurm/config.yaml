@@ -5,12 +5,19 @@ executor: slurm
 jobs: 50
 latency-wait: 60
 rerun-incomplete: true
-printshellcmds: true
+show-failed-logs: true
 default-resources:
   slurm_partition: "standard"
   runtime: 10
   mem_mb: 2000
   cpus_per_task: 1
+# Evaluation cells take seconds each: bundle them, 20 to one cluster job.
+groups:
+  evaluate: cells
+  evaluate_selection: cells
+  evaluate_nominal: cells
+group-components:
+  cells: 20
 set-threads:
   train: 1
   calibrate: 1
