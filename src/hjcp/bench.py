@@ -226,23 +226,16 @@ def bench_quality(args) -> None:
 def bench_risk(args) -> None:
     """Risk-controlled alpha (hjcp.risk): per member and for the full ensemble, the alpha chosen by Learn then
     Test on a selection stream for a trial violation target epsilon, then Phase 2 on a fresh stream."""
-    from pathlib import Path
-
     import pandas as pd
 
-    from hjcp.calibration import calibrate_seeded
     from hjcp.conformal import certify
     from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
     from hjcp.evaluation import subset_label
-    from hjcp.member import load_member
     from hjcp.quality import controller_curve
     from hjcp.risk import learn_then_test
 
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)
     env = Highway()
-    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in args.seeds}
-    scores = {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
+    members, scores = _calibrated_members(args, env)
     selection_x0 = env.sample_initial(args.trials, generator=stream("risk-selection", 0))
     fresh_x0 = env.sample_initial(args.n_cert, generator=stream("risk-certification", 0))
 
@@ -285,23 +278,17 @@ def bench_coverage(args) -> None:
     """The coverage audit (hjcp.coverage) at each alpha: (a) on fresh calibration-like states, (b) at the x_next
     states where the deployed filter's bound released pi_nom; for members, and for the full ensemble in every
     calibration mode (hjcp.ensemble_calibration.MODES). An ensemble's (a) is simultaneous: all M bounds hold."""
-    from pathlib import Path
-
     import pandas as pd
 
-    from hjcp.calibration import calibrate, calibrate_seeded
+    from hjcp.calibration import calibrate
     from hjcp.conformal import conformal_quantile
     from hjcp.coverage import Coverage, deployment_coverage, fresh_coverage
     from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
     from hjcp.evaluation import subset_label
-    from hjcp.member import load_member
 
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)
     env = Highway()
     seeds = list(args.seeds)
-    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in seeds}
-    scores = {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
+    members, scores = _calibrated_members(args, env)
     fresh = {s: calibrate(env, m, args.n_fresh, initial_generator=stream("coverage-calibration", s),
                           pick_generator=stream("coverage-pick", s)).score.to_numpy() for s, m in members.items()}
     ensemble = [members[s] for s in seeds]
@@ -344,23 +331,17 @@ def bench_ensembles(args) -> None:
     evaluation stream). An ensemble is 'no worse' when its violation's upper 95% bound is at most the best
     member's and its success is at least the best member's minus 0.02."""
     import itertools
-    from pathlib import Path
 
     import pandas as pd
 
-    from hjcp.calibration import calibrate_seeded
     from hjcp.conformal import conformal_quantile, wilson_interval
     from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
     from hjcp.evaluation import subset_label
-    from hjcp.member import load_member
     from hjcp.quality import best_member
 
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)
     env = Highway()
     seeds = list(args.seeds)
-    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in seeds}
-    scores = {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
+    members, scores = _calibrated_members(args, env)
     streams = {name: env.sample_initial(args.trials, generator=stream(name, 0)) for name in ("selection", "evaluation")}
 
     def rates(controller, x0) -> dict:
@@ -414,20 +395,14 @@ def bench_ensembles(args) -> None:
 
 def bench_failures(args) -> None:
     """Anatomy of the full ensemble's failures on trials where every member alone passes (hjcp.ensemble_failures)."""
-    from pathlib import Path
-
-    from hjcp.calibration import calibrate_seeded
     from hjcp.conformal import conformal_quantile
     from hjcp.ensemble_failures import diagnose
-    from hjcp.member import load_member
 
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)
     env = Highway()
     seeds = list(args.seeds)
-    members = [load_member(Path(args.members) / f"seed{s}.pt") for s in seeds]
-    qs = [conformal_quantile(calibrate_seeded(env, m, args.n_cal, s).score.to_numpy(), args.alpha)
-          for s, m in zip(seeds, members)]
+    loaded, scores = _calibrated_members(args, env)
+    members = [loaded[s] for s in seeds]
+    qs = [conformal_quantile(scores[s], args.alpha) for s in seeds]
     x0 = env.sample_initial(args.trials, generator=stream("evaluation", 0))
     alone = [EnsembleFilter([m], [q], env=env) for m, q in zip(members, qs)]
     for strategy in ("multiple", "single"):
@@ -451,6 +426,28 @@ def bench_nominal(args) -> None:
         lo, hi = wilson_interval(k, args.trials)
         print(f"oncoming={oncoming}: nominal-only violation {k / args.trials:.4f} [{lo:.4f}, {hi:.4f}] "
               f"over {args.trials} trials, success {out.success.double().mean().item():.4f}")
+
+
+def _member_flags(parser, n_cal: bool = False) -> None:
+    """The flags of every command that measures trained members."""
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    parser.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    if n_cal:
+        parser.add_argument("--n-cal", type=int, default=10_000, help="calibration trajectories per member")
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+
+
+def _calibrated_members(args, env) -> tuple[dict, dict]:
+    """``--seeds`` loaded from ``--members`` and their scores on the workflow's calibration streams."""
+    from pathlib import Path
+
+    from hjcp.calibration import calibrate_seeded
+    from hjcp.member import load_member
+
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in args.seeds}
+    return members, {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
 
 
 def main(argv=None) -> None:
@@ -479,8 +476,7 @@ def main(argv=None) -> None:
     nm.add_argument("--threads", type=int, default=torch.get_num_threads())
     nm.set_defaults(run=bench_nominal)
     q = sub.add_parser("quality", help="each member judged on its alpha curve on held-out trials")
-    q.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    q.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    _member_flags(q)
     q.add_argument("--calibration", default=None, help="folder of seed{S}.csv (default: calibrate here)")
     q.add_argument("--train", default=None, help="JSON DDPGConfig overrides: train each seed here instead")
     q.add_argument("--save", default=None, help="with --train: write the members to this folder")
@@ -491,47 +487,34 @@ def main(argv=None) -> None:
     q.add_argument("--trials", type=int, default=2000, help="trials of the selection and of the report stream")
     q.add_argument("--curves", action="store_true", help="also print every member's selection curve")
     q.add_argument("--save-table", default=None, help="write the table (and .curves.csv) here")
-    q.add_argument("--threads", type=int, default=torch.get_num_threads())
     q.set_defaults(run=bench_quality)
     c = sub.add_parser("coverage", help="coverage audit of the conformal bound, fresh and at deployment")
-    c.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    c.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
-    c.add_argument("--n-cal", type=int, default=10_000)
+    _member_flags(c, n_cal=True)
     c.add_argument("--n-fresh", type=int, default=2000, help="fresh calibration-like states per member")
     c.add_argument("--alphas", type=float, nargs="+", default=[0.01, 0.06, 0.15])
     c.add_argument("--trials", type=int, default=2000, help="deployment trials")
     c.add_argument("--save-table", default=None)
-    c.add_argument("--threads", type=int, default=torch.get_num_threads())
     c.set_defaults(run=bench_coverage)
     e = sub.add_parser("ensembles", help="every subset's ensemble, both strategies, every mode, vs its best member")
-    e.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    e.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
-    e.add_argument("--n-cal", type=int, default=10_000)
+    _member_flags(e, n_cal=True)
     e.add_argument("--alpha", type=float, default=0.06)
     e.add_argument("--max-violation", type=float, default=MAX_VIOLATION, help="the best-member rule's bound")
     e.add_argument("--trials", type=int, default=2000)
     e.add_argument("--save-table", default=None)
-    e.add_argument("--threads", type=int, default=torch.get_num_threads())
     e.set_defaults(run=bench_ensembles)
     f = sub.add_parser("failures", help="the full ensemble's failures where every member alone passes, in counts")
-    f.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    f.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
-    f.add_argument("--n-cal", type=int, default=10_000)
+    _member_flags(f, n_cal=True)
     f.add_argument("--alpha", type=float, default=0.06)
     f.add_argument("--window", type=int, default=10, help="steps before the failure whose releases are counted")
     f.add_argument("--trials", type=int, default=2000)
-    f.add_argument("--threads", type=int, default=torch.get_num_threads())
     f.set_defaults(run=bench_failures)
     r = sub.add_parser("risk", help="risk-controlled alpha (Learn then Test) and its Phase 2 certificate")
-    r.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    r.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
-    r.add_argument("--n-cal", type=int, default=10_000)
+    _member_flags(r, n_cal=True)
     r.add_argument("--alphas", type=float, nargs="+", default=list(CURVE_ALPHAS))
     r.add_argument("--epsilon", type=float, default=0.05, help="target trial violation rate")
     r.add_argument("--delta", type=float, default=0.05)
     r.add_argument("--trials", type=int, default=2000, help="selection trials")
     r.add_argument("--n-cert", type=int, default=2000, help="fresh certification trials")
-    r.add_argument("--threads", type=int, default=torch.get_num_threads())
     r.set_defaults(run=bench_risk)
     args = parser.parse_args(argv)
     args.run(args)

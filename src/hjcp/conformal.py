@@ -135,12 +135,17 @@ class Certificate:
         return stats.beta(self.a, self.b)
 
 
-def certify(n: int, k: int, delta: float = 0.05) -> Certificate:
-    """Phase 2 certificate from ``n`` trials of which ``k`` entered the failure set."""
+def check_trial_counts(n: int, k: int, n_name: str = "n") -> None:
+    """``n`` trials (a positive integer) of which ``k`` (an integer in ``[0, n]``) failed."""
     if int(n) != n or n < 1:
-        raise ValueError(f"n (N_cert) must be a positive integer, got {n!r}")
+        raise ValueError(f"{n_name} must be a positive integer, got {n!r}")
     if int(k) != k or not 0 <= k <= n:
         raise ValueError(f"k must be an integer in [0, n] = [0, {n}], got {k!r}")
+
+
+def certify(n: int, k: int, delta: float = 0.05) -> Certificate:
+    """Phase 2 certificate from ``n`` trials of which ``k`` entered the failure set."""
+    check_trial_counts(n, k, "n (N_cert)")
     if not 0 < delta < 1:
         raise ValueError(f"delta must be in (0, 1), got {delta!r}")
     from scipy import stats

@@ -23,13 +23,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from hjcp.conformal import check_trial_counts
+
 
 def binomial_p_value(k: int, n: int, epsilon: float) -> float:
     """The exact p-value of ``R > epsilon`` after ``k`` violations in ``n`` trials: ``P(Bin(n, epsilon) <= k)``."""
-    if int(n) != n or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
-    if int(k) != k or not 0 <= k <= n:
-        raise ValueError(f"k must be an integer in [0, {n}], got {k!r}")
+    check_trial_counts(n, k)
     if not 0 < epsilon < 1:
         raise ValueError(f"epsilon must be in (0, 1), got {epsilon!r}")
     return float(stats.binom.cdf(int(k), int(n), epsilon))
