@@ -38,13 +38,6 @@ def _cell_rows(cells: pd.DataFrame) -> dict[str, pd.Series]:
     return {row.controller: row for _, row in summarize(cells).iterrows()}
 
 
-def _single_trial_count(summary: Mapping[str, pd.Series]) -> int:
-    counts = {int(r.trials) for r in summary.values()}
-    if len(counts) != 1:
-        raise ValueError(f"table cells have different trial counts {sorted(counts)}")
-    return counts.pop()
-
-
 def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[int], alpha: float) -> pd.DataFrame:
     """Members under Algorithm 1, the full ensemble under both strategies, and pi_nom alone."""
     summary = _cell_rows(cells)
