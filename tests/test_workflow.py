@@ -2,6 +2,7 @@
 
 import math
 import re
+import shutil
 from collections import Counter
 
 import pandas as pd
@@ -209,3 +210,35 @@ def test_slurm_profile_dry_run_bundles_cells_and_keeps_trivial_rules_local(fresh
     assert out.count("Group job cells") == math.ceil(cells / 20)  # 20 cells to one cluster job
     lint = snakemake("--lint", cwd=fresh)
     assert "Congratulations" in lint.stdout + lint.stderr
+
+
+@pytest.fixture(scope="module")
+def smoke_report(smoke_run):
+    path = smoke_run / SMOKE_RESULTS / "report.html"
+    snakemake("--report", str(path.relative_to(smoke_run)), "--configfile", "smoke.yaml", cwd=smoke_run)
+    return path
+
+
+def test_report_registers_every_figure_once_and_every_table(smoke_report):
+    text = smoke_report.read_text()
+    registered = re.findall(r'"name": "([^"]+)", "filename": "[^"]+"', text)
+    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves"]
+    figures += [f"member{s}_{k}" for s in range(1, 6) for k in ("training", "scores")]
+    assert sorted(n for n in registered if n.endswith((".png", ".pdf"))) == sorted(f"{f}.png" for f in figures)
+    for table in ("table1", "table2"):
+        assert {f"{table}.{ext}" for ext in ("csv", "md", "tex")} <= set(registered)
+    assert {"summary.csv"} <= set(registered)
+    assert "data:image/png;charset=utf8;filename=fig2_robustness.png;base64," in text  # embedded, not linked
+
+
+def test_report_renders_in_a_headless_browser(smoke_report, tmp_path):
+    browser = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if browser is None:
+        pytest.skip("no headless chromium on this machine (apt-get install chromium); the report's content is "
+                    "checked by test_report_registers_every_figure_once_and_every_table")
+    import subprocess
+
+    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000",
+                          "--dump-dom", smoke_report.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    for word in ("Figures", "Tables", "fig2_robustness.png", "table1.md"):
+        assert word in dom, word

@@ -100,7 +100,11 @@ def evaluation_cells():
 
 
 TABLE_EXTS = ("csv", "md", "tex")
-FIG_EXTS = (".pdf", ".png")
+
+
+def figure_files(stem, **report_args):
+    """A figure's pdf and png; only the png goes into the HTML report, so each figure shows there once."""
+    return [f"{stem}.pdf", report(f"{stem}.png", **report_args)]
 
 
 def table1_cells(wildcards):

@@ -6,7 +6,7 @@ rule fig2_robustness:
     input:
         [cell_file(c, a) for c in [ENSEMBLE_MULTIPLE] + MEMBER_CONTROLLERS for a in ALPHAS],
     output:
-        report(multiext(f"{R}/figures/fig2_robustness", *FIG_EXTS), category="Figures",
+        figure_files(f"{R}/figures/fig2_robustness", category="Figures",
                caption="../report/fig2.rst"),
     params:
         controllers=[ENSEMBLE_MULTIPLE] + MEMBER_CONTROLLERS,
@@ -29,7 +29,7 @@ rule member_curves:
     input:
         [cell_file(c, a) for c in MEMBER_CONTROLLERS for a in ALPHAS],
     output:
-        report(multiext(f"{R}/figures/member_curves", *FIG_EXTS), category="Members",
+        figure_files(f"{R}/figures/member_curves", category="Members",
                caption="../report/member_curves.rst"),
     params:
         controllers=MEMBER_CONTROLLERS,
@@ -52,7 +52,7 @@ rule fig3a_strategies:
     input:
         [cell_file(c, a) for c in (ENSEMBLE_MULTIPLE, ENSEMBLE_SINGLE) for a in ALPHAS],
     output:
-        report(multiext(f"{R}/figures/fig3a_strategies", *FIG_EXTS), category="Figures",
+        figure_files(f"{R}/figures/fig3a_strategies", category="Figures",
                caption="../report/fig3a.rst"),
     params:
         multiple=ENSEMBLE_MULTIPLE,
@@ -74,7 +74,7 @@ rule fig3b_certificate:
     input:
         f"{R}/certify/{ENSEMBLE_MULTIPLE}_alpha{CERT_ALPHA}.csv",
     output:
-        report(multiext(f"{R}/figures/fig3b_certificate", *FIG_EXTS), category="Figures",
+        figure_files(f"{R}/figures/fig3b_certificate", category="Figures",
                caption="../report/fig3b.rst"),
     params:
         policy=ENSEMBLE_MULTIPLE,
@@ -96,7 +96,7 @@ rule fig4_env:
         members=[member_file(s) for s in SEEDS],
         quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
     output:
-        report(multiext(f"{R}/figures/fig4_env", *FIG_EXTS), category="Figures", caption="../report/fig4.rst"),
+        figure_files(f"{R}/figures/fig4_env", category="Figures", caption="../report/fig4.rst"),
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
@@ -123,9 +123,9 @@ rule member_figures:
         calibration=f"{R}/calibration/seed{{seed}}.csv",
         quantiles=f"{R}/quantiles/seed{{seed}}.json",
     output:
-        training=report(multiext(f"{R}/figures/member{{seed}}_training", *FIG_EXTS), category="Members",
+        training=figure_files(f"{R}/figures/member{{seed}}_training", category="Members",
                         subcategory="Training", caption="../report/member_training.rst"),
-        scores=report(multiext(f"{R}/figures/member{{seed}}_scores", *FIG_EXTS), category="Members",
+        scores=figure_files(f"{R}/figures/member{{seed}}_scores", category="Members",
                       subcategory="Calibration", caption="../report/member_scores.rst"),
     params:
         code=library_code("hjcp.jobs:member_figures_job"),
