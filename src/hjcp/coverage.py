@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from hjcp.calibration import safe_return
@@ -43,8 +44,8 @@ class Coverage:
 
 def fresh_coverage(scores, q_hat: float) -> Coverage:
     """(a): the share of fresh calibration-like scores that the bound covers (``score <= q_hat``)."""
-    s = torch.as_tensor(scores, dtype=torch.float64)
-    return Coverage(int((s <= q_hat).sum()), int(s.numel()))
+    s = np.asarray(scores, dtype=float)
+    return Coverage(int((s <= q_hat).sum()), int(s.size))
 
 
 @torch.inference_mode()
