@@ -24,7 +24,11 @@ _EXPORTS = {
     "hjcp.nominal": ["NominalController", "nominal_action"],
     "hjcp.rollout": ["Rollout", "simulate"],
     "hjcp.seeding": ["stream"],
-    "hjcp.training": ["train_member"],
+    "hjcp.training": ["fit", "train_member"],
+    "hjcp.quality": ["alpha_curve", "best_member", "judge"],
+    "hjcp.risk": ["learn_then_test"],
+    "hjcp.coverage": ["deployment_coverage", "fresh_coverage"],
+    "hjcp.ensemble_calibration": ["MODES", "joint_calibration", "residuals"],
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 __all__ = sorted(_WHERE)
