@@ -22,6 +22,10 @@ include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/certify.smk"
 include: "workflow/rules/tables.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/known_answer.smk"
+include: "workflow/rules/coverage.smk"
+include: "workflow/rules/risk.smk"
+include: "workflow/rules/subsets.smk"
 
 
 # Seconds of pandas or matplotlib each: on a cluster they run where snakemake runs, not as jobs.
@@ -38,6 +42,10 @@ localrules:
     fig3b_certificate,
     member_curves,
     member_figures,
+    coverage_summary,
+    coverage_validity,
+    risk_table,
+    subsets_table,
 
 
 rule all:

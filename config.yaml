@@ -4,7 +4,8 @@ device: auto            # auto | cpu | cuda
 seeds: [1, 2, 3, 4, 5]  # the paper's members 1-5
 
 env:
-  oncoming: front       # front follows the public code; lateral follows the paper's prose
+  system: highway       # hjcp.systems.SYSTEMS; configs/double_integrator.yaml runs the second system
+  # oncoming: front     # the default, which follows the public code; lateral follows the paper's prose
 
 # Fields of hjcp.DDPGConfig (src/hjcp/ddpg.py); fields left out take its defaults.
 train:
@@ -20,7 +21,7 @@ train:
 
 calibration:
   n_cal: 10000          # |D_cal| of the paper
-  horizon: 200          # H
+  horizon: null         # H of the V* rollout; null is the system's trial length (200 steps here)
 
 # Down to 0.001, which n_cal = 10,000 still supports (the conformal rank stays <= n_cal).
 alphas: [0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20]

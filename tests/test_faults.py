@@ -416,9 +416,11 @@ def _edit(path: Path, old: str, new: str):
 
 DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_selection", "eval_summary", "certify",
                        "certify_summary", "table1", "table2", "fig2_robustness", "fig3a_strategies",
-                       "fig3b_certificate", "fig4_env", "member_figures", "member_curves", "all"}
+                       "fig3b_certificate", "fig4_env", "member_figures", "member_curves", "coverage_fresh",
+                       "coverage_joint", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
+                       "risk_table", "subset_cells", "subsets_table", "all"}
 FIGURES = {"fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_figures", "member_curves",
-           "all"}
+           "coverage_validity", "subsets_table", "all"}
 
 TRIGGERS = {
     "nothing changed": (None, {}),
@@ -429,7 +431,7 @@ TRIGGERS = {
     "a docstring in ddpg.py": (("src/hjcp/ddpg.py", '"""The discounted safety backup,', '"""The discounted backup,'),
                                {}),
     "the table code": (("src/hjcp/tables.py", 'INTERVAL = "95% Wilson"', 'INTERVAL = "95 % Wilson"'),
-                       {"table1", "table2", "all"}),
+                       {"table1", "table2", "risk_table", "all"}),
     "the figure code": (("src/hjcp/figures.py", "def save(fig", "_UNUSED = 1\n\n\ndef save(fig"), FIGURES),
     "train.log_every": (("smoke.yaml", "log_every: 50", "log_every: 25"), {}),
     "train.tau in the config": (("smoke.yaml", "log_every: 50", "log_every: 50\n  tau: 0.006"), DOWNSTREAM_OF_TRAIN),

@@ -52,6 +52,13 @@ def test_default_dry_run_job_counts(fresh):
     assert counts["certify"] == 1 + n_seeds  # the 1-5 ensemble and each member
 
 
+def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
+    counts = planned("all", "--configfile", "configs/double_integrator.yaml", cwd=fresh)
+    assert counts["known_answer"] == 1 and counts["train"] == 3
+    assert "fig4_env" not in counts  # it draws highway scenes
+    assert counts["table1"] == counts["table2"] == 1
+
+
 def test_single_table_target_plans_only_what_table1_needs(fresh):
     counts = planned("results/tables/table1.md", cwd=fresh)
     assert set(counts) == {"train", "calibrate", "quantile", "evaluate", "evaluate_nominal", "table1"}
@@ -73,6 +80,9 @@ def test_single_table_target_plans_only_what_table1_needs(fresh):
         ({"seeds": []}, ["seeds", "minItems"]),
         ({"tables": {"alpha": 0.05}}, ["tables.alpha", "not in alphas"]),
         ({"evaluation": {"subsets": ["1-7"]}}, ["subsets", "1-7", "not in seeds"]),
+        ({"evaluation": {"strategies": ["majority"]}}, ["evaluation.strategies", "unknown strategy 'majority'"]),
+        ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
+        ({"env": {"system": "pendulum"}}, ["system", "enum"]),
     ],
 )
 def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path, override, names):
@@ -91,11 +101,19 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
     for table in ("table1", "table2"):
         for ext in ("csv", "md", "tex"):
             assert (r / "tables" / f"{table}.{ext}").stat().st_size > 0
-    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves"]
+    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves",
+               "coverage_validity", "subsets"]
     figures += [f"member{s}_{k}" for s in range(1, 6) for k in ("training", "scores")]
     for fig in figures:
         for ext in ("pdf", "png"):
             assert (r / "figures" / f"{fig}.{ext}").stat().st_size > 1000
+    audit = pd.read_csv(r / "coverage/summary.csv")
+    # Every member, and the full ensemble in each mode and strategy, at every alpha of the smoke config.
+    assert len(audit) == 2 * (5 + 3 * 2) and set(audit["mode"]) == {"per_member", "bonferroni", "joint"}
+    subsets = pd.read_csv(r / "tables/subsets.csv")
+    assert len(subsets) == 26 * 3 * 2 and subsets.subset.nunique() == 26  # every subset, mode and strategy
+    risk = pd.read_csv(r / "tables/risk.csv")
+    assert len(risk) == 5 + 2 * 3
     assert not list(r.rglob("*.tmp"))  # nothing half-written left behind
 
 
@@ -222,11 +240,13 @@ def smoke_report(smoke_run):
 def test_report_registers_every_figure_once_and_every_table(smoke_report):
     text = smoke_report.read_text()
     registered = re.findall(r'"name": "([^"]+)", "filename": "[^"]+"', text)
-    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves"]
+    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves",
+               "coverage_validity", "subsets"]
     figures += [f"member{s}_{k}" for s in range(1, 6) for k in ("training", "scores")]
     assert sorted(n for n in registered if n.endswith((".png", ".pdf"))) == sorted(f"{f}.png" for f in figures)
     for table in ("table1", "table2"):
         assert {f"{table}.{ext}" for ext in ("csv", "md", "tex")} <= set(registered)
+    assert {"risk.csv", "risk.md", "subsets.csv", "subsets.md"} <= set(registered)
     assert {"summary.csv"} <= set(registered)
     assert "data:image/png;charset=utf8;filename=fig2_robustness.png;base64," in text  # embedded, not linked
 

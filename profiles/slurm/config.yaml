@@ -44,3 +44,18 @@ set-resources:
   fig4_env:
     runtime: 5
     mem_mb: 2000
+  coverage_joint:
+    runtime: 20
+    mem_mb: 4000
+  coverage_audit:
+    runtime: 20
+    mem_mb: 3000
+  subset_cells:
+    runtime: 60
+    mem_mb: 3000
+  risk:
+    runtime: 30
+    mem_mb: 2000
+  known_answer:
+    runtime: 10
+    mem_mb: 2000

@@ -29,6 +29,10 @@ _EXPORTS = {
     "hjcp.risk": ["learn_then_test"],
     "hjcp.coverage": ["deployment_coverage", "fresh_coverage"],
     "hjcp.ensemble_calibration": ["MODES", "joint_calibration", "residuals"],
+    "hjcp.systems": ["SYSTEMS", "Env", "make_env"],
+    "hjcp.double_integrator": ["DoubleIntegrator"],
+    "hjcp.known_answer": ["member_report"],
+    "hjcp.certification": ["run_certification"],
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 __all__ = sorted(_WHERE)

@@ -17,16 +17,18 @@ from torch.utils.flop_counter import FlopCounterMode
 from hjcp.env import Highway
 from hjcp.filters import EnsembleFilter
 from hjcp.member import DDPGMember, build_networks
+from hjcp.paper_values import PAPER_ALPHA
 from hjcp.quality import CURVE_ALPHAS, MAX_VIOLATION
 from hjcp.rollout import simulate
 from hjcp.seeding import stream
+from hjcp.strategies import STRATEGIES
 
 
 def random_members(m: int, hidden: list[int], env: Highway, seed: int = 0) -> list[DDPGMember]:
     """Untrained members with the learner's architecture, normalised on initial states."""
     out = []
     for j in range(m):
-        actor, critic = build_networks(hidden, stream("bench-init", seed, j))
+        actor, critic = build_networks(hidden, env, stream("bench-init", seed, j))
         actor.normalizer.fit(env.sample_initial(4096, generator=stream("bench-norm", seed, j)))
         out.append(DDPGMember(actor, critic, env, gamma=0.95))
     return out
@@ -251,7 +253,7 @@ def bench_risk(args) -> None:
         return make
 
     policies = {f"member{s}": policy([s], "multiple") for s in args.seeds}
-    for strategy in ("multiple", "single"):
+    for strategy in STRATEGIES:
         for mode in MODES:
             policies[f"ensemble{subset_label(args.seeds)}_{strategy} {mode}"] = policy(list(args.seeds), strategy, mode)
     rows = []
@@ -365,7 +367,7 @@ def bench_ensembles(args) -> None:
                                                 pick_generator=stream("joint-pick", *subset)))
             for mode, quantiles in MODES.items():
                 qs = quantiles([scores[s] for s in subset], joint, args.alpha)
-                for strategy in ("multiple", "single"):
+                for strategy in STRATEGIES:
                     e = rates(EnsembleFilter([members[s] for s in subset], qs, strategy, env=env),
                               streams["evaluation"])
                     rows.append({"subset": subset_label(subset), "mode": mode, "strategy": strategy,
@@ -405,7 +407,7 @@ def bench_failures(args) -> None:
     qs = [conformal_quantile(scores[s], args.alpha) for s in seeds]
     x0 = env.sample_initial(args.trials, generator=stream("evaluation", 0))
     alone = [EnsembleFilter([m], [q], env=env) for m, q in zip(members, qs)]
-    for strategy in ("multiple", "single"):
+    for strategy in STRATEGIES:
         d = diagnose(env, EnsembleFilter(members, qs, strategy, env=env), alone, x0, args.window)
         by_seed = ", ".join(f"member{seeds[j]} {d.releases.get(j, 0)}" for j in range(len(seeds)))
         print(f"{strategy}: {d.trials} of {args.trials} trials fail under the ensemble while every member alone "
@@ -456,7 +458,7 @@ def main(argv=None) -> None:
     p = sub.add_parser("rollout", help="batched filter rollouts against a per-trial Python loop")
     p.add_argument("--members", type=int, default=5)
     p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
-    p.add_argument("--strategy", default="multiple", choices=["single", "multiple"])
+    p.add_argument("--strategy", default="multiple", choices=list(STRATEGIES))
     p.add_argument("--trials", type=int, default=10_000)
     p.add_argument("--loop-trials", type=int, default=20)
     p.add_argument("--repeats", type=int, default=5)
@@ -491,20 +493,20 @@ def main(argv=None) -> None:
     c = sub.add_parser("coverage", help="coverage audit of the conformal bound, fresh and at deployment")
     _member_flags(c, n_cal=True)
     c.add_argument("--n-fresh", type=int, default=2000, help="fresh calibration-like states per member")
-    c.add_argument("--alphas", type=float, nargs="+", default=[0.01, 0.06, 0.15])
+    c.add_argument("--alphas", type=float, nargs="+", default=[0.01, PAPER_ALPHA, 0.15])
     c.add_argument("--trials", type=int, default=2000, help="deployment trials")
     c.add_argument("--save-table", default=None)
     c.set_defaults(run=bench_coverage)
     e = sub.add_parser("ensembles", help="every subset's ensemble, both strategies, every mode, vs its best member")
     _member_flags(e, n_cal=True)
-    e.add_argument("--alpha", type=float, default=0.06)
+    e.add_argument("--alpha", type=float, default=PAPER_ALPHA)
     e.add_argument("--max-violation", type=float, default=MAX_VIOLATION, help="the best-member rule's bound")
     e.add_argument("--trials", type=int, default=2000)
     e.add_argument("--save-table", default=None)
     e.set_defaults(run=bench_ensembles)
     f = sub.add_parser("failures", help="the full ensemble's failures where every member alone passes, in counts")
     _member_flags(f, n_cal=True)
-    f.add_argument("--alpha", type=float, default=0.06)
+    f.add_argument("--alpha", type=float, default=PAPER_ALPHA)
     f.add_argument("--window", type=int, default=10, help="steps before the failure whose releases are counted")
     f.add_argument("--trials", type=int, default=2000)
     f.set_defaults(run=bench_failures)

@@ -7,21 +7,23 @@ import torch
 
 from hjcp.conformal import nonconformity_scores
 from hjcp.controller import Member
-from hjcp.env import STATE_NAMES, Highway
+from hjcp.systems import Env
 from hjcp.filters import SwitchingFilter
 from hjcp.rollout import simulate
 
 
 @torch.inference_mode()
 def safe_return(
-    env: Highway, member: Member, x: torch.Tensor, gamma: float, horizon: int = 200
+    env: Env, member: Member, x: torch.Tensor, gamma: float, horizon: int | None = None
 ) -> torch.Tensor:
     """V*(x): the discounted safety return of rolling pi_safe from each row of ``x``.
 
     ``V*(x_i) = (1 - gamma) h(x_i) + gamma min(h(x_i), V*(x_{i+1}))``, ended by
     the first failure state (``V* = h`` there) or, after ``horizon`` steps
-    without failure, by ``V*(x_{i+H}) = V_theta(x_{i+H})``.
+    without failure, by ``V*(x_{i+H}) = V_theta(x_{i+H})``; ``horizon`` defaults to the
+    system's trial length.
     """
+    horizon = env.horizon if horizon is None else int(horizon)
     n = x.shape[0]
     margins = x.new_empty((horizon + 1, n))
     first_failure = torch.full((n,), horizon + 1, dtype=torch.long, device=x.device)
@@ -46,7 +48,7 @@ def safe_return(
 
 
 @torch.inference_mode()
-def visited_states(env: Highway, controller, n: int, *, initial_generator: torch.Generator,
+def visited_states(env: Env, controller, n: int, *, initial_generator: torch.Generator,
                    pick_generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
     """``n`` trajectories of ``controller`` from ``initial_generator``'s states, and one visited state of each
     (the initial and the final one included) drawn uniformly with ``pick_generator``: ``(states, t)``."""
@@ -60,13 +62,13 @@ def visited_states(env: Highway, controller, n: int, *, initial_generator: torch
 
 @torch.inference_mode()
 def calibrate(
-    env: Highway,
+    env: Env,
     member: Member,
     n_cal: int,
     *,
     initial_generator: torch.Generator,
     pick_generator: torch.Generator,
-    horizon: int = 200,
+    horizon: int | None = None,
     gamma: float | None = None,
 ) -> pd.DataFrame:
     """The calibration table of one member: one row per calibration trajectory.
@@ -79,7 +81,7 @@ def calibrate(
     4. the score is ``max(0, V_theta - V*)``.
 
     ``gamma`` defaults to the member's own. Columns: ``trajectory``, ``t``, the
-    ten state coordinates, ``v_theta``, ``v_star``, ``score``.
+    state coordinates (``env.state_names``), ``v_theta``, ``v_star``, ``score``.
     """
     if int(n_cal) != n_cal or n_cal < 1:
         raise ValueError(f"n_cal must be a positive integer, got {n_cal!r}")
@@ -92,7 +94,7 @@ def calibrate(
     score = nonconformity_scores(v_theta, v_star)
 
     table = pd.DataFrame({"trajectory": trials.cpu().numpy(), "t": t.cpu().numpy()})
-    for j, name in enumerate(STATE_NAMES):
+    for j, name in enumerate(env.state_names):
         table[name] = picked[:, j].double().cpu().numpy()
     table["v_theta"] = v_theta.double().cpu().numpy()
     table["v_star"] = v_star.double().cpu().numpy()
@@ -100,7 +102,7 @@ def calibrate(
     return table
 
 
-def calibrate_seeded(env: Highway, member: Member, n_cal: int, seed: int, *, horizon: int = 200) -> pd.DataFrame:
+def calibrate_seeded(env: Env, member: Member, n_cal: int, seed: int, *, horizon: int | None = None) -> pd.DataFrame:
     """``calibrate`` on the workflow's calibration streams of member ``seed`` (its initial states and picks)."""
     from hjcp.seeding import stream
 

@@ -75,6 +75,16 @@ def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
     except WorkflowError as exc:
         detail = " ".join(str(exc).split())
         raise ConfigError(f"{source}: {detail}") from None
+    from hjcp.strategies import config_problems
+    from hjcp.systems import check_options
+
+    problems = config_problems(config)
+    try:
+        check_options(config["env"])
+    except ValueError as exc:
+        problems.append(str(exc))
+    if problems:
+        raise ConfigError(f"{source}: " + "; ".join(problems))
     return config
 
 

@@ -172,3 +172,14 @@ def quantile_record(scores, alpha, seed: int) -> dict:
     q = conformal_quantile(scores, alpha)
     return {"seed": int(seed), "alpha": float(alpha), "n_cal": n, "rank": conformal_rank(n, alpha),
             "q_hat": q if math.isfinite(q) else "inf"}
+
+
+def quantile_entry(record: dict) -> dict:
+    """A ``quantile_record`` summarised with Lemma 1's Beta law of the coverage given the calibration set
+    (``coverage_beta``, its parameters, and ``coverage_mean``); an infinite q_hat covers everything."""
+    entry = {"q_hat": record["q_hat"], "rank": record["rank"]}
+    try:
+        law = coverage_distribution(record["n_cal"], record["alpha"])
+    except ValueError:
+        return {**entry, "coverage_beta": None, "coverage_mean": 1.0}
+    return {**entry, "coverage_beta": [int(law.args[0]), int(law.args[1])], "coverage_mean": float(law.mean())}

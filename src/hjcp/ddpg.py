@@ -31,14 +31,9 @@ from torch import nn
 from hjcp.env import Highway
 from hjcp.member import DDPGMember, build_networks
 from hjcp.networks import Critic
-from hjcp.nominal import nominal_action
+from hjcp.paper_values import PAPER_ALPHA
 from hjcp.seeding import stream
-
-
-# Training-only reset box: every ego position on the road, and the other two vehicles
-# anywhere along the first 20 m, so that close encounters are in the data from the start.
-WIDE_LOW = (0.0, 0.0, 0.5, 0.0, 0.0, 0.5, math.pi / 4, 1.6, 0.0, 0.5)
-WIDE_HIGH = (1.0, 20.0, 2.0, 2.0, 20.0, 3.0, 3 * math.pi / 4, 2.0, 20.0, 1.5)
+from hjcp.systems import Env
 
 
 # Fields set by the job that runs the training, not by the config's `train:` section.
@@ -68,7 +63,7 @@ class DDPGConfig:
     n_envs: int = 64  # environments stepped in one batch by the collector
     switching_fraction: float = 0.5  # share of environments that run the q = 0 switching rule
     switching_threshold_max: float = 3.0  # switching envs draw q ~ U[0, max] per episode (0: the paper's q = 0)
-    wide_reset_fraction: float = 0.0  # share of resets drawn from WIDE_LOW..WIDE_HIGH, not the paper's box
+    wide_reset_fraction: float = 0.0  # share of resets drawn from the system's training_reset box, not the trial box
     updates_per_step: int = 4  # gradient updates per batched environment step
     total_updates: int = 45_000  # gradient updates of the whole run (the budget)
     warmup_steps: int = 250  # batched steps of nominal/random data before the first update
@@ -82,7 +77,7 @@ class DDPGConfig:
     eval_every: int = 2_500  # updates between validations (and checkpoint candidates)
     eval_trials: int = 500  # held-out trials of each validation
     eval_threshold: float = 0.0  # switching threshold q of the validation filter (when eval_alpha is null)
-    eval_alpha: float | None = 0.06  # if set, validate at the calibrated q_hat(eval_alpha) instead
+    eval_alpha: float | None = PAPER_ALPHA  # if set, validate at the calibrated q_hat(eval_alpha) instead
     eval_calibration: int = 1_000  # calibration trajectories behind that q_hat
     select_after: float = 0.3  # fraction of training before a checkpoint can be chosen
     log_every: int = 500  # updates between CSV log rows (logging only: hjcp.provenance.LOGGING_ONLY)
@@ -168,10 +163,10 @@ def backup_target(h_x: torch.Tensor, h_next: torch.Tensor, v_next: torch.Tensor,
 class ReplayBuffer:
     """A ring buffer of ``(x, u, x')`` in preallocated tensors; h is recomputed from the states."""
 
-    def __init__(self, capacity: int, device: torch.device):
-        self.x = torch.empty((capacity, 10), device=device)
-        self.u = torch.empty((capacity, 2), device=device)
-        self.x_next = torch.empty((capacity, 10), device=device)
+    def __init__(self, capacity: int, state_dim: int, action_dim: int, device: torch.device):
+        self.x = torch.empty((capacity, state_dim), device=device)
+        self.u = torch.empty((capacity, action_dim), device=device)
+        self.x_next = torch.empty((capacity, state_dim), device=device)
         self.capacity, self.size, self.cursor = capacity, 0, 0
 
     def add(self, x: torch.Tensor, u: torch.Tensor, x_next: torch.Tensor) -> None:
@@ -204,11 +199,9 @@ class _Collector:
     random action. Episodes restart on failure, success or the horizon.
     """
 
-    def __init__(self, env: Highway, cfg: DDPGConfig, generator: torch.Generator):
+    def __init__(self, env: Env, cfg: DDPGConfig, generator: torch.Generator):
         self.env, self.cfg, self.g = env, cfg, generator
         n = cfg.n_envs
-        self.low = torch.tensor(WIDE_LOW, device=generator.device)
-        self.high = torch.tensor(WIDE_HIGH, device=generator.device)
         self.x = self._fresh(n)
         self.t = torch.zeros(n, dtype=torch.long, device=self.x.device)
         self.switching = torch.arange(n, device=self.x.device) < round(cfg.switching_fraction * n)
@@ -219,14 +212,14 @@ class _Collector:
 
     def _fresh(self, n: int) -> torch.Tensor:
         paper = self.env.sample_initial(n, generator=self.g)
-        wide = self.low + (self.high - self.low) * torch.rand(n, 10, generator=self.g, device=self.g.device)
+        wide = self.env.training_reset(n, generator=self.g)
         use_wide = torch.rand(n, generator=self.g, device=self.g.device) < self.cfg.wide_reset_fraction
         return torch.where(use_wide[:, None], wide, paper)
 
     def step(self, actor: nn.Module | None, critic: nn.Module | None) -> tuple[torch.Tensor, ...]:
         x, cfg, g = self.x, self.cfg, self.g
-        u_nom = nominal_action(x)
-        random_u = torch.rand(x.shape[0], 2, generator=g, device=x.device) * 2 - 1
+        u_nom = self.env.nominal_action(x)
+        random_u = torch.rand(x.shape[0], self.env.action_dim, generator=g, device=x.device) * 2 - 1
         if actor is None:  # warm-up: the switching share drives nominally, the rest at random
             u = torch.where(self.switching[:, None], u_nom, random_u)
         else:
@@ -234,7 +227,7 @@ class _Collector:
                 u_safe = actor(x)
                 x_pred = self.env.step(x, u_nom)
                 nominal_ok = critic(x_pred, actor(x_pred)) - self.threshold > 0
-                noise = cfg.exploration_noise * torch.randn(x.shape[0], 2, generator=g, device=x.device)
+                noise = cfg.exploration_noise * torch.randn(x.shape[0], self.env.action_dim, generator=g, device=x.device)
                 explore = (u_safe + noise).clamp(-1, 1)
                 pick_random = torch.rand(x.shape[0], generator=g, device=x.device) < cfg.random_action_prob
                 explore = torch.where(pick_random[:, None], random_u, explore)
@@ -276,12 +269,14 @@ def _lr_factor(cfg: DDPGConfig, update: int) -> float:
 class _Learner:
     """The actor, the critic(s), their targets and optimisers, and one gradient update of each."""
 
-    def __init__(self, cfg: DDPGConfig, env: Highway, generator: torch.Generator, device: torch.device):
+    def __init__(self, cfg: DDPGConfig, env: Env, generator: torch.Generator, device: torch.device):
         self.cfg, self.env = cfg, env
-        self.actor, critic = build_networks(cfg.hidden_sizes, generator)
+        if cfg.progress_weight and not callable(getattr(env, "progress", None)):
+            raise ValueError(f"train.progress_weight needs a system with progress(x, u); {env.name} has none")
+        self.actor, critic = build_networks(cfg.hidden_sizes, env, generator)
         self.critics = [critic]
         if cfg.twin_critics:
-            self.critics.append(Critic(self.actor.normalizer, cfg.hidden_sizes, generator))
+            self.critics.append(Critic(self.actor.normalizer, cfg.hidden_sizes, env.action_dim, generator))
         self.actor.to(device), [c.to(device) for c in self.critics]
         self.actor_target, self.critic_targets = copy.deepcopy((self.actor, self.critics))
         self.actor_params = list(self.actor.net.parameters())
@@ -353,7 +348,7 @@ def best_success(metrics: dict[str, float], update: int) -> tuple:
 def train(
     cfg: DDPGConfig,
     seed: int,
-    env: Highway | None = None,
+    env: Env | None = None,
     log: Callable[[str], None] = print,
     validate: Validator | None = None,
     rank: Callable[[dict[str, float], int], tuple] = best_success,
@@ -376,7 +371,7 @@ def train(
     learner = _Learner(cfg, env, stream("init", seed, device=device), device)
     probe_x = env.sample_initial(cfg.probe_states, generator=stream("probe", seed, device=device))
 
-    buffer = ReplayBuffer(cfg.buffer_size, device)
+    buffer = ReplayBuffer(cfg.buffer_size, env.state_dim, env.action_dim, device)
     collector = _Collector(env, cfg, g_data)
     for _ in range(cfg.warmup_steps):
         buffer.add(*collector.step(None, None))

@@ -23,12 +23,16 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-import torch
+from typing import TYPE_CHECKING
 
-from hjcp.calibration import safe_return, visited_states
+import numpy as np
+
 from hjcp.conformal import conformal_quantile
-from hjcp.filters import EnsembleFilter
+
+if TYPE_CHECKING:
+    import torch
+
+# Importing this module needs no torch, so that the workflow can list the modes when it parses.
 
 
 @dataclass(frozen=True)
@@ -43,14 +47,19 @@ class JointCalibration:
         return [float(s * q) for s in self.sigma]
 
 
-@torch.inference_mode()
 def residuals(env, members: Sequence, n: int, *, initial_generator: torch.Generator,
-              pick_generator: torch.Generator, horizon: int = 200) -> torch.Tensor:
+              pick_generator: torch.Generator, horizon: int | None = None) -> torch.Tensor:
     """``(n, M)`` residuals ``V_j(x) - V*_j(x)`` at one visited state of each of ``n`` trajectories of the
     ensemble's training-time switching rule (Algorithm 2 with every q = 0, multiple)."""
-    switching = EnsembleFilter(list(members), [0.0] * len(members), "multiple", env=env)
-    x, _ = visited_states(env, switching, n, initial_generator=initial_generator, pick_generator=pick_generator)
-    return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
+    import torch
+
+    from hjcp.calibration import safe_return, visited_states
+    from hjcp.filters import EnsembleFilter
+
+    with torch.inference_mode():
+        switching = EnsembleFilter(list(members), [0.0] * len(members), "multiple", env=env)
+        x, _ = visited_states(env, switching, n, initial_generator=initial_generator, pick_generator=pick_generator)
+        return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
 
 
 def joint_calibration(r: torch.Tensor, scale_share: float = 0.5) -> JointCalibration:

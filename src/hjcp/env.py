@@ -29,9 +29,37 @@ ONCOMING_CHOICES = ("front", "lateral")
 INITIAL_LOW = (0.0, 10.0, 0.5, 0.3, 0.0, 0.5, math.pi / 4, 1.6, 5.0, 0.5)
 INITIAL_HIGH = (1.0, 15.0, 2.0, 1.7, 5.0, 3.0, 3 * math.pi / 4, 2.0, 10.0, 1.5)
 
+# Training-only reset box: every ego position on the road, and the other two vehicles
+# anywhere along the first 20 m, so that close encounters are in the data from the start.
+WIDE_LOW = (0.0, 0.0, 0.5, 0.0, 0.0, 0.5, math.pi / 4, 1.6, 0.0, 0.5)
+WIDE_HIGH = (1.0, 20.0, 2.0, 2.0, 20.0, 3.0, 3 * math.pi / 4, 2.0, 20.0, 1.5)
+
+FEATURE_DIM = 16
+
+
+def state_features(x: torch.Tensor) -> torch.Tensor:
+    """The raw state plus the ego-relative positions of both vehicles and (cos, sin) of the heading.
+
+    The failure margin depends on the state through these differences; handing
+    them to the network saves it learning the subtraction.
+    """
+    theta = x[..., THETA_E]
+    extra = torch.stack(
+        (
+            x[..., X_E] - x[..., X_F],
+            x[..., Y_E] - x[..., Y_F],
+            x[..., X_E] - x[..., X_L],
+            x[..., Y_E] - x[..., Y_L],
+            torch.cos(theta),
+            torch.sin(theta),
+        ),
+        dim=-1,
+    )
+    return torch.cat((x, extra), dim=-1)
+
 
 class Highway:
-    """Triple-vehicle highway take-over task (paper Appendix A).
+    """Triple-vehicle highway take-over task (paper Appendix A); an ``hjcp.systems.Env``.
 
     Parameters
     ----------
@@ -46,6 +74,12 @@ class Highway:
         success, the distance below which two vehicles collide, and the road's
         ``(x_min, x_max)``.
     """
+
+    name = "highway"
+    state_dim = STATE_DIM
+    action_dim = ACTION_DIM
+    state_names = STATE_NAMES
+    feature_dim = FEATURE_DIM
 
     def __init__(
         self,
@@ -103,6 +137,21 @@ class Highway:
         high = torch.tensor(INITIAL_HIGH, dtype=dtype, device=device)
         u = torch.rand((int(n), STATE_DIM), generator=generator, dtype=dtype, device=device)
         return low + (high - low) * u
+
+    def training_reset(self, n: int, *, generator: torch.Generator) -> torch.Tensor:
+        """``n`` states drawn uniformly from ``WIDE_LOW..WIDE_HIGH``, on the generator's device."""
+        low = torch.tensor(WIDE_LOW, device=generator.device)
+        high = torch.tensor(WIDE_HIGH, device=generator.device)
+        return low + (high - low) * torch.rand(int(n), STATE_DIM, generator=generator, device=generator.device)
+
+    def nominal_action(self, x: torch.Tensor) -> torch.Tensor:
+        """pi_nom(x): ``hjcp.nominal.nominal_action``."""
+        from hjcp.nominal import nominal_action
+
+        return nominal_action(x)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        return state_features(x)
 
     def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """One explicit-Euler step; returns a new tensor.

@@ -1,4 +1,4 @@
-"""Evaluation cells (alpha x controller) and Phase 2 certification runs, with interval summaries.
+"""Evaluation cells (alpha x controller) and their interval summaries; Phase 2 runs are in ``hjcp.certification``.
 
 Controllers are named so that a file name says what ran:
 
@@ -18,14 +18,19 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from hjcp.conformal import certify, wilson_interval
+from hjcp.conformal import wilson_interval
 from hjcp.io import read_quantile
+from hjcp.strategies import pattern as strategy_pattern
 
 # Naming and summaries need no torch (the Snakefile imports this module); the functions
 # that build and run controllers import it when called.
 
-CONTROLLER_PATTERN = r"nominal|member\d+|ensemble\d+(?:(?:-|\+)\d+)*_(?:single|multiple)"
-_ENSEMBLE = re.compile(r"ensemble(?P<subset>\d+(?:(?:-|\+)\d+)*)_(?P<strategy>single|multiple)")
+CONTROLLER_PATTERN = rf"nominal|member\d+|ensemble\d+(?:(?:-|\+)\d+)*_(?:{strategy_pattern()})"
+
+
+def _ensemble_name(name: str):
+    # Built on each call (it is cheap), so that a strategy registered at run time is a valid name too.
+    return re.fullmatch(rf"ensemble(?P<subset>\d+(?:(?:-|\+)\d+)*)_(?P<strategy>{strategy_pattern()})", name)
 
 
 @dataclass(frozen=True)
@@ -78,7 +83,7 @@ def parse_controller(name: str) -> ControllerSpec:
         return ControllerSpec("nominal")
     if re.fullmatch(r"member\d+", name):
         return ControllerSpec("member", (int(name[len("member"):]),))
-    match = _ENSEMBLE.fullmatch(name)
+    match = _ensemble_name(name)
     if match:
         return ControllerSpec("ensemble", parse_subset(match["subset"]), match["strategy"])
     raise ValueError(f"controller {name!r}: expected 'nominal', 'member<seed>' or 'ensemble<subset>_<strategy>'")
@@ -93,11 +98,12 @@ def alpha_label(alpha: float) -> str:
 
 def build_controller(spec: ControllerSpec, members: Mapping[int, object], quantiles: Mapping[int, float], env):
     """The controller ``spec`` names: pi_nom, Algorithm 1 on one member, or Algorithm 2 on several."""
-    from hjcp.filters import STRATEGIES, EnsembleFilter, SwitchingFilter
+    from hjcp.filters import EnsembleFilter, SwitchingFilter
+    from hjcp.strategies import STRATEGIES
     from hjcp.nominal import NominalController
 
     if spec.kind == "nominal":
-        return NominalController()
+        return NominalController(env)
     missing = [s for s in spec.members if s not in members or s not in quantiles]
     if missing:
         raise ValueError(f"{spec.name}: no member or quantile for seeds {missing}")
@@ -117,17 +123,17 @@ def initial_states(env, trials: int, stream_name: str, *keys: int, device: str =
     return env.sample_initial(int(trials), generator=stream(stream_name, *keys, device=device))
 
 
-def _load_controller(spec, member_paths, quantile_paths, env_options, device, alpha=None):
-    from hjcp.env import Highway
+def load_controller(spec, member_paths, quantile_paths, env_options, device, alpha=None):
     from hjcp.member import load_member
+    from hjcp.systems import make_env
 
-    env = Highway(**(env_options or {}))
+    env = make_env(env_options)
     members = {int(s): load_member(p, device) for s, p in member_paths.items()}
     quantiles = {int(s): read_quantile(p, alpha) for s, p in quantile_paths.items()}
     return env, build_controller(spec, members, quantiles, env)
 
 
-def _named(spec: ControllerSpec, simulate, *args):
+def run_named(spec: ControllerSpec, simulate, *args):
     """``simulate(*args)``, with the controller's workflow name in a non-finite-state error."""
     from hjcp.rollout import NonFiniteStateError
 
@@ -154,8 +160,8 @@ def run_cell(
     from hjcp.rollout import simulate
 
     spec = parse_controller(controller_name)
-    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
-    out = _named(spec, simulate, env, controller, initial_states(env, trials, stream_name, seed, device=device))
+    env, controller = load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
+    out = run_named(spec, simulate, env, controller, initial_states(env, trials, stream_name, seed, device=device))
     frame = out.to_frame()
     frame.insert(0, "controller", spec.name)
     frame.insert(1, "kind", spec.kind)
@@ -181,35 +187,4 @@ def summarize(trials: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
             "success_rate": s / n, "success_low": s_lo, "success_high": s_hi,
             "safe_fraction": float(cell.safe_fraction.mean()),
         })
-    return pd.DataFrame(rows)
-
-
-# -- Phase 2 -----------------------------------------------------------------------------------
-
-def run_certification(
-    controller_name: str,
-    member_paths: Mapping[int, str | os.PathLike],
-    quantile_paths: Mapping[int, str | os.PathLike],
-    *,
-    alpha: float,
-    n_cert: Sequence[int],
-    delta: float,
-    seed: int,
-    env_options: dict | None = None,
-    device: str = "cpu",
-) -> pd.DataFrame:
-    """Theorem 1 for one policy: for each N_cert, N_cert fresh trials (their own stream) and the certificate."""
-    from hjcp.rollout import simulate
-
-    spec = parse_controller(controller_name)
-    env, controller = _load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
-    rows = []
-    for n in n_cert:
-        x0 = initial_states(env, int(n), "certification", seed, int(n), device=device)
-        out = _named(spec, simulate, env, controller, x0)
-        k = int((out.margin_min <= 0).sum())  # J <= 0: some visited state in the failure set
-        c = certify(int(n), k, delta)
-        rows.append({"policy": spec.name, "alpha": float(alpha), "n_cert": c.n, "k": c.k, "beta_a": c.a,
-                     "beta_b": c.b, "mean": c.mean, "delta": c.delta, "lower_bound": c.lower,
-                     "empirical_safe_rate": (c.n - c.k) / c.n})
     return pd.DataFrame(rows)

@@ -55,7 +55,7 @@ def robustness(summary: pd.DataFrame, controllers: Sequence[str], titles: Sequen
         ax.set_ylim(0, 1.05)
     axes[0].set_ylabel(f"rate over {int(summary.trials.max())} trials")
     axes[0].legend(loc="center left", fontsize=7)
-    fig.suptitle("Violation and success rates of the ensemble (multiple) and each member (Algorithm 1); "
+    fig.suptitle("Violation and success rates of the ensemble (Algorithm 2) and each member (Algorithm 1); "
                  "bars show 95% Wilson intervals", fontsize=9)
     fig.tight_layout()
     return fig
@@ -93,11 +93,15 @@ def alpha_curves(summary: pd.DataFrame, controllers: Sequence[str], titles: Sequ
     return fig
 
 
-def strategies(summary: pd.DataFrame, multiple: str, single: str):
-    """Fig. 3a: single against multiple across alpha, as line plots with intervals and as the paper's radar."""
+# The paper's caption: the radar's rings step by 0.2 for success and by 0.04 for violation.
+RADAR_RING_STEP = {"success": 0.2, "violation": 0.04}
+
+
+def strategies(summary: pd.DataFrame, controllers: Mapping[str, str]):
+    """Fig. 3a: the ensemble's strategies against each other across alpha, as line plots with intervals and
+    as the paper's radar. ``controllers`` maps a strategy's name to its controller in ``summary``."""
     fig = plt.figure(figsize=(9, 7))
-    frames = {name: summary[summary.controller == c].sort_values("alpha")
-              for name, c in (("multiple", multiple), ("single", single))}
+    frames = {name: summary[summary.controller == c].sort_values("alpha") for name, c in controllers.items()}
     for col, metric in enumerate(("success", "violation")):
         ax = fig.add_subplot(2, 2, col + 1)
         for name, cells in frames.items():
@@ -109,16 +113,21 @@ def strategies(summary: pd.DataFrame, multiple: str, single: str):
         ax.set_ylim(bottom=0)
         ax.legend()
         radar = fig.add_subplot(2, 2, col + 3, projection="polar")
-        alphas = frames["multiple"].alpha.to_numpy()
+        alphas = next(iter(frames.values())).alpha.to_numpy()
         angles = np.linspace(0, 2 * np.pi, len(alphas), endpoint=False)
         for name, cells in frames.items():
             r = cells[f"{metric}_rate"].to_numpy()
             radar.plot(np.append(angles, angles[0]), np.append(r, r[0]), marker="o", label=name)
-        top = max(float(max(f[f"{metric}_rate"].max() for f in frames.values())) * 1.1, 0.05)
-        radar.set_ylim(0, min(top, 1.0))  # the centre is 0, as in the paper
+        step = RADAR_RING_STEP[metric]
+        largest = float(max(f[f"{metric}_rate"].max() for f in frames.values()))
+        top = min(step * max(np.ceil(largest / step - 1e-9), 1), 1.0)
+        radar.set_ylim(0, top)  # the centre is 0, as in the paper
+        radar.set_yticks(np.arange(step, top + step / 2, step))
+        radar.set_yticklabels([f"{r:.2f}" for r in np.arange(step, top + step / 2, step)], fontsize=7)
+        radar.set_rlabel_position(90 / len(alphas))  # the ring labels sit between two alpha spokes
         radar.set_xticks(angles, [f"α={a:g}" for a in alphas], fontsize=7)
         radar.set_title(f"{metric.capitalize()} (radar, as in the paper)", fontsize=9)
-    fig.suptitle(f"Ensemble switching strategies: {multiple} vs {single}", fontsize=10)
+    fig.suptitle("Ensemble switching strategies: " + " vs ".join(controllers.values()), fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -146,7 +155,26 @@ def certificate(cert: pd.DataFrame, policy: str):
     return fig
 
 
-def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray, int]], road=(0.0, 2.0)):
+def scene_runs(env, controllers: Mapping[str, object], candidates) -> tuple[np.ndarray, dict]:
+    """Fig. 4's trials: the first candidate initial state on which pi_nom alone fails (the case a filter is
+    for; the first candidate if none fails), run under each titled controller. ``controllers`` starts with
+    pi_nom. Returns ``x0`` and ``runs`` as ``environment`` takes them."""
+    from hjcp.rollout import simulate
+
+    first = next(iter(controllers.values()))
+    failing = simulate(env, first, candidates).violated.nonzero().squeeze(1)
+    x0 = candidates[failing[:1]] if failing.numel() else candidates[:1]
+    runs = {}
+    for title, ctrl in controllers.items():
+        out = simulate(env, ctrl, x0, record=True)
+        verdict = "violation" if out.violated.item() else "success" if out.success.item() else "timed out"
+        runs[f"{title}\n{verdict} after {out.steps.item()} steps"] = (
+            out.states[:, 0].cpu().numpy(), out.sources[:, 0].cpu().numpy(), int(out.steps.item()))
+    return x0[0].cpu().numpy(), runs
+
+
+def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray, int]], road=(0.0, 2.0),
+                goal_y: float = 20.0):
     """Fig. 4: the road, the vehicles at x0 (filled) and where each run ended (hollow), the ego's path
     under each controller, the steps on pi_safe and the switch points.
 
@@ -159,8 +187,8 @@ def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray,
         end = states[-1]
         ax.axvspan(road[0] - 0.6, road[0], color="0.85")
         ax.axvspan(road[1], road[1] + 0.6, color="0.85")
-        ax.axhline(20.0, color="green", ls=":", lw=1)
-        ax.text(road[0] + 0.05, 20.3, "goal y = 20", color="green", fontsize=7)
+        ax.axhline(goal_y, color="green", ls=":", lw=1)
+        ax.text(road[0] + 0.05, goal_y + 0.3, f"goal y = {goal_y:g}", color="green", fontsize=7)
         for xi, yi, color, name in ((X_F, Y_F, "tab:red", "front"), (X_L, Y_L, "tab:purple", "lateral")):
             ax.plot(states[:, xi], states[:, yi], color=color, lw=1, ls="--")
             ax.add_patch(Circle((x0[xi], x0[yi]), 0.25, color=color, alpha=0.6, label=f"{name} vehicle at t=0"))
@@ -227,5 +255,74 @@ def score_histogram(scores: np.ndarray, quantiles: Mapping[str, float], seed: in
     ax.set_title(f"Member {seed}: {len(scores)} calibration scores, {np.mean(scores == 0):.0%} are 0 "
                  "(not drawn)", fontsize=9)
     ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def coverage_validity(audit: pd.DataFrame):
+    """The validity figure: coverage against its target 1 - alpha, with the diagonal where they are equal,
+    for (a) fresh calibration-like states and (b) deployed states; members, and the ensemble per mode."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), sharey=True)
+    groups = [("members (Algorithm 1)", audit[audit.kind == "member"])]
+    for mode, rows in audit[audit.kind == "ensemble"].groupby("mode", sort=False):
+        for strategy, cells in rows.groupby("strategy", sort=False):
+            groups.append((f"ensemble, {mode}, {strategy}", cells))
+    low = float(audit.target.min())
+    for ax, (kind, title) in zip(axes, (("fresh", "(a) fresh calibration-like states"),
+                                        ("deployed", "(b) deployed states x_next"))):
+        ax.plot([low, 1], [low, 1], color="0.4", ls="--", lw=1, label="coverage = 1 - α")
+        for i, (label, rows) in enumerate(groups):
+            rows = rows.dropna(subset=[kind])
+            if rows.empty:
+                continue
+            if label.startswith("members"):
+                for _, r in rows.groupby("policy"):
+                    ax.plot(r.target, r[kind], color="0.6", lw=0.8, marker=".", ms=4)
+                ax.plot([], [], color="0.6", marker=".", label=label)
+                continue
+            ax.errorbar(rows.target, rows[kind], yerr=[rows[kind] - rows[f"{kind}_low"],
+                                                       rows[f"{kind}_high"] - rows[kind]],
+                        marker="o", ms=3, capsize=2, lw=1, label=label)
+        ax.set_xlabel("1 - α (target)")
+        ax.set_title(title, fontsize=9)
+    axes[0].set_ylabel("coverage (95% Wilson intervals)")
+    axes[1].legend(fontsize=7, loc="lower right")
+    fig.suptitle("Validity of the conformal bound: on or above the diagonal is valid", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def subsets(table: pd.DataFrame):
+    """Every ensemble of two or more members against its members' mean and its best member: violation (top)
+    and success (bottom), one column per calibration mode, strategies in colour, 95% Wilson intervals."""
+    modes = list(dict.fromkeys(table["mode"]))
+    from hjcp.evaluation import parse_subset
+
+    order = sorted(set(table.subset), key=lambda label: (len(parse_subset(label)), parse_subset(label)))
+    x = {s: i for i, s in enumerate(order)}
+    fig, axes = plt.subplots(2, len(modes), figsize=(5.2 * len(modes), 6.4), sharex=True, squeeze=False)
+    for col, mode in enumerate(modes):
+        rows = table[table["mode"] == mode]
+        for row, metric in enumerate(("violation", "success")):
+            ax = axes[row, col]
+            reference = rows.drop_duplicates("subset")
+            xs = reference.subset.map(x)
+            ax.scatter(xs, reference[f"mean_{metric}"], marker="_", s=80, color="0.5", label="members' mean")
+            ax.errorbar(xs, reference[f"best_{metric}"],
+                        yerr=[reference[f"best_{metric}"] - reference[f"best_{metric}_low"],
+                              reference[f"best_{metric}_high"] - reference[f"best_{metric}"]],
+                        fmt="x", color="black", ms=5, capsize=2, lw=0.8, label="best member")
+            for k, (strategy, cells) in enumerate(rows.groupby("strategy", sort=False)):
+                offset = 0.18 * (k + 1)
+                ax.errorbar(cells.subset.map(x) + offset, cells[metric],
+                            yerr=[cells[metric] - cells[f"{metric}_low"], cells[f"{metric}_high"] - cells[metric]],
+                            fmt="o", ms=3, capsize=2, lw=0.8, label=f"ensemble, {strategy}")
+            ax.set_title(f"{metric} rate, {mode} calibration", fontsize=9)
+            if col == 0:
+                ax.set_ylabel(f"{metric} rate")
+    for ax in axes[-1]:
+        ax.set_xticks(range(len(order)), order, rotation=90, fontsize=6)
+    axes[0, -1].legend(fontsize=7)
+    fig.suptitle(f"All {len(order)} ensembles of two or more members at α = {table.alpha.iloc[0]:g}", fontsize=10)
     fig.tight_layout()
     return fig

@@ -8,10 +8,8 @@ from collections.abc import Sequence
 import torch
 
 from hjcp.controller import NOMINAL, Controller, Decision, Member
-from hjcp.env import Highway
-from hjcp.nominal import nominal_action
-
-STRATEGIES = ("single", "multiple")
+from hjcp.strategies import strategy as lookup_strategy
+from hjcp.systems import Env
 
 
 class EnsembleFilter(Controller):
@@ -32,7 +30,7 @@ class EnsembleFilter(Controller):
     member's positive bound hands control back to pi_nom. The two differ only
     on steps where some other member, not ``j*``, judges the nominal step safe.
 
-    ``single`` keeps its active member per trial; ``reset(n)`` clears it.
+    A sticky strategy (``single``) keeps its active member per trial; ``reset(n)`` clears it.
     Ties in the argmax go to the lowest member index. A quantile of ``+inf``
     (the conformal rank exceeded the calibration set) makes that member's
     bound ``-inf``: it never vouches for pi_nom.
@@ -41,9 +39,9 @@ class EnsembleFilter(Controller):
     ----------
     members: objects with ``value(x) -> (n,)`` and ``action(x) -> (n, 2)``.
     quantiles: one calibrated ``q_hat_j(alpha)`` per member.
-    strategy: ``"single"`` or ``"multiple"``.
-    env: supplies the one-step prediction ``f``. Defaults to the first
-        member's ``env`` attribute when it has one, else ``Highway()``.
+    strategy: a name in ``hjcp.strategies.STRATEGIES`` (``"single"``, ``"multiple"``).
+    env: supplies pi_nom and the one-step prediction ``f`` (an ``hjcp.systems.Env``).
+        Defaults to the first member's ``env`` attribute when it has one, else ``Highway()``.
     """
 
     def __init__(
@@ -52,7 +50,7 @@ class EnsembleFilter(Controller):
         quantiles: Sequence[float],
         strategy: str = "multiple",
         *,
-        env: Highway | None = None,
+        env: Env | None = None,
     ):
         members = list(members)
         quantiles = [float(q) for q in quantiles]
@@ -62,15 +60,18 @@ class EnsembleFilter(Controller):
             raise ValueError(f"got {len(members)} members but {len(quantiles)} quantiles")
         if any(math.isnan(q) for q in quantiles):
             raise ValueError(f"quantiles must not be NaN, got {quantiles}")
-        if strategy not in STRATEGIES:
-            raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+        self._strategy = lookup_strategy(strategy)
         for j, m in enumerate(members):
             if not isinstance(m, Member):
                 raise TypeError(f"member {j} ({type(m).__name__}) lacks value(x) and action(x)")
         self.members = members
         self.quantiles = quantiles
         self.strategy = strategy
-        self.env = env if env is not None else getattr(members[0], "env", None) or Highway()
+        if env is None:
+            from hjcp.env import Highway
+
+            env = getattr(members[0], "env", None) or Highway()
+        self.env = env
         self._active: torch.Tensor | None = None
 
     def reset(self, n: int) -> None:
@@ -81,16 +82,14 @@ class EnsembleFilter(Controller):
         return torch.stack([m.value(x_next) - q for m, q in zip(self.members, self.quantiles)])
 
     def decide(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> Decision:
-        u_nom = nominal_action(x)
+        u_nom = self.env.nominal_action(x)
         bounds = self.lower_bounds(self.env.step(x, u_nom))
         best_bound, best = bounds.max(dim=0)
         needs_safe = ~(best_bound > 0)  # NaN bounds count as unsafe
-        chosen = best
-        if self.strategy == "single":
-            active = self._active_rows(rows, x)
-            chosen = torch.where(active != NOMINAL, active, best)
+        sticky = self._strategy.sticky
+        chosen = self._strategy.choose(bounds, best, self._active_rows(rows, x) if sticky else None)
         source = torch.where(needs_safe, chosen, torch.full_like(chosen, NOMINAL))
-        if self.strategy == "single":
+        if sticky:
             self._store_active(rows, source)
 
         u = u_nom.clone()
@@ -127,7 +126,7 @@ class SwitchingFilter(EnsembleFilter):
     ``q = 0`` gives the training-time switching rule.
     """
 
-    def __init__(self, member: Member, q: float, *, env: Highway | None = None):
+    def __init__(self, member: Member, q: float, *, env: Env | None = None):
         super().__init__([member], [q], "multiple", env=env)
 
     def __repr__(self) -> str:

@@ -95,28 +95,28 @@ def _exact_indices(frame: pd.DataFrame, column: str, n: int, path, rule: str) ->
 CALIBRATION_COLUMNS = ("trajectory", "t", "v_theta", "v_star", "score")
 
 
-def read_calibration(path: str | os.PathLike, n_cal: int | None = None) -> pd.DataFrame:
+def read_calibration(path: str | os.PathLike, n_cal: int | None = None, rule: str = "calibrate") -> pd.DataFrame:
     """A calibration table: one row per trajectory, finite values, scores ``>= 0``, ``n_cal`` rows if given."""
-    frame = read_table(path, CALIBRATION_COLUMNS, "calibrate")
+    frame = read_table(path, CALIBRATION_COLUMNS, rule)
     n = len(frame)
     if n == 0:
-        raise artifact_error(path, "holds no calibration rows", "calibrate")
+        raise artifact_error(path, "holds no calibration rows", rule)
     if n_cal is not None and n != n_cal:
-        raise artifact_error(path, f"holds {n} calibration rows, the config asks for n_cal = {n_cal}", "calibrate")
-    _exact_indices(frame, "trajectory", n, path, "calibrate")
+        raise artifact_error(path, f"holds {n} calibration rows, the config asks for n_cal = {n_cal}", rule)
+    _exact_indices(frame, "trajectory", n, path, rule)
     for column in ("v_theta", "v_star"):
-        _finite(frame, column, path, "calibrate")
-    scores = _finite(frame, "score", path, "calibrate")
+        _finite(frame, column, path, rule)
+    scores = _finite(frame, "score", path, rule)
     negative = np.flatnonzero(scores < 0)
     if negative.size:
         raise artifact_error(path, f"{negative.size} negative score(s) (first {scores[negative[0]]:g} in data row "
-                                   f"{negative[0] + 1}); a score max(0, V - V*) is >= 0", "calibrate")
+                                   f"{negative[0] + 1}); a score max(0, V - V*) is >= 0", rule)
     return frame
 
 
-def read_scores(path: str | os.PathLike, n_cal: int | None = None) -> np.ndarray:
-    """The checked nonconformity scores of a calibration table."""
-    return read_calibration(path, n_cal).score.to_numpy(dtype=float)
+def read_scores(path: str | os.PathLike, n_cal: int | None = None, rule: str = "calibrate") -> np.ndarray:
+    """The checked nonconformity scores of a calibration table (written by ``rule``)."""
+    return read_calibration(path, n_cal, rule).score.to_numpy(dtype=float)
 
 
 # -- quantiles (rule quantile) -----------------------------------------------------------------

@@ -12,12 +12,15 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
-from hjcp.io import read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv, write_json
+from hjcp.io import (artifact_error, atomic_write, read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv,
+                     write_json)
 
 
-TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "evaluate_selection", "certify", "fig4_env"}
+TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "evaluate_selection", "certify", "fig4_env",
+               "known_answer", "coverage_fresh", "coverage_joint", "coverage_audit", "risk", "subset_cells"}
 
 
 @contextlib.contextmanager
@@ -38,14 +41,14 @@ def job(snakemake):
             raise
 
 
-def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int, env: dict, device: str) -> None:
+def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int | None, env: dict, device: str) -> None:
     from hjcp.calibration import calibrate_seeded
     from hjcp.config import resolve_device
-    from hjcp.env import Highway
     from hjcp.member import load_member
+    from hjcp.systems import make_env
 
     member = load_member(member_path, resolve_device(device))
-    table = calibrate_seeded(Highway(**env), member, n_cal, seed, horizon=horizon)
+    table = calibrate_seeded(make_env(env), member, n_cal, seed, horizon=horizon)
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} calibration states, mean score {table.score.mean():.4f}")
 
@@ -61,22 +64,14 @@ def quantile_job(calibration_csv, out_json, *, seed: int, alpha: float, n_cal: i
 
 def quantiles_job(inputs: Sequence[str], out_json, *, seed: int) -> None:
     """Gather one member's per-alpha quantiles, adding Lemma 1's Beta law of the conditional coverage."""
-    from hjcp.conformal import coverage_distribution
+    from hjcp.conformal import quantile_entry
     from hjcp.evaluation import alpha_label
 
     quantiles = {}
     for path in inputs:
         read_quantile(path)  # checks q_hat before it is gathered
         record = json.loads(Path(path).read_text())
-        entry = {"q_hat": record["q_hat"], "rank": record["rank"]}
-        try:
-            law = coverage_distribution(record["n_cal"], record["alpha"])
-            entry["coverage_beta"] = [int(law.args[0]), int(law.args[1])]
-            entry["coverage_mean"] = float(law.mean())
-        except ValueError:
-            entry["coverage_beta"] = None
-            entry["coverage_mean"] = 1.0
-        quantiles[alpha_label(record["alpha"])] = entry
+        quantiles[alpha_label(record["alpha"])] = quantile_entry(record)
         n_cal = record["n_cal"]
     write_json(out_json, {"seed": int(seed), "n_cal": n_cal, "quantiles": quantiles})
 
@@ -111,7 +106,7 @@ def summary_job(cells: Sequence[str], out_csv, *, trials: int | None = None) -> 
 
 def certify_job(controller, members, quantiles, out_csv, *, alpha, n_cert, delta, seed, env, device) -> None:
     from hjcp.config import resolve_device
-    from hjcp.evaluation import run_certification
+    from hjcp.certification import run_certification
 
     frame = run_certification(controller, _seeded(controller, members), _seeded(controller, quantiles),
                               alpha=alpha, n_cert=n_cert, delta=delta, seed=seed, env_options=env,
@@ -124,24 +119,243 @@ def certify_summary_job(inputs: Sequence[str], out_csv, *, n_cert: Sequence[int]
     write_csv(out_csv, pd.concat([read_certificate(p, n_cert) for p in inputs], ignore_index=True))
 
 
+def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], nominal_cell, out_stem,
+                     *, seeds, alpha, trials, evaluation_seed, env, device) -> None:
+    """The members against their system's known answer (``hjcp.known_answer``): csv and md."""
+    from hjcp.config import resolve_device
+    from hjcp.known_answer import report, report_markdown
+    from hjcp.member import load_member
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
+    read = {int(s): read_cells([p], trials) for s, p in zip(seeds, cells)}
+    table = report(environment, loaded, qs, read, read_cells([nominal_cell], trials), alpha=alpha,
+                   trials=trials, evaluation_seed=evaluation_seed)
+    markdown = report_markdown(table)
+    write_csv(f"{out_stem}.csv", table)
+    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    print(markdown)
+
+
+# -- coverage audit ------------------------------------------------------------------------------
+
+def coverage_fresh_job(member_path, out_csv, *, seed: int, n_fresh: int, env: dict, device: str) -> None:
+    """Fresh calibration-like states of one member (their own streams) and their scores: coverage kind (a)."""
+    from hjcp.calibration import calibrate
+    from hjcp.config import resolve_device
+    from hjcp.member import load_member
+    from hjcp.seeding import stream
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    member = load_member(member_path, device)
+    table = calibrate(make_env(env), member, n_fresh, initial_generator=stream("coverage-calibration", seed,
+                                                                               device=device),
+                      pick_generator=stream("coverage-pick", seed, device=device))
+    write_csv(out_csv, table)
+    print(f"member {seed}: {len(table)} fresh calibration-like states")
+
+
+def coverage_joint_job(members: Sequence[str], out_csv, *, seeds, n_cal: int, n_fresh: int, env: dict,
+                       device: str) -> None:
+    """The ensemble's residuals ``V_j - V*_j`` at its own q = 0 switching states: ``n_cal`` for the joint
+    calibration mode and ``n_fresh`` fresh ones for its coverage (a); one column ``r<seed>`` per member."""
+    from hjcp.config import resolve_device
+    from hjcp.ensemble_calibration import residuals
+    from hjcp.member import load_member
+    from hjcp.seeding import stream
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = [load_member(p, device) for p in members]
+    frames = []
+    for split, n, key in (("calibration", n_cal, "joint"), ("fresh", n_fresh, "coverage-joint")):
+        r = residuals(environment, loaded, n, initial_generator=stream(f"{key}-calibration", 0, device=device),
+                      pick_generator=stream(f"{key}-pick", 0, device=device)).double().cpu().numpy()
+        frames.append(pd.DataFrame({"split": split, **{f"r{s}": r[:, j] for j, s in enumerate(seeds)}}))
+    write_csv(out_csv, pd.concat(frames, ignore_index=True))
+
+
+def _joint_residuals(path, seeds):
+    frame = read_table(path, ["split", *(f"r{s}" for s in seeds)], "coverage_joint")
+    columns = [f"r{s}" for s in seeds]
+    parts = {split: frame.loc[frame.split == split, columns].to_numpy(dtype=float) for split in ("calibration", "fresh")}
+    for split, values in parts.items():
+        if values.shape[0] == 0 or not np.isfinite(values).all():
+            raise artifact_error(path, f"its {split} rows are missing or not finite", "coverage_joint")
+    return parts
+
+
+def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
+                       out_csv, *, seeds, alpha: float, trials: int, strategies, n_cal=None, env: dict,
+                       device: str) -> None:
+    """The coverage audit at one alpha (``hjcp.coverage.audit``): members, and the full ensemble in every mode."""
+    import torch
+
+    from hjcp.config import resolve_device
+    from hjcp.coverage import audit
+    from hjcp.ensemble_calibration import joint_calibration
+    from hjcp.member import load_member
+    from hjcp.seeding import stream
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
+    fresh_scores = {int(s): read_scores(p, rule="coverage_fresh") for s, p in zip(seeds, fresh)}
+    parts = _joint_residuals(joint_csv, seeds)
+    joint = joint_calibration(torch.as_tensor(parts["calibration"]))
+    x0 = environment.sample_initial(int(trials), generator=stream("coverage-deployment", 0, device=device))
+    rows = audit(environment, loaded, scores, fresh_scores, alpha, x0, joint=joint, fresh_residuals=parts["fresh"],
+                 strategies=strategies)
+    write_csv(out_csv, pd.DataFrame(rows))
+    print(pd.DataFrame(rows).round(4).to_string(index=False))
+
+
+def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> None:
+    from hjcp.coverage import AUDIT_COLUMNS, audit_markdown
+
+    table = pd.concat([read_table(p, AUDIT_COLUMNS, "coverage_audit") for p in inputs], ignore_index=True)
+    table = table.sort_values(["alpha", "kind", "policy", "mode"], kind="stable", ignore_index=True)
+    markdown = audit_markdown(table, alpha)
+    write_csv(f"{out_stem}.csv", table)
+    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    print(markdown)
+
+
+def validity_figure_job(summary_csv, out_stem) -> None:
+    from hjcp import figures
+    from hjcp.coverage import AUDIT_COLUMNS
+
+    figures.save(figures.coverage_validity(read_table(summary_csv, AUDIT_COLUMNS, "coverage_summary")), out_stem)
+
+
+# -- risk-controlled alpha -----------------------------------------------------------------------
+
+def risk_job(controller: str, mode: str, members: Sequence[str], calibrations: Sequence[str], joint_csv, out_csv,
+             *, alphas, epsilon, delta, selection_trials, n_cert, n_cal=None, env: dict, device: str) -> None:
+    """Learn then Test for one policy (a member, or an ensemble in one calibration mode), then Phase 2 on a
+    fresh stream (``hjcp.risk.risk_controlled``)."""
+    from hjcp.config import resolve_device
+    from hjcp.ensemble_calibration import MODES, joint_calibration
+    from hjcp.evaluation import build_controller, parse_controller
+    from hjcp.member import load_member
+    from hjcp.risk import risk_controlled
+    from hjcp.seeding import stream
+    from hjcp.systems import make_env
+
+    spec = parse_controller(controller)
+    if mode not in MODES:
+        raise ValueError(f"unknown calibration mode {mode!r}; known modes: {list(MODES)}")
+    if spec.kind == "member" and mode != "per_member":
+        raise ValueError(f"{controller}: a member has only the per_member mode, got {mode!r}")
+    device = resolve_device(device)
+    environment = make_env(env)
+    seeds = list(spec.members)
+    loaded = {s: load_member(p, device) for s, p in zip(seeds, members)}
+    scores = [read_scores(p, n_cal) for p in calibrations]
+    joint = None
+    if mode == "joint":
+        import torch
+
+        joint = joint_calibration(torch.as_tensor(_joint_residuals(joint_csv, seeds)["calibration"]))
+
+    def make(alpha):
+        qs = MODES[mode](scores, joint, alpha)
+        ctrl = build_controller(spec, loaded, dict(zip(seeds, qs)), environment)
+        return ctrl, qs[0] if len(qs) == 1 else float("nan")
+
+    selection = environment.sample_initial(int(selection_trials), generator=stream("risk-selection", 0,
+                                                                                   device=device))
+    fresh = environment.sample_initial(int(n_cert), generator=stream("risk-certification", 0, device=device))
+    row = {"policy": spec.name, "kind": spec.kind, "mode": mode,
+           **risk_controlled(environment, make, sorted(alphas), selection, fresh, epsilon, delta)}
+    write_csv(out_csv, pd.DataFrame([row]))
+    print(row)
+
+
+RISK_COLUMNS = ("policy", "kind", "mode", "epsilon", "delta", "alpha", "selection_violation", "fresh_violation",
+                "fresh_success", "certified_safe")
+
+
+def risk_table_job(inputs: Sequence[str], out_stem) -> None:
+    from hjcp.tables import risk_markdown
+
+    table = pd.concat([read_table(p, RISK_COLUMNS, "risk") for p in inputs], ignore_index=True)
+    markdown = risk_markdown(table)
+    write_csv(f"{out_stem}.csv", table)
+    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    print(markdown)
+
+
+# -- every subset ----------------------------------------------------------------------------------
+
+def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, alpha: float,
+                     trials: int, evaluation_seed: int, strategies, n_joint: int, n_cal=None, env: dict,
+                     device: str) -> None:
+    """Algorithm 2 for every subset of ``size`` members, in every mode and strategy, on the evaluation trials."""
+    from hjcp.config import resolve_device
+    from hjcp.ensemble_calibration import MODES
+    from hjcp.evaluation import initial_states
+    from hjcp.member import load_member
+    from hjcp.subsets import all_subsets, evaluate_subsets
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
+    chosen = [s for s in all_subsets(seeds) if len(s) == int(size)]
+    x0 = initial_states(environment, trials, "evaluation", evaluation_seed, device=device)
+    table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
+                             modes=list(MODES), n_joint=n_joint)
+    write_csv(out_csv, table)
+    print(table.round(4).to_string(index=False))
+
+
+SUBSET_COLUMNS = ("subset", "size", "mode", "strategy", "alpha", "trials", "violation", "violation_low",
+                  "violation_high", "success", "success_low", "success_high")
+
+
+def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], selection_cells: Sequence[str], out_stem,
+                      figure_stem, *, max_violation: float, trials=None) -> None:
+    """All subsets against their members (csv, md) and the figure."""
+    from hjcp import figures
+    from hjcp.subsets import compare, summary_markdown
+
+    ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells") for p in inputs], ignore_index=True)
+    table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation)
+    markdown = summary_markdown(table)
+    write_csv(f"{out_stem}.csv", table)
+    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    figures.save(figures.subsets(table), figure_stem)
+    print(markdown)
+
+
 # -- paper outputs ---------------------------------------------------------------------------------
 
-def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, trials=None) -> None:
+def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, strategies, trials=None,
+               paper=True) -> None:
     from hjcp.tables import table1, table1_latex, table1_markdown, write_table
 
     qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
-    t = table1(read_cells(cells, trials), qs, seeds, alpha)
+    t = table1(read_cells(cells, trials), qs, seeds, alpha, paper=paper, strategies=strategies)
     write_table(out_stem, t, table1_markdown(t), table1_latex(t))
     print(table1_markdown(t))
 
 
 def table2_job(cells: Sequence[str], selection: Sequence[str], out_stem, *, subsets, alpha, max_violation,
-               trials=None) -> None:
+               strategies, trials=None, paper=True) -> None:
     from hjcp.evaluation import parse_subset
     from hjcp.tables import table2, table2_latex, table2_markdown, write_table
 
     t = table2(read_cells(cells, trials), read_cells(selection, trials), [parse_subset(s) for s in subsets], alpha,
-               max_violation)
+               max_violation, paper=paper, strategies=strategies)
     write_table(out_stem, t, table2_markdown(t), table2_latex(t))
     print(table2_markdown(t))
 
@@ -162,11 +376,12 @@ def alpha_curves_figure_job(cells: Sequence[str], out_stem, *, controllers, titl
                  out_stem)
 
 
-def strategies_figure_job(cells: Sequence[str], out_stem, *, multiple, single, trials=None) -> None:
+def strategies_figure_job(cells: Sequence[str], out_stem, *, controllers, trials=None) -> None:
+    """Fig. 3a over ``controllers``: strategy name -> the full ensemble's controller under it."""
     from hjcp import figures
     from hjcp.evaluation import summarize
 
-    figures.save(figures.strategies(summarize(read_cells(cells, trials)), multiple, single), out_stem)
+    figures.save(figures.strategies(summarize(read_cells(cells, trials)), controllers), out_stem)
 
 
 def certificate_figure_job(cert_csv, out_stem, *, policy, n_cert=None) -> None:
@@ -180,30 +395,22 @@ def environment_figure_job(members: Sequence[str], quantiles: Sequence[str], out
     """Fig. 4 on the first sampled initial state where pi_nom fails (the case a filter is for)."""
     from hjcp import figures
     from hjcp.config import resolve_device
-    from hjcp.env import Highway
     from hjcp.evaluation import subset_label
     from hjcp.filters import EnsembleFilter
     from hjcp.member import load_member
     from hjcp.nominal import NominalController
-    from hjcp.rollout import simulate
     from hjcp.seeding import stream
+    from hjcp.systems import make_env
 
     device = resolve_device(device)
-    environment = Highway(**(env or {}))
+    environment = make_env(env)
     loaded = [load_member(p, device) for p in members]
     filt = EnsembleFilter(loaded, [read_quantile(p, alpha) for p in quantiles], strategy, env=environment)
     candidates = environment.sample_initial(256, generator=stream("figure", figure_seed, device=device))
-    nominal = simulate(environment, NominalController(), candidates)
-    failing = nominal.violated.nonzero().squeeze(1)
-    x0 = candidates[failing[:1]] if failing.numel() else candidates[:1]
-    runs = {}
-    for title, ctrl in ((r"$\pi^{nom}$ only", NominalController()),
-                        (f"ensemble {subset_label(seeds)} ({strategy}), α={alpha:g}", filt)):
-        out = simulate(environment, ctrl, x0, record=True)
-        verdict = "violation" if out.violated.item() else "success" if out.success.item() else "timed out"
-        runs[f"{title}\n{verdict} after {out.steps.item()} steps"] = (
-            out.states[:, 0].cpu().numpy(), out.sources[:, 0].cpu().numpy(), int(out.steps.item()))
-    figures.save(figures.environment(x0[0].cpu().numpy(), runs, environment.road), out_stem)
+    x0, runs = figures.scene_runs(environment, {r"$\pi^{nom}$ only": NominalController(environment),
+                                                f"ensemble {subset_label(seeds)} ({strategy}), α={alpha:g}": filt},
+                                  candidates)
+    figures.save(figures.environment(x0, runs, environment.road, environment.goal_y), out_stem)
 
 
 def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json, training_stem, scores_stem,

@@ -11,9 +11,9 @@ from typing import Any
 
 import torch
 
-from hjcp.env import Highway
 from hjcp.io import atomic_write
 from hjcp.networks import Actor, Critic, Normalizer
+from hjcp.systems import Env, env_spec, make_env
 
 FORMAT = "hjcp-member"
 FORMAT_VERSION = 1
@@ -32,7 +32,7 @@ class DDPGMember:
     (seed, config, versions and training metrics from its checkpoint).
     """
 
-    def __init__(self, actor: Actor, critic: Critic, env: Highway, gamma: float, info: dict | None = None):
+    def __init__(self, actor: Actor, critic: Critic, env: Env, gamma: float, info: dict | None = None):
         self.actor = actor.eval()
         self.critic = critic.eval()
         self.env = env
@@ -65,10 +65,11 @@ class DDPGMember:
         return f"DDPGMember(seed={self.info.get('seed')}, gamma={self.gamma:g})"
 
 
-def build_networks(hidden_sizes, generator: torch.Generator | None = None) -> tuple[Actor, Critic]:
-    """Actor and critic sharing one normalizer; weights drawn from ``generator``."""
-    normalizer = Normalizer()
-    return Actor(normalizer, hidden_sizes, generator), Critic(normalizer, hidden_sizes, generator)
+def build_networks(hidden_sizes, env: Env, generator: torch.Generator | None = None) -> tuple[Actor, Critic]:
+    """Actor and critic for ``env``'s features and controls, sharing one normalizer; weights drawn from ``generator``."""
+    normalizer = Normalizer(env.features, env.feature_dim)
+    return (Actor(normalizer, hidden_sizes, env.action_dim, generator),
+            Critic(normalizer, hidden_sizes, env.action_dim, generator))
 
 
 def save_member(path: str | os.PathLike, member: DDPGMember, extra: dict[str, Any] | None = None) -> None:
@@ -81,7 +82,7 @@ def save_member(path: str | os.PathLike, member: DDPGMember, extra: dict[str, An
         "normalizer": {k: v.cpu() for k, v in member.actor.normalizer.state_dict().items()},
         "hidden_sizes": [m.out_features for m in member.actor.net if isinstance(m, torch.nn.Linear)][:-1],
         "gamma": member.gamma,
-        "env": member.env.options(),
+        "env": env_spec(member.env),
         **member.info,
         **(extra or {}),
     }
@@ -118,7 +119,11 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
 def load_member(path: str | os.PathLike, device: str | torch.device = "cpu") -> DDPGMember:
     """Load a member checkpoint written by ``hjcp train``, on ``device``."""
     payload = read_checkpoint(path)
-    actor, critic = build_networks(payload["hidden_sizes"])
+    try:
+        env = make_env(payload["env"])
+    except ValueError as exc:
+        raise MemberFileError(f"{path}: its environment cannot be rebuilt ({exc})") from exc
+    actor, critic = build_networks(payload["hidden_sizes"], env)
     try:
         actor.net.load_state_dict(payload["actor"])
         critic.net.load_state_dict(payload["critic"])
@@ -130,8 +135,6 @@ def load_member(path: str | os.PathLike, device: str | torch.device = "cpu") -> 
         if bad:
             raise MemberFileError(f"{path}: the {part} holds {bad} non-finite weight(s); the member diverged. "
                                   "Delete it, or rerun with --forcerun train")
-    env_options = dict(payload["env"])
-    env_options["road"] = tuple(env_options.get("road", (0.0, 2.0)))
     info = {k: v for k, v in payload.items() if k not in ("actor", "critic", "normalizer", "format", "format_version")}
-    member = DDPGMember(actor, critic, Highway(**env_options), payload["gamma"], info)
+    member = DDPGMember(actor, critic, env, payload["gamma"], info)
     return member.to(device)

@@ -66,10 +66,16 @@ def nominal_action(x: torch.Tensor) -> torch.Tensor:
 
 
 class NominalController(Controller):
-    """pi_nom as a controller: the "nominal only" baseline. Every step's source is NOMINAL."""
+    """pi_nom of ``env`` (default: the highway's) as a controller: the "nominal only" baseline.
+
+    Every step's source is NOMINAL.
+    """
+
+    def __init__(self, env=None):
+        self.env = env
 
     def decide(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> Decision:
-        u = nominal_action(x)
+        u = nominal_action(x) if self.env is None else self.env.nominal_action(x)
         return Decision(u, torch.full(x.shape[:-1], NOMINAL, dtype=torch.long, device=x.device))
 
     def __repr__(self) -> str:

@@ -1,6 +1,7 @@
 """The numbers the paper reports (50 trials per cell, alpha = 0.06), for side-by-side tables."""
 
 PAPER_TRIALS = 50
+PAPER_ALPHA = 0.06  # the alpha of both tables; the config's tables.alpha and certify.alpha default to it
 
 # Table 1 (tab:single_comparison): violation, success, q_hat(0.06).
 TABLE1 = {

@@ -8,7 +8,7 @@ import pandas as pd
 import torch
 
 from hjcp.controller import NOMINAL, Controller
-from hjcp.env import Highway
+from hjcp.systems import Env
 
 ENDED = -2  # source code recorded for the steps after a trial ended
 
@@ -76,7 +76,7 @@ class Rollout:
 
 @torch.inference_mode()
 def simulate(
-    env: Highway,
+    env: Env,
     controller: Controller,
     x0: torch.Tensor,
     horizon: int | None = None,

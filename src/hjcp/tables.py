@@ -14,6 +14,7 @@ import pandas as pd
 from hjcp.evaluation import subset_label, summarize
 from hjcp.io import atomic_write
 from hjcp.paper_values import PAPER_TRIALS, TABLE1, TABLE2
+from hjcp.strategies import STRATEGIES, ordered
 
 INTERVAL = "95% Wilson"
 
@@ -38,20 +39,24 @@ def _cell_rows(cells: pd.DataFrame) -> dict[str, pd.Series]:
     return {row.controller: row for _, row in summarize(cells).iterrows()}
 
 
-def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[int], alpha: float) -> pd.DataFrame:
-    """Members under Algorithm 1, the full ensemble under both strategies, and pi_nom alone."""
-    summary = _cell_rows(cells)
+def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[int], alpha: float, *,
+           paper: bool = True, strategies: Sequence[str] = tuple(STRATEGIES)) -> pd.DataFrame:
+    """Members under Algorithm 1, the full ensemble under each strategy, and pi_nom alone.
+
+    ``paper=False`` (a system other than the paper's highway) leaves the paper's columns empty.
+    """
+    summary, compare = _cell_rows(cells), paper
     full = subset_label(seeds)
     order = [(f"member{s}", f"{s}", f"member{s}") for s in seeds]
-    order += [(f"ensemble{full}_multiple", f"ensemble {full} multiple", "ensemble_multiple"),
-              (f"ensemble{full}_single", f"ensemble {full} single", "ensemble_single"),
-              ("nominal", "pi_nom only", "nominal")]
+    order += [(f"ensemble{full}_{st}", f"ensemble {full} {st}", f"ensemble_{st}") for st in ordered(strategies)]
+    order += [("nominal", "pi_nom only", "nominal")]
     rows = []
     for controller, label, paper_key in order:
         if controller not in summary:
             raise ValueError(f"table1 needs the cell {controller!r}, which is missing")
         r = summary[controller]
-        paper = TABLE1.get(paper_key, {}) if full == "1-5" or paper_key == "nominal" else {}
+        strategy = controller.rpartition("_")[2] if controller.startswith("ensemble") else None
+        paper = TABLE1.get(paper_key, {}) if compare and (full == "1-5" or paper_key == "nominal") else {}
         seed = int(controller[len("member"):]) if controller.startswith("member") else None
         rows.append({
             "controller": controller, "label": label, "alpha": float(alpha), "trials": int(r.trials),
@@ -59,7 +64,7 @@ def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[
                                  "success_rate", "success_low", "success_high", "safe_fraction")},
             "q_hat": quantiles[seed] if seed is not None else np.nan,
             "paper_violation": paper.get("violation", np.nan), "paper_success": paper.get("success", np.nan),
-            "paper_q_hat": paper.get("q_hat", np.nan),
+            "paper_q_hat": paper.get("q_hat", np.nan), "strategy": strategy,
         })
     return pd.DataFrame(rows)
 
@@ -96,9 +101,10 @@ def table1_latex(t: pd.DataFrame) -> str:
     columns = [{"violation": _tex_ci(r, "violation"), "success": _tex_ci(r, "success"),
                 "q_hat": "-" if np.isnan(r.q_hat) else _q(r.q_hat)} for _, r in t.iterrows()]
     members = [{"label": r.label} for _, r in t.iterrows() if r.controller.startswith("member")]
+    strategies = [s for s in t.strategy if isinstance(s, str)]
     ensemble = t.label.iloc[len(members)].split()[1]
     return _latex.get_template("table1.tex.j2").render(
-        columns=columns, members=members, ensemble=ensemble, ens_first=len(members) + 2,
+        columns=columns, members=members, ensemble=ensemble, ens_first=len(members) + 2, strategies=strategies,
         trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL,
     )
 
@@ -108,8 +114,11 @@ BEST_RULE = ("best: the member with the highest success among those with violati
 
 
 def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Sequence[int]], alpha: float,
-           max_violation: float = 0.05) -> pd.DataFrame:
-    """Per subset: members' mean +- std, one best member, and the ensemble under multiple and single.
+           max_violation: float = 0.05, *, paper: bool = True,
+           strategies: Sequence[str] = tuple(STRATEGIES)) -> pd.DataFrame:
+    """Per subset: members' mean +- std, one best member, and the ensemble under each strategy.
+
+    ``paper=False`` (a system other than the paper's highway) leaves the paper's columns empty.
 
     The best member is chosen by ``hjcp.quality.best_member`` on ``selection``
     (the same members on disjoint trials), and both of its rates are then read
@@ -135,17 +144,21 @@ def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Seque
             row[f"{metric}_std"] = rates.std(ddof=1) if len(rates) > 1 else 0.0
             row[f"{metric}_best"] = best[f"{metric}_rate"]
             row[f"{metric}_best_low"], row[f"{metric}_best_high"] = best[f"{metric}_low"], best[f"{metric}_high"]
-            for strategy in ("multiple", "single"):
+            for strategy in ordered(strategies):
                 e = summary[f"ensemble{label}_{strategy}"]
                 row[f"{metric}_{strategy}"] = e[f"{metric}_rate"]
                 row[f"{metric}_{strategy}_low"] = e[f"{metric}_low"]
                 row[f"{metric}_{strategy}_high"] = e[f"{metric}_high"]
-            paper = TABLE2.get(label, {}).get(metric)
-            (pm, ps), pb, pmu, psi = paper if paper else ((np.nan, np.nan), np.nan, np.nan, np.nan)
-            row.update({f"paper_{metric}_mean": pm, f"paper_{metric}_std": ps, f"paper_{metric}_best": pb,
-                        f"paper_{metric}_multiple": pmu, f"paper_{metric}_single": psi})
+            published = TABLE2.get(label, {}).get(metric) if paper else None
+            (pm, ps), pb, pmu, psi = published if published else ((np.nan, np.nan), np.nan, np.nan, np.nan)
+            row.update({f"paper_{metric}_mean": pm, f"paper_{metric}_std": ps, f"paper_{metric}_best": pb})
+            for strategy, value in (("multiple", pmu), ("single", psi)):
+                if strategy in strategies:
+                    row[f"paper_{metric}_{strategy}"] = value
+            for strategy in ordered(strategies):
+                row.setdefault(f"paper_{metric}_{strategy}", np.nan)  # the paper ran only its two
         rows.append(row)
-    return pd.DataFrame(rows).assign(max_violation=float(max_violation))
+    return pd.DataFrame(rows).assign(max_violation=float(max_violation), strategies=",".join(ordered(strategies)))
 
 
 def _ci(r, key: str) -> str:
@@ -158,35 +171,40 @@ def table2_markdown(t: pd.DataFrame) -> str:
     out = [f"Table 2 (tab:ensemble_comparison), alpha = {t.alpha.iloc[0]:g}: ours over {trials} trials per "
            f"cell ({INTERVAL} intervals), paper over {PAPER_TRIALS} in parentheses. The {rule}; both tables "
            "report that one member per row.", ""]
+    strategies = t.strategies.iloc[0].split(",")
     for metric in ("violation", "success"):
         out += [f"**{metric.capitalize()} rate**", "",
-                "| members | mean ± std (ours) | best (ours) | ensemble multiple (ours) | ensemble single (ours) |",
-                "|---|---|---|---|---|"]
+                "| members | mean ± std (ours) | best (ours) | "
+                + " | ".join(f"ensemble {st} (ours)" for st in strategies) + " |",
+                "|---|---|---|" + "---|" * len(strategies)]
         for _, r in t.iterrows():
             p = lambda k: _paper(r[f"paper_{metric}_{k}"])
             out.append(
                 f"| {r.subset} | {r[f'{metric}_mean']:.3f} ± {r[f'{metric}_std']:.3f} "
                 f"({p('mean')} ± {p('std')}) | {_ci(r, f'{metric}_best')} {r.best_member} "
-                f"({p('best')}) | {_ci(r, f'{metric}_multiple')} ({p('multiple')}) "
-                f"| {_ci(r, f'{metric}_single')} ({p('single')}) |"
+                f"({p('best')}) | " + " | ".join(f"{_ci(r, f'{metric}_{st}')} ({p(st)})" for st in strategies) + " |"
             )
         out.append("")
     return "\n".join(out)
 
 
+def _tex_interval(r, key: str) -> str:
+    return f"{r[key]:.2f} [{r[key + '_low']:.2f}, {r[key + '_high']:.2f}]"
+
+
 def table2_latex(t: pd.DataFrame) -> str:
+    strategies = t.strategies.iloc[0].split(",")
     rows = []
     for _, r in t.iterrows():
         row = {"subset": r.subset, "best_member": r.best_member.removeprefix("member")}
         for metric in ("violation", "success"):
             row[f"{metric}_mean"] = f"{r[f'{metric}_mean']:.2f} $\\pm$ {r[f'{metric}_std']:.2f}"
-            for k in ("best", "multiple", "single"):
-                key = f"{metric}_{k}"
-                row[key] = f"{r[key]:.2f} [{r[key + '_low']:.2f}, {r[key + '_high']:.2f}]"
+            row[f"{metric}_best"] = _tex_interval(r, f"{metric}_best")
+            row[f"{metric}_ensembles"] = [_tex_interval(r, f"{metric}_{st}") for st in strategies]
         rows.append(row)
     rule = BEST_RULE.format(max_violation=t.max_violation.iloc[0], trials=int(t.selection_trials.iloc[0]))
     return _latex.get_template("table2.tex.j2").render(
-        rows=rows, trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL,
+        rows=rows, strategies=strategies, trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL,
         rule=rule.replace("<=", r"$\le$"))
 
 
@@ -196,3 +214,22 @@ def write_table(stem: str | os.PathLike, frame: pd.DataFrame, markdown: str, lat
     atomic_write(stem.with_suffix(".csv"), lambda tmp: frame.to_csv(tmp, index=False, float_format="%.6g"))
     atomic_write(stem.with_suffix(".md"), lambda tmp: Path(tmp).write_text(markdown))
     atomic_write(stem.with_suffix(".tex"), lambda tmp: Path(tmp).write_text(latex))
+
+
+def risk_markdown(t: pd.DataFrame) -> str:
+    """The risk-controlled alpha table: the chosen alpha, the selection-stream violation, and on a fresh
+    stream the violation, the success and Theorem 1's lower bound on P(safe)."""
+    first = t.iloc[0]
+    lines = [f"Risk-controlled alpha: Learn then Test for a trial violation <= epsilon = {first.epsilon:g} with "
+             f"confidence 1 - delta = {1 - first.delta:g} (fixed-sequence exact binomial tests from the smallest "
+             f"alpha up, {int(first.selection_trials)} selection trials), then Phase 2 on "
+             f"{int(first.fresh_trials)} fresh trials. '-': no alpha of the grid passed.", "",
+             "| policy | mode | alpha | selection violation | fresh violation | fresh success | certified P(safe) >= |",
+             "|---|---|---|---|---|---|---|"]
+    for r in t.itertuples():
+        if np.isnan(r.alpha):
+            lines.append(f"| {r.policy} | {r.mode} | - | - | - | - | - |")
+            continue
+        lines.append(f"| {r.policy} | {r.mode} | {r.alpha:g} | {r.selection_violation:.4f} | "
+                     f"{r.fresh_violation:.4f} | {r.fresh_success:.3f} | {r.certified_safe:.4f} |")
+    return "\n".join(lines) + "\n"

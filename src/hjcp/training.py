@@ -13,6 +13,7 @@ from hjcp import __version__
 from hjcp.config import resolve_device
 from hjcp.ddpg import DDPGConfig, TrainResult, train
 from hjcp.env import Highway
+from hjcp.systems import Env, make_env
 from hjcp.io import atomic_write
 from hjcp.member import save_member
 from hjcp.seeding import stream
@@ -29,7 +30,7 @@ class ConformalValidation:
 
     columns = ("val_q", "val_violation", "val_success")
 
-    def __init__(self, env: Highway, cfg: DDPGConfig, seed: int):
+    def __init__(self, env: Env, cfg: DDPGConfig, seed: int):
         device = torch.device(cfg.device)
         self.env, self.cfg, self.seed = env, cfg, int(seed)
         self.x0 = env.sample_initial(cfg.eval_trials, generator=stream("validation", seed, device=device))
@@ -52,7 +53,7 @@ class ConformalValidation:
                 "val_success": out.success.float().mean().item()}
 
 
-def fit(cfg: DDPGConfig, seed: int, env: Highway | None = None, log=print) -> TrainResult:
+def fit(cfg: DDPGConfig, seed: int, env: Env | None = None, log=print) -> TrainResult:
     """``ddpg.train`` with the workflow's checkpoint choice (``ConformalValidation``, ranked by ``best_success``)."""
     env = env or Highway()
     return train(cfg, seed, env=env, log=log, validate=ConformalValidation(env, cfg, seed))
@@ -81,7 +82,7 @@ def train_member(
     """
     cfg = train_config if isinstance(train_config, DDPGConfig) else DDPGConfig.from_dict(dict(train_config))
     cfg = dataclasses.replace(cfg, device=resolve_device(cfg.device))
-    env = Highway(**(env_options or {}))
+    env = make_env(env_options)
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     result = fit(cfg, seed, env=env, log=log)
     save_member(out, result.member, extra={"versions": {"hjcp": __version__, "torch": str(torch.__version__)}})

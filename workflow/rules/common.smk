@@ -6,7 +6,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
 from hjcp.evaluation import CONTROLLER_PATTERN, alpha_label, parse_controller, parse_subset, subset_label
+from hjcp.ensemble_calibration import MODES
 from hjcp.provenance import code_digest, tracked
+from hjcp.strategies import config_problems as strategy_problems, ordered as in_registry_order
+from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS, check_options
 
 R = config["results"].rstrip("/")
 SEEDS = [int(s) for s in config["seeds"]]
@@ -15,6 +18,7 @@ TABLE_ALPHA = alpha_label(config["tables"]["alpha"])
 CERT_ALPHA = alpha_label(config["certify"]["alpha"])
 SUBSETS = [subset_label(parse_subset(s)) for s in config["evaluation"]["subsets"]]
 STRATEGIES = list(config["evaluation"]["strategies"])
+TABLE_STRATEGIES = in_registry_order(STRATEGIES)  # tables and figures list strategies in the registry's order
 FULL = subset_label(SEEDS)
 TRIALS = config["evaluation"]["trials"]
 # Sorted, so that reordering keys in a config file does not count as a parameter change;
@@ -22,6 +26,8 @@ TRIALS = config["evaluation"]["trials"]
 TRAIN = tracked("train", config["train"])
 ENV = tracked("env", config["env"])
 DEVICE = config["device"]
+SYSTEM = config["env"]["system"]
+PAPER_SYSTEM = SYSTEM == "highway"  # the paper's numbers sit beside ours only on the paper's system
 
 
 def library_code(entry):
@@ -30,7 +36,11 @@ def library_code(entry):
 
 
 def _check_config():
-    problems = []
+    problems = strategy_problems(config)
+    try:
+        check_options(config["env"])
+    except ValueError as exc:
+        problems.append(str(exc))
     for name, alpha in (("tables.alpha", TABLE_ALPHA), ("certify.alpha", CERT_ALPHA)):
         if alpha not in ALPHAS:
             problems.append(f"{name} = {alpha} is not in alphas {ALPHAS}")
@@ -39,7 +49,7 @@ def _check_config():
         if unknown:
             problems.append(f"evaluation.subsets entry {label!r} names seeds {unknown} that are not in seeds {SEEDS}")
     for policy in config["certify"]["policies"]:
-        if policy == "members":
+        if policy == "members" or any(policy in p for p in problems):  # an unknown strategy, reported above
             continue
         unknown = sorted(set(parse_controller(policy).members) - set(SEEDS))
         if unknown:
@@ -52,6 +62,10 @@ _check_config()
 
 MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
 ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES]
+CALIBRATION_MODES = list(MODES)
+SUBSET_SIZES = list(range(2, len(SEEDS) + 1)) if config["subsets"]["all"] else []
+RISK_POLICIES = [(c, "per_member") for c in MEMBER_CONTROLLERS] + [
+    (f"ensemble{FULL}_{st}", mode) for st in TABLE_STRATEGIES for mode in CALIBRATION_MODES]
 CERT_POLICIES = []
 for _policy in config["certify"]["policies"]:
     for _name in MEMBER_CONTROLLERS if _policy == "members" else [parse_controller(_policy).name]:
@@ -108,7 +122,7 @@ def figure_files(stem, **report_args):
 
 
 def table1_cells(wildcards):
-    controllers = MEMBER_CONTROLLERS + [f"ensemble{FULL}_multiple", f"ensemble{FULL}_single"]
+    controllers = MEMBER_CONTROLLERS + [f"ensemble{FULL}_{st}" for st in STRATEGIES]
     return [cell_file(c, TABLE_ALPHA) for c in controllers] + [cell_file("nominal", None)]
 
 
@@ -117,7 +131,7 @@ def table2_cells(wildcards):
     for subset in SUBSETS:
         seeds = parse_subset(subset)
         cells += [cell_file(f"member{s}", TABLE_ALPHA) for s in seeds]
-        cells += [cell_file(f"ensemble{subset}_{st}", TABLE_ALPHA) for st in ("multiple", "single")]
+        cells += [cell_file(f"ensemble{subset}_{st}", TABLE_ALPHA) for st in STRATEGIES]
     return sorted(set(cells))
 
 
@@ -131,9 +145,18 @@ def table_names():
 
 
 def figure_names():
-    return ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves"] + [
+    scene = ["fig4_env"] if SYSTEM in SCENE_FIGURE_SYSTEMS else []
+    return ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", *scene, "member_curves",
+            "coverage_validity"] + [
         f"member{s}_{kind}" for s in SEEDS for kind in ("training", "scores")
     ]
+
+
+def known_answer_outputs():
+    """The known-answer report, for a system whose true safe set and grid value are known."""
+    if SYSTEM not in KNOWN_ANSWER_SYSTEMS:
+        return []
+    return [f"{R}/known_answer/summary.{ext}" for ext in ("csv", "md")]
 
 
 def all_outputs():
@@ -142,4 +165,18 @@ def all_outputs():
         + [f"{R}/eval/summary.csv", f"{R}/certify/summary.csv"]
         + [f"{R}/tables/{t}.{ext}" for t in table_names() for ext in ("csv", "md", "tex")]
         + [f"{R}/figures/{f}.{ext}" for f in figure_names() for ext in ("pdf", "png")]
+        + known_answer_outputs()
+        + [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")]
+        + [f"{R}/tables/risk.{ext}" for ext in ("csv", "md")]
+        + ([f"{R}/tables/subsets.{ext}" for ext in ("csv", "md")] + [f"{R}/figures/subsets.{ext}" for ext in
+                                                                     ("pdf", "png")] if SUBSET_SIZES else [])
     )
+
+
+def risk_inputs(wildcards):
+    seeds = controller_seeds(wildcards.controller)
+    return {
+        "members": [member_file(s) for s in seeds],
+        "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds],
+        "joint": [f"{R}/coverage/joint_residuals.csv"] if wildcards.mode == "joint" else [],
+    }

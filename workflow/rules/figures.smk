@@ -1,16 +1,19 @@
-ENSEMBLE_MULTIPLE = f"ensemble{FULL}_multiple"
-ENSEMBLE_SINGLE = f"ensemble{FULL}_single"
+# Figs. 2, 3b and 4 draw the full ensemble under the first configured strategy in the registry's
+# order (the paper's multiple); Fig. 3a sets every configured strategy side by side.
+MAIN_STRATEGY = TABLE_STRATEGIES[0]
+ENSEMBLE_MAIN = f"ensemble{FULL}_{MAIN_STRATEGY}"
+ENSEMBLE_BY_STRATEGY = {st: f"ensemble{FULL}_{st}" for st in TABLE_STRATEGIES}
 
 
 rule fig2_robustness:
     input:
-        [cell_file(c, a) for c in [ENSEMBLE_MULTIPLE] + MEMBER_CONTROLLERS for a in ALPHAS],
+        [cell_file(c, a) for c in [ENSEMBLE_MAIN] + MEMBER_CONTROLLERS for a in ALPHAS],
     output:
         figure_files(f"{R}/figures/fig2_robustness", category="Figures",
                caption="../report/fig2.rst"),
     params:
-        controllers=[ENSEMBLE_MULTIPLE] + MEMBER_CONTROLLERS,
-        titles=[f"ensemble {FULL} (multiple)"] + [f"member {s}" for s in SEEDS],
+        controllers=[ENSEMBLE_MAIN] + MEMBER_CONTROLLERS,
+        titles=[f"ensemble {FULL} ({MAIN_STRATEGY})"] + [f"member {s}" for s in SEEDS],
         trials=TRIALS,
         code=library_code("hjcp.jobs:robustness_figure_job"),
     log:
@@ -50,13 +53,12 @@ rule member_curves:
 
 rule fig3a_strategies:
     input:
-        [cell_file(c, a) for c in (ENSEMBLE_MULTIPLE, ENSEMBLE_SINGLE) for a in ALPHAS],
+        [cell_file(c, a) for c in ENSEMBLE_BY_STRATEGY.values() for a in ALPHAS],
     output:
         figure_files(f"{R}/figures/fig3a_strategies", category="Figures",
                caption="../report/fig3a.rst"),
     params:
-        multiple=ENSEMBLE_MULTIPLE,
-        single=ENSEMBLE_SINGLE,
+        controllers=ENSEMBLE_BY_STRATEGY,
         trials=TRIALS,
         code=library_code("hjcp.jobs:strategies_figure_job"),
     log:
@@ -72,12 +74,12 @@ rule fig3a_strategies:
 
 rule fig3b_certificate:
     input:
-        f"{R}/certify/{ENSEMBLE_MULTIPLE}_alpha{CERT_ALPHA}.csv",
+        f"{R}/certify/{ENSEMBLE_MAIN}_alpha{CERT_ALPHA}.csv",
     output:
         figure_files(f"{R}/figures/fig3b_certificate", category="Figures",
                caption="../report/fig3b.rst"),
     params:
-        policy=ENSEMBLE_MULTIPLE,
+        policy=ENSEMBLE_MAIN,
         n_cert=config["certify"]["n_cert"],
         code=library_code("hjcp.jobs:certificate_figure_job"),
     log:
@@ -100,7 +102,7 @@ rule fig4_env:
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
-        strategy="multiple",
+        strategy=MAIN_STRATEGY,
         env=ENV,
         figure_seed=config["figures"]["env_seed"],
         device=DEVICE,

@@ -13,6 +13,8 @@ rule table1:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
         trials=TRIALS,
+        paper=PAPER_SYSTEM,
+        strategies=TABLE_STRATEGIES,
         code=library_code("hjcp.jobs:table1_job"),
     log:
         f"{R}/logs/tables/table1.log",
@@ -41,6 +43,8 @@ rule table2:
         alpha=float(TABLE_ALPHA),
         max_violation=config["quality"]["max_violation"],
         trials=TRIALS,
+        paper=PAPER_SYSTEM,
+        strategies=TABLE_STRATEGIES,
         code=library_code("hjcp.jobs:table2_job"),
     log:
         f"{R}/logs/tables/table2.log",

@@ -27,15 +27,26 @@ properties:
     uniqueItems: true
     default: [1, 2, 3, 4, 5]
   env:
+    description: the system (hjcp.systems.SYSTEMS) and its options; the other keys go to its constructor
     type: object
     additionalProperties: false
     default: {}
     properties:
+      system:
+        description: which hjcp.systems entry to run; a test keeps this enum equal to SYSTEMS
+        type: string
+        enum: [highway, double_integrator]
+        default: highway
       oncoming:
-        description: front follows the public code (default); lateral follows the paper's prose
+        description: "highway only: front follows the public code (the default); lateral follows the paper's prose"
         type: string
         enum: [front, lateral]
-        default: front
+      wall: {description: "double_integrator only: position of the wall", type: number}
+      a_max: {description: "double_integrator only: largest braking or acceleration", type: number, exclusiveMinimum: 0}
+      goal: {description: "double_integrator only: docking position (before the wall)", type: number}
+      goal_speed: {description: "double_integrator only: docking speed limit", type: number, exclusiveMinimum: 0}
+      margin_cap: {description: "double_integrator only: cap of the margin h", type: number, exclusiveMinimum: 0}
+      v_cruise: {description: "double_integrator only: pi_nom's cruise speed", type: number, exclusiveMinimum: 0}
   train:
     description: hjcp.DDPGConfig fields; unset fields take the dataclass defaults
     type: object
@@ -80,7 +91,7 @@ properties:
     default: {}
     properties:
       n_cal: {description: calibration trajectories per member, type: integer, minimum: 1, default: 10000}
-      horizon: {description: H of the V* rollout, type: integer, minimum: 1, default: 200}
+      horizon: {description: "H of the V* rollout; null: the system's trial length", type: [integer, "null"], minimum: 1, default: null}
   alphas:
     description: miscoverage levels evaluated; must include tables.alpha and certify.alpha
     type: array
@@ -102,11 +113,38 @@ properties:
         uniqueItems: true
         default: ["1-2", "1-3", "1-4", "1-5"]
       strategies:
+        description: names in hjcp.strategies.STRATEGIES, which checks them (so a new strategy is one entry there)
         type: array
-        items: {type: string, enum: [single, multiple]}
+        items: {type: string}
         minItems: 1
         uniqueItems: true
         default: [single, multiple]
+  coverage:
+    description: the coverage audit (hjcp.coverage)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      n_fresh: {description: fresh calibration-like states per member and for the ensemble, type: integer, minimum: 1, default: 2000}
+      trials: {description: deployed trials per policy and alpha, each giving at most one x_next, type: integer, minimum: 1, default: 1000}
+  risk:
+    description: risk-controlled alpha (hjcp.risk) for a trial-level violation target
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      epsilon: {description: target trial violation rate, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
+      delta: {description: the guarantee fails with probability at most delta, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
+      selection_trials: {description: trials per alpha of the selection stream, type: integer, minimum: 1, default: 2000}
+      n_cert: {description: fresh trials of the certificate at the chosen alpha, type: integer, minimum: 1, default: 2000}
+  subsets:
+    description: every ensemble of two or more members at tables.alpha, in every mode and strategy (hjcp.subsets)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      all: {description: build the stage (26 subsets for five seeds), type: boolean, default: true}
+      n_joint: {description: "states of each subset's own joint calibration", type: integer, minimum: 2, default: 2000}
   tables:
     type: object
     additionalProperties: false
@@ -122,7 +160,7 @@ properties:
       policies:
         description: controller names; "members" expands to every member under Algorithm 1
         type: array
-        items: {type: string, pattern: "^(members|nominal|member[0-9]+|ensemble[0-9]+((-|\\+)[0-9]+)*_(single|multiple))$"}
+        items: {type: string, pattern: "^(members|nominal|member[0-9]+|ensemble[0-9]+((-|\\+)[0-9]+)*_[a-z_]+)$"}
         minItems: 1
         default: ["ensemble1-5_multiple", "members"]
       n_cert:

@@ -1,0 +1,134 @@
+"""Learned members checked against a system's known answer: its true safe set and its grid value.
+
+For a system that offers ``safe(x)`` (the true safe set) and
+``value_iteration(gamma)`` (the discounted safety value, computed without the
+learner), one member and its calibrated ``q_hat`` give:
+
+* the IoU of the learned zero superlevel set ``{V > 0}`` with the true safe
+  set, and with the grid value's ``{V_grid > 0}``, on a dense grid over the
+  system's training box; the grid value's own IoU with the true safe set
+  measures what discounting alone costs;
+* coverage on fresh calibration-like states: how often ``V - q_hat <= V*``
+  held, against the member's own pi_safe return (Lemma 1's statement) and
+  against the grid value (the best any policy can do);
+* the violation rate of Algorithm 1 on the evaluation trials, beside the
+  share of those trials that start outside the true safe set (no controller
+  can save them) and pi_nom's violation rate.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+import torch
+
+from hjcp.calibration import safe_return, visited_states
+from hjcp.conformal import wilson_interval
+from hjcp.filters import SwitchingFilter
+from hjcp.seeding import stream
+
+
+def has_known_answer(env) -> bool:
+    return all(callable(getattr(env, name, None)) for name in ("safe", "value_iteration")) and hasattr(
+        env, "training_box")
+
+
+def dense_grid(env, points: int = 400) -> torch.Tensor:
+    """``points x points`` states spanning the system's training box (``env.training_box``)."""
+    low, high = env.training_box
+    axes = [torch.linspace(lo, hi, points) for lo, hi in zip(low, high)]
+    return torch.stack(torch.meshgrid(*axes, indexing="ij"), dim=-1).reshape(-1, len(axes))
+
+
+def iou(a: torch.Tensor, b: torch.Tensor) -> float:
+    union = int((a | b).sum())
+    return int((a & b).sum()) / union if union else 1.0
+
+
+def _rate(hits: int, n: int) -> dict:
+    low, high = wilson_interval(hits, n)
+    return {"rate": hits / n, "low": low, "high": high}
+
+
+@torch.inference_mode()
+def member_report(env, member, q_hat: float, grid_value, *, seed: int, n_states: int = 2000,
+                  points: int = 400) -> dict:
+    """The known-answer figures of one member at one calibrated q_hat (module docstring)."""
+    device = member.device
+    x = dense_grid(env, points).to(device)
+    learned = member.value(x) > 0
+    truth = env.safe(x)
+    reference = grid_value(x) > 0
+
+    states, _ = visited_states(env, SwitchingFilter(member, 0.0, env=env), n_states,
+                               initial_generator=stream("known-answer", seed, device=device),
+                               pick_generator=stream("known-answer-pick", seed, device=device))
+    bound = member.value(states) - q_hat
+    v_grid = grid_value(states)
+    own = safe_return(env, member, states, member.gamma, env.horizon)
+    n = states.shape[0]
+    by_own = _rate(int((bound <= own).sum()), n)
+    by_grid = _rate(int((bound <= v_grid).sum()), n)
+    return {
+        "iou_true": iou(learned, truth),
+        "iou_grid": iou(learned, reference),
+        "iou_grid_true": iou(reference, truth),
+        "value_mae_grid": float((member.value(states) - v_grid).abs().mean()),
+        "coverage_own": by_own["rate"], "coverage_own_low": by_own["low"], "coverage_own_high": by_own["high"],
+        "coverage_grid": by_grid["rate"], "coverage_grid_low": by_grid["low"],
+        "coverage_grid_high": by_grid["high"],
+        "coverage_states": n,
+    }
+
+
+def unavoidable_rate(env, x0: torch.Tensor) -> float:
+    """The share of initial states outside the true safe set: failures no controller prevents."""
+    return float((~env.safe(x0)).double().mean())
+
+
+def report(env, members: dict, quantiles: dict, cells: dict, nominal_cell: pd.DataFrame, *, alpha: float,
+           trials: int, evaluation_seed: int) -> pd.DataFrame:
+    """One row per member: its known-answer figures at ``alpha`` and its Algorithm 1 cell's violation.
+
+    The grid value is computed at each member's own discount.
+    """
+    from hjcp.evaluation import initial_states
+
+    grids = {gamma: env.value_iteration(gamma) for gamma in sorted({m.gamma for m in members.values()})}
+    x0 = initial_states(env, trials, "evaluation", evaluation_seed)
+    unavoidable = unavoidable_rate(env, x0)
+    nominal_violation = float(nominal_cell.violated.mean())
+    rows = []
+    for seed, member in members.items():
+        grid_value = grids[member.gamma]
+        cell = cells[seed]
+        v = int(cell.violated.sum())
+        violation = _rate(v, len(cell))
+        rows.append({
+            "member": int(seed), "alpha": float(alpha), "q_hat": float(quantiles[seed]),
+            **member_report(env, member, float(quantiles[seed]), grid_value, seed=int(seed)),
+            "violation": violation["rate"], "violation_low": violation["low"], "violation_high": violation["high"],
+            "success": float(cell.success.mean()), "unavoidable": unavoidable, "nominal_violation": nominal_violation,
+            "trials": len(cell), "grid_iterations": grid_value.iterations,
+        })
+    return pd.DataFrame(rows)
+
+
+def report_markdown(table: pd.DataFrame) -> str:
+    lines = [
+        "| member | q_hat | IoU vs true set | IoU vs grid value | coverage vs own V* | coverage vs grid value "
+        "| violation | unavoidable | nominal violation | success |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in table.itertuples():
+        lines.append(
+            f"| {r.member} | {r.q_hat:.3f} | {r.iou_true:.3f} | {r.iou_grid:.3f} "
+            f"| {r.coverage_own:.3f} [{r.coverage_own_low:.3f}, {r.coverage_own_high:.3f}] "
+            f"| {r.coverage_grid:.3f} [{r.coverage_grid_low:.3f}, {r.coverage_grid_high:.3f}] "
+            f"| {r.violation:.3f} [{r.violation_low:.3f}, {r.violation_high:.3f}] | {r.unavoidable:.3f} "
+            f"| {r.nominal_violation:.3f} | {r.success:.3f} |")
+    first = table.iloc[0]
+    lines += ["", f"alpha = {first.alpha:g}; {int(first.trials)} evaluation trials per member; coverage on "
+              f"{int(first.coverage_states)} fresh calibration-like states; brackets are 95% Wilson intervals. "
+              f"The grid value's own zero set has IoU {first.iou_grid_true:.3f} with the true safe set: "
+              "what discounting alone costs."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,66 @@
+"""Ensemble switching strategies of Algorithm 2, one registry entry each.
+
+A strategy says which member's pi_safe acts on a step where no member's
+calibrated bound vouches for pi_nom. Everything that names strategies follows
+from ``STRATEGIES``: ``EnsembleFilter``, the controller names and their
+wildcard pattern, the config check (the schema leaves the names to this
+registry), Tables 1 and 2, and Fig. 3a. Adding a strategy is one entry here.
+
+Importing this module needs no torch: the choosers only call tensor methods.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Strategy:
+    name: str
+    description: str
+    # (bounds (M, n), best (n,) = argmax_j bounds, active (n,) or None) -> (n,) the member that acts
+    choose: Callable
+    sticky: bool  # keeps a per-trial active member (``active``: a member index, or < 0 for none)
+
+
+def _multiple(bounds, best, active):
+    return best
+
+
+def _single(bounds, best, active):
+    return best.where(active < 0, active)  # keep the active member; choose the argmax only when none is
+
+
+# In the paper's order, which the tables and figures follow.
+STRATEGIES = {s.name: s for s in (
+    Strategy("multiple", "the member with the largest calibrated bound acts, re-chosen every step", _multiple, False),
+    Strategy("single", "the member chosen at the first unsafe step acts until pi_nom is released", _single, True),
+)}
+
+
+def ordered(names) -> list[str]:
+    """``names`` in the registry's order."""
+    return [name for name in STRATEGIES if name in set(names)]
+
+
+def strategy(name: str) -> Strategy:
+    if name not in STRATEGIES:
+        raise ValueError(f"unknown strategy {name!r}; known strategies: {list(STRATEGIES)}")
+    return STRATEGIES[name]
+
+
+def config_problems(config: dict) -> list[str]:
+    """What in a validated config names a strategy this registry lacks, one message per problem."""
+    problems = [f"evaluation.strategies: unknown strategy {name!r}; known strategies: {list(STRATEGIES)}"
+                for name in config["evaluation"]["strategies"] if name not in STRATEGIES]
+    for policy in config["certify"]["policies"]:
+        if policy.startswith("ensemble") and policy.rpartition("_")[2] not in STRATEGIES:
+            problems.append(f"certify.policies entry {policy!r}: unknown strategy {policy.rpartition('_')[2]!r}; "
+                            f"known strategies: {list(STRATEGIES)}")
+    return problems
+
+
+def pattern() -> str:
+    """The strategy alternatives of a controller-name regex."""
+    return "|".join(STRATEGIES)

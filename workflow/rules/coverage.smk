@@ -1,0 +1,117 @@
+# The coverage audit (hjcp.coverage): how often the bound that released pi_nom held, on fresh
+# calibration-like states (a) and at deployment (b), for members and the full ensemble per mode.
+
+
+rule coverage_fresh:
+    """Fresh calibration-like states of one member, with their scores (their own streams)."""
+    input:
+        member_file("{seed}"),
+    output:
+        f"{R}/coverage/fresh/seed{{seed}}.csv",
+    params:
+        n_fresh=config["coverage"]["n_fresh"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.jobs:coverage_fresh_job"),
+    log:
+        f"{R}/logs/coverage/fresh_seed{{seed}}.log",
+    benchmark:
+        f"{R}/benchmarks/coverage/fresh_seed{{seed}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/coverage_fresh.py"
+
+
+rule coverage_joint:
+    """The full ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set and
+    fresh states for the ensemble's coverage (a)."""
+    input:
+        [member_file(s) for s in SEEDS],
+    output:
+        f"{R}/coverage/joint_residuals.csv",
+    params:
+        seeds=SEEDS,
+        n_cal=config["calibration"]["n_cal"],
+        n_fresh=config["coverage"]["n_fresh"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.jobs:coverage_joint_job"),
+    log:
+        f"{R}/logs/coverage/joint.log",
+    benchmark:
+        f"{R}/benchmarks/coverage/joint.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/coverage_joint.py"
+
+
+rule coverage_audit:
+    """Coverage (a) and (b) at one alpha, for every member and the full ensemble in every mode and strategy."""
+    input:
+        members=[member_file(s) for s in SEEDS],
+        calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
+        fresh=[f"{R}/coverage/fresh/seed{s}.csv" for s in SEEDS],
+        joint=f"{R}/coverage/joint_residuals.csv",
+    output:
+        f"{R}/coverage/alpha{{alpha}}.csv",
+    params:
+        seeds=SEEDS,
+        trials=config["coverage"]["trials"],
+        strategies=TABLE_STRATEGIES,
+        n_cal=config["calibration"]["n_cal"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.jobs:coverage_audit_job"),
+    log:
+        f"{R}/logs/coverage/alpha{{alpha}}.log",
+    benchmark:
+        f"{R}/benchmarks/coverage/alpha{{alpha}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/coverage_audit.py"
+
+
+rule coverage_summary:
+    """Every alpha's audit in one table, and its Markdown view at tables.alpha."""
+    input:
+        [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
+    output:
+        report(multiext(f"{R}/coverage/summary", ".csv", ".md"), category="Coverage",
+               caption="../report/coverage.rst"),
+    params:
+        alpha=float(TABLE_ALPHA),
+        code=library_code("hjcp.jobs:coverage_summary_job"),
+    log:
+        f"{R}/logs/coverage/summary.log",
+    benchmark:
+        f"{R}/benchmarks/coverage/summary.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/coverage_summary.py"
+
+
+rule coverage_validity:
+    """The validity figure: coverage against 1 - alpha, the diagonal drawn."""
+    input:
+        f"{R}/coverage/summary.csv",
+    output:
+        figure_files(f"{R}/figures/coverage_validity", category="Coverage", caption="../report/coverage.rst"),
+    params:
+        code=library_code("hjcp.jobs:validity_figure_job"),
+    log:
+        f"{R}/logs/figures/coverage_validity.log",
+    benchmark:
+        f"{R}/benchmarks/figures/coverage_validity.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_validity.py"

@@ -1,0 +1,31 @@
+rule known_answer:
+    """The members against the system's known answer: IoU with the true safe set, coverage against the
+    grid value, and Algorithm 1's violation beside the unavoidable share (only for such systems)."""
+    input:
+        members=[member_file(s) for s in SEEDS],
+        quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
+        cells=[cell_file(f"member{s}", TABLE_ALPHA) for s in SEEDS],
+        nominal=cell_file("nominal", None),
+    output:
+        report(
+            multiext(f"{R}/known_answer/summary", ".csv", ".md"),
+            category="Known answer",
+            caption="../report/known_answer.rst",
+        ),
+    params:
+        seeds=SEEDS,
+        alpha=float(TABLE_ALPHA),
+        trials=TRIALS,
+        evaluation_seed=config["evaluation"]["seed"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.jobs:known_answer_job"),
+    log:
+        f"{R}/logs/known_answer.log",
+    benchmark:
+        f"{R}/benchmarks/known_answer.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/known_answer.py"

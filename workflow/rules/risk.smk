@@ -1,0 +1,51 @@
+# Risk-controlled alpha (hjcp.risk): Learn then Test picks alpha for a trial-level violation target on a
+# selection stream, and Phase 2 certifies that filter on a fresh stream; for every member, and the full
+# ensemble under every configured strategy and calibration mode.
+
+
+rule risk:
+    """One policy's risk-controlled alpha and its certificate."""
+    input:
+        unpack(risk_inputs),
+    output:
+        f"{R}/risk/{{controller}}/{{mode}}.csv",
+    wildcard_constraints:
+        mode="|".join(CALIBRATION_MODES),
+    params:
+        alphas=[float(a) for a in ALPHAS],
+        epsilon=config["risk"]["epsilon"],
+        delta=config["risk"]["delta"],
+        selection_trials=config["risk"]["selection_trials"],
+        n_cert=config["risk"]["n_cert"],
+        n_cal=config["calibration"]["n_cal"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.jobs:risk_job"),
+    log:
+        f"{R}/logs/risk/{{controller}}_{{mode}}.log",
+    benchmark:
+        f"{R}/benchmarks/risk/{{controller}}_{{mode}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/risk.py"
+
+
+rule risk_table:
+    """Every policy's risk-controlled alpha in one table."""
+    input:
+        [f"{R}/risk/{policy}/{mode}.csv" for policy, mode in RISK_POLICIES],
+    output:
+        report(multiext(f"{R}/tables/risk", ".csv", ".md"), category="Tables", caption="../report/risk.rst"),
+    params:
+        code=library_code("hjcp.jobs:risk_table_job"),
+    log:
+        f"{R}/logs/tables/risk.log",
+    benchmark:
+        f"{R}/benchmarks/tables/risk.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/risk_table.py"

@@ -1,0 +1,57 @@
+# Every ensemble of two or more members (26 for five seeds) at tables.alpha, in every calibration mode and
+# strategy, on the member cells' evaluation trials; set against each subset's mean and best member.
+
+
+rule subset_cells:
+    """Algorithm 2 for every subset of one size."""
+    input:
+        members=[member_file(s) for s in SEEDS],
+        calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
+    output:
+        f"{R}/subsets/size{{size}}.csv",
+    wildcard_constraints:
+        size=r"\d+",
+    params:
+        seeds=SEEDS,
+        alpha=float(TABLE_ALPHA),
+        trials=TRIALS,
+        evaluation_seed=config["evaluation"]["seed"],
+        strategies=TABLE_STRATEGIES,
+        n_joint=config["subsets"]["n_joint"],
+        n_cal=config["calibration"]["n_cal"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.jobs:subset_cells_job"),
+    log:
+        f"{R}/logs/subsets/size{{size}}.log",
+    benchmark:
+        f"{R}/benchmarks/subsets/size{{size}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/subset_cells.py"
+
+
+rule subsets_table:
+    """Every subset's ensemble against its members: the table and its figure."""
+    input:
+        cells=[f"{R}/subsets/size{n}.csv" for n in SUBSET_SIZES],
+        members=[cell_file(f"member{s}", TABLE_ALPHA) for s in SEEDS],
+        selection=[f"{R}/eval/selection/member{s}/alpha{TABLE_ALPHA}.csv" for s in SEEDS],
+    output:
+        report(multiext(f"{R}/tables/subsets", ".csv", ".md"), category="Tables", caption="../report/subsets.rst"),
+        figure_files(f"{R}/figures/subsets", category="Figures", caption="../report/subsets.rst"),
+    params:
+        max_violation=config["quality"]["max_violation"],
+        trials=TRIALS,
+        code=library_code("hjcp.jobs:subsets_table_job"),
+    log:
+        f"{R}/logs/tables/subsets.log",
+    benchmark:
+        f"{R}/benchmarks/tables/subsets.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/subsets_table.py"
