@@ -1,6 +1,8 @@
 import subprocess
 import sys
 
+import pytest
+
 
 def test_every_public_name_resolves():
     import hjcp
@@ -9,7 +11,29 @@ def test_every_public_name_resolves():
     assert missing == []
 
 
-def test_import_hjcp_stays_free_of_torch():
-    code = "import sys, hjcp; print('torch' in sys.modules)"
+@pytest.mark.parametrize("modules", [
+    "hjcp",
+    # what workflow/rules/common.smk imports: every job's process parses the Snakefile, so torch there would
+    # cost every job its import time
+    "hjcp.evaluation, hjcp.provenance, hjcp.strategies, hjcp.systems, hjcp.ensemble_calibration",
+])
+def test_import_stays_free_of_torch(modules):
+    code = f"import sys, {modules}; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_the_papers_alpha_is_defined_once():
+    """PAPER_ALPHA is the code's; the schema's defaults and DDPGConfig's validation alpha must agree with it."""
+    from pathlib import Path
+
+    import yaml
+
+    import hjcp
+    from hjcp.ddpg import DDPGConfig
+    from hjcp.paper_values import PAPER_ALPHA
+
+    schema = yaml.safe_load((Path(hjcp.__file__).parent / "schemas/config.schema.yaml").read_text())["properties"]
+    assert schema["tables"]["properties"]["alpha"]["default"] == PAPER_ALPHA
+    assert schema["certify"]["properties"]["alpha"]["default"] == PAPER_ALPHA
+    assert DDPGConfig().eval_alpha == PAPER_ALPHA

@@ -452,6 +452,24 @@ def _calibrated_members(args, env) -> tuple[dict, dict]:
     return members, {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
 
 
+def bench_actor_gap(args) -> None:
+    """pi_safe against its own critic (hjcp.quality.actor_gap) on calibration-like states, near V = 0."""
+    from hjcp.calibration import visited_states
+    from hjcp.member import load_member
+    from hjcp.quality import actor_gap
+
+    torch.set_num_threads(args.threads)
+    env = Highway()
+    for seed in args.seeds:
+        member = load_member(f"{args.members}/seed{seed}.pt")
+        x, _ = visited_states(env, EnsembleFilter([member], [0.0], env=env), args.states,
+                              initial_generator=stream("actor-gap", seed), pick_generator=stream("actor-gap-pick", seed))
+        gap, q = actor_gap(member, x, controls=args.controls, generator=stream("actor-gap-controls", seed))
+        near = q.abs() < args.near
+        print(f"member {seed}: {int(near.sum())} states with |Q(x, pi_safe(x))| < {args.near:g}: median gap "
+              f"{float(gap[near].median()):.3f}, share above 0.1 {float((gap[near] > 0.1).float().mean()):.3f}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="hjcp bench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -510,6 +528,14 @@ def main(argv=None) -> None:
     f.add_argument("--window", type=int, default=10, help="steps before the failure whose releases are counted")
     f.add_argument("--trials", type=int, default=2000)
     f.set_defaults(run=bench_failures)
+    g = sub.add_parser("actor-gap", help="how far each pi_safe is from maximising its own critic, near V = 0")
+    g.add_argument("--members", required=True, help="folder of seed{S}.pt")
+    g.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    g.add_argument("--states", type=int, default=500)
+    g.add_argument("--controls", type=int, default=1024)
+    g.add_argument("--near", type=float, default=2.0)
+    g.add_argument("--threads", type=int, default=1)
+    g.set_defaults(run=bench_actor_gap)
     r = sub.add_parser("risk", help="risk-controlled alpha (Learn then Test) and its Phase 2 certificate")
     _member_flags(r, n_cal=True)
     r.add_argument("--alphas", type=float, nargs="+", default=list(CURVE_ALPHAS))

@@ -110,3 +110,25 @@ def judge(env, member, scores, selection_x0, report_x0,
     alpha = choose_alpha(selection, max_violation)
     report = None if alpha is None else alpha_curve(env, member, scores, [alpha], report_x0).iloc[0]
     return CurveJudgement(selection, alpha, report)
+
+
+def actor_gap(member, x, *, controls: int = 1024, generator=None, chunk: int = 64):
+    """How far pi_safe is from maximising its own critic at each state of ``x``:
+    ``max_u Q(x, u) - Q(x, pi_safe(x))`` over ``controls`` uniform random controls (and pi_safe's own), >= 0.
+
+    A pure safety maximiser has gaps near 0; a tie-breaking objective (``progress_weight``) should not
+    widen them where the filter decides, near V = 0.
+    """
+    import torch
+
+    with torch.no_grad():
+        u_pi = member.actor(x)
+        q_pi = member.critic(x, u_pi)
+        best = q_pi.clone()
+        n, d = x.shape[0], u_pi.shape[1]
+        for start in range(0, controls, chunk):
+            k = min(chunk, controls - start)
+            u = torch.rand(n, k, d, generator=generator, dtype=x.dtype, device=x.device) * 2 - 1
+            q = member.critic(x[:, None].expand(-1, k, -1).reshape(n * k, -1), u.reshape(n * k, d)).reshape(n, k)
+            best = torch.maximum(best, q.max(1).values)
+    return best - q_pi, q_pi

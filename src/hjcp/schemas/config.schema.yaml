@@ -135,8 +135,8 @@ properties:
     properties:
       epsilon: {description: target trial violation rate, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
       delta: {description: the guarantee fails with probability at most delta, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
-      selection_trials: {description: trials per alpha of the selection stream, type: integer, minimum: 1, default: 2000}
-      n_cert: {description: fresh trials of the certificate at the chosen alpha, type: integer, minimum: 1, default: 2000}
+      selection_trials: {description: trials per alpha of the selection stream, type: integer, minimum: 1, default: 1000}
+      n_cert: {description: fresh trials of the certificate at the chosen alpha, type: integer, minimum: 1, default: 1000}
   subsets:
     description: every ensemble of two or more members at tables.alpha, in every mode and strategy (hjcp.subsets)
     type: object
