@@ -71,3 +71,29 @@ def test_best_member_rule_by_hand():
     assert best_member(rows, max_violation=0.01) == "member2"  # none within: the lowest violation
     tie = summary_rows([("member4", 0.03, 0.9), ("member5", 0.01, 0.9), ("member6", 0.01, 0.9)])
     assert best_member(tie) == "member5"  # equal success: lower violation, then the first listed
+
+
+def test_actor_gap_against_a_critic_with_a_known_maximiser():
+    import torch
+
+    from hjcp.quality import actor_gap
+    from hjcp.seeding import stream
+
+    centre = torch.tensor([0.3, -0.2])
+
+    class Quadratic:  # Q(x, u) = -|u - centre|^2, maximised at u = centre whatever x
+        def __init__(self, offset):
+            self.offset = offset
+
+        def actor(self, x):
+            return (centre + self.offset).expand(x.shape[0], 2)
+
+        def critic(self, x, u):
+            return -((u - centre) ** 2).sum(-1)
+
+    x = torch.zeros(50, 10)
+    exact, _ = actor_gap(Quadratic(torch.zeros(2)), x, generator=stream("t", 0))
+    assert torch.equal(exact, torch.zeros(50))  # no control beats the maximiser
+    off, q_pi = actor_gap(Quadratic(torch.tensor([0.5, 0.0])), x, controls=4096, generator=stream("t", 1))
+    assert torch.allclose(q_pi, torch.full((50,), -0.25))
+    assert bool((off <= 0.25).all()) and bool((off > 0.24).all())  # the best random control comes close to 0
