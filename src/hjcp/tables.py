@@ -73,7 +73,8 @@ def table1_markdown(t: pd.DataFrame) -> str:
     trials = int(t.trials.iloc[0])
     lines = [
         f"Table 1 (tab:single_comparison), alpha = {t.alpha.iloc[0]:g}: ours over {trials} trials per cell "
-        f"({INTERVAL} intervals), paper over {PAPER_TRIALS}.",
+        f"({INTERVAL} intervals)" + (f", paper over {PAPER_TRIALS}." if t.paper_violation.notna().any() else
+                                     "; the paper ran another system, so its columns are empty."),
         "",
         "| controller | violation (ours) | violation (paper) | success (ours) | success (paper) "
         "| q_hat (ours) | q_hat (paper) | steps on pi_safe |",
@@ -168,9 +169,10 @@ def _ci(r, key: str) -> str:
 def table2_markdown(t: pd.DataFrame) -> str:
     trials = int(t.trials.iloc[0])
     rule = BEST_RULE.format(max_violation=t.max_violation.iloc[0], trials=int(t.selection_trials.iloc[0]))
+    paper = (f"paper over {PAPER_TRIALS} in parentheses" if t.paper_violation_mean.notna().any() else
+             "the paper ran another system, so its parentheses are empty")
     out = [f"Table 2 (tab:ensemble_comparison), alpha = {t.alpha.iloc[0]:g}: ours over {trials} trials per "
-           f"cell ({INTERVAL} intervals), paper over {PAPER_TRIALS} in parentheses. The {rule}; both tables "
-           "report that one member per row.", ""]
+           f"cell ({INTERVAL} intervals), {paper}. The {rule}; both tables report that one member per row.", ""]
     strategies = t.strategies.iloc[0].split(",")
     for metric in ("violation", "success"):
         out += [f"**{metric.capitalize()} rate**", "",
