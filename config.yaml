@@ -18,6 +18,7 @@ train:
   switching_threshold_max: 3.0  # switching envs draw q ~ U[0, 3] per episode (0 = the paper's rule)
   eval_alpha: 0.06              # checkpoints chosen at the calibrated q_hat(0.06) on held-out trials
   progress_weight: 0.1          # pi_safe breaks near-ties towards progress (README, "Training the members")
+  select_after: 1.0             # keep the last checkpoint: with progress_weight, validation-chosen early ones failed (README)
   eval_every: 2500
 
 calibration:
