@@ -282,17 +282,17 @@ def bench_coverage(args) -> None:
     calibration mode (hjcp.ensemble_calibration.MODES). An ensemble's (a) is simultaneous: all M bounds hold."""
     import pandas as pd
 
-    from hjcp.calibration import calibrate
+    from hjcp.calibration import COVERAGE_STREAMS, calibrate_seeded
     from hjcp.conformal import conformal_quantile
-    from hjcp.coverage import Coverage, deployment_coverage, fresh_coverage
+    from hjcp.coverage import deployment_coverage, ensemble_fresh_coverage, fresh_coverage
     from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
     from hjcp.evaluation import subset_label
 
     env = Highway()
     seeds = list(args.seeds)
     members, scores = _calibrated_members(args, env)
-    fresh = {s: calibrate(env, m, args.n_fresh, initial_generator=stream("coverage-calibration", s),
-                          pick_generator=stream("coverage-pick", s)).score.to_numpy() for s, m in members.items()}
+    fresh = {s: calibrate_seeded(env, m, args.n_fresh, s, streams=COVERAGE_STREAMS).score.to_numpy()
+             for s, m in members.items()}
     ensemble = [members[s] for s in seeds]
     joint = joint_calibration(residuals(env, ensemble, args.n_cal, initial_generator=stream("joint-calibration", 0),
                                         pick_generator=stream("joint-pick", 0)))
@@ -305,9 +305,7 @@ def bench_coverage(args) -> None:
         policies = {f"member{s}": ([s], [conformal_quantile(scores[s], alpha)], None) for s in seeds}
         for mode, quantiles in MODES.items():
             qs = quantiles([scores[s] for s in seeds], joint, alpha)
-            simultaneous = (fresh_r <= torch.tensor(qs, dtype=torch.float64)).all(dim=1)
-            policies[f"ensemble{full}_multiple {mode}"] = (seeds, qs, Coverage(int(simultaneous.sum()),
-                                                                                 simultaneous.numel()))
+            policies[f"ensemble{full}_multiple {mode}"] = (seeds, qs, ensemble_fresh_coverage(fresh_r, qs))
         for name, (policy_seeds, qs, a) in policies.items():
             filt = EnsembleFilter([members[s] for s in policy_seeds], qs, "multiple", env=env)
             a = a or fresh_coverage(fresh[policy_seeds[0]], qs[0])

@@ -102,10 +102,16 @@ def calibrate(
     return table
 
 
-def calibrate_seeded(env: Env, member: Member, n_cal: int, seed: int, *, horizon: int | None = None) -> pd.DataFrame:
-    """``calibrate`` on the workflow's calibration streams of member ``seed`` (its initial states and picks)."""
+CALIBRATION_STREAMS = ("calibration", "calibration-pick")
+COVERAGE_STREAMS = ("coverage-calibration", "coverage-pick")  # the audit's fresh calibration-like states
+
+
+def calibrate_seeded(env: Env, member: Member, n_cal: int, seed: int, *, horizon: int | None = None,
+                     streams: tuple[str, str] = CALIBRATION_STREAMS) -> pd.DataFrame:
+    """``calibrate`` on member ``seed``'s named streams: ``(initial states, picks)``."""
     from hjcp.seeding import stream
 
     device = getattr(member, "device", "cpu")
-    return calibrate(env, member, n_cal, initial_generator=stream("calibration", seed, device=device),
-                     pick_generator=stream("calibration-pick", seed, device=device), horizon=horizon)
+    initial, pick = streams
+    return calibrate(env, member, n_cal, initial_generator=stream(initial, seed, device=device),
+                     pick_generator=stream(pick, seed, device=device), horizon=horizon)

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import torch
 
+from hjcp.systems import uniform_box
+
 STATE_NAMES = ("p", "v")
 P, V = 0, 1
 
@@ -67,21 +69,11 @@ class DoubleIntegrator:
     def __repr__(self) -> str:
         return f"DoubleIntegrator(wall={self.wall:g}, a_max={self.a_max:g})"
 
-    def _box(self, low, high, n: int, generator: torch.Generator, dtype=torch.float32) -> torch.Tensor:
-        if not isinstance(generator, torch.Generator):
-            raise TypeError("sampling needs a torch.Generator (generator=...)")
-        if int(n) != n or n < 0:
-            raise ValueError(f"n must be a non-negative integer, got {n!r}")
-        device = generator.device
-        lo = torch.tensor(low, dtype=dtype, device=device)
-        hi = torch.tensor(high, dtype=dtype, device=device)
-        return lo + (hi - lo) * torch.rand((int(n), 2), generator=generator, dtype=dtype, device=device)
-
     def sample_initial(self, n: int, *, generator: torch.Generator, dtype: torch.dtype = torch.float32):
-        return self._box(INITIAL_LOW, INITIAL_HIGH, n, generator, dtype)
+        return uniform_box(INITIAL_LOW, INITIAL_HIGH, n, generator, dtype)
 
     def training_reset(self, n: int, *, generator: torch.Generator) -> torch.Tensor:
-        return self._box(TRAINING_LOW, TRAINING_HIGH, n, generator)
+        return uniform_box(TRAINING_LOW, TRAINING_HIGH, n, generator)
 
     def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         _check(x, u)

@@ -18,6 +18,8 @@ import math
 
 import torch
 
+from hjcp.systems import uniform_box
+
 STATE_DIM = 10
 ACTION_DIM = 2
 STATE_NAMES = ("x_f", "y_f", "v_f", "x_e", "y_e", "v_e", "theta_e", "x_l", "y_l", "v_l")
@@ -124,25 +126,12 @@ class Highway:
     def sample_initial(
         self, n: int, *, generator: torch.Generator, dtype: torch.dtype = torch.float32
     ) -> torch.Tensor:
-        """``n`` initial states drawn uniformly from the paper's box, on the generator's device.
-
-        The generator is required: every random stream in hjcp is explicit.
-        """
-        if not isinstance(generator, torch.Generator):
-            raise TypeError("sample_initial needs a torch.Generator (generator=...)")
-        if int(n) != n or n < 0:
-            raise ValueError(f"n must be a non-negative integer, got {n!r}")
-        device = generator.device
-        low = torch.tensor(INITIAL_LOW, dtype=dtype, device=device)
-        high = torch.tensor(INITIAL_HIGH, dtype=dtype, device=device)
-        u = torch.rand((int(n), STATE_DIM), generator=generator, dtype=dtype, device=device)
-        return low + (high - low) * u
+        """``n`` initial states drawn uniformly from the paper's box, on the generator's device."""
+        return uniform_box(INITIAL_LOW, INITIAL_HIGH, n, generator, dtype)
 
     def training_reset(self, n: int, *, generator: torch.Generator) -> torch.Tensor:
         """``n`` states drawn uniformly from ``WIDE_LOW..WIDE_HIGH``, on the generator's device."""
-        low = torch.tensor(WIDE_LOW, device=generator.device)
-        high = torch.tensor(WIDE_HIGH, device=generator.device)
-        return low + (high - low) * torch.rand(int(n), STATE_DIM, generator=generator, device=generator.device)
+        return uniform_box(WIDE_LOW, WIDE_HIGH, n, generator)
 
     def nominal_action(self, x: torch.Tensor) -> torch.Tensor:
         """pi_nom(x): ``hjcp.nominal.nominal_action``."""

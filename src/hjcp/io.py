@@ -60,6 +60,12 @@ def write_csv(path: str | os.PathLike, frame) -> None:
     atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))
 
 
+def write_csv_markdown(stem: str | os.PathLike, frame, markdown: str) -> None:
+    """``stem.csv`` (the frame) and ``stem.md`` (its Markdown view), each written atomically."""
+    write_csv(f"{stem}.csv", frame)
+    atomic_write(f"{stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+
+
 def read_table(path: str | os.PathLike, columns: Iterable[str], rule: str, **read_csv_args) -> pd.DataFrame:
     """A CSV file with at least ``columns``; any pandas or decoding error names the file."""
     path = Path(path)

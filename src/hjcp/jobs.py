@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hjcp.io import (artifact_error, atomic_write, read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv,
-                     write_json)
+from hjcp.io import (artifact_error, read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv,
+                     write_csv_markdown, write_json)
 
 
 TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "evaluate_selection", "certify", "fig4_env",
@@ -135,8 +135,7 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
     table = report(environment, loaded, qs, read, read_cells([nominal_cell], trials), alpha=alpha,
                    trials=trials, evaluation_seed=evaluation_seed)
     markdown = report_markdown(table)
-    write_csv(f"{out_stem}.csv", table)
-    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    write_csv_markdown(out_stem, table, markdown)
     print(markdown)
 
 
@@ -144,17 +143,13 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
 
 def coverage_fresh_job(member_path, out_csv, *, seed: int, n_fresh: int, env: dict, device: str) -> None:
     """Fresh calibration-like states of one member (their own streams) and their scores: coverage kind (a)."""
-    from hjcp.calibration import calibrate
+    from hjcp.calibration import COVERAGE_STREAMS, calibrate_seeded
     from hjcp.config import resolve_device
     from hjcp.member import load_member
-    from hjcp.seeding import stream
     from hjcp.systems import make_env
 
-    device = resolve_device(device)
-    member = load_member(member_path, device)
-    table = calibrate(make_env(env), member, n_fresh, initial_generator=stream("coverage-calibration", seed,
-                                                                               device=device),
-                      pick_generator=stream("coverage-pick", seed, device=device))
+    member = load_member(member_path, resolve_device(device))
+    table = calibrate_seeded(make_env(env), member, n_fresh, seed, streams=COVERAGE_STREAMS)
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} fresh calibration-like states")
 
@@ -223,8 +218,7 @@ def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> No
     table = pd.concat([read_table(p, AUDIT_COLUMNS, "coverage_audit") for p in inputs], ignore_index=True)
     table = table.sort_values(["alpha", "kind", "policy", "mode"], kind="stable", ignore_index=True)
     markdown = audit_markdown(table, alpha)
-    write_csv(f"{out_stem}.csv", table)
-    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    write_csv_markdown(out_stem, table, markdown)
     print(markdown)
 
 
@@ -288,8 +282,7 @@ def risk_table_job(inputs: Sequence[str], out_stem) -> None:
 
     table = pd.concat([read_table(p, RISK_COLUMNS, "risk") for p in inputs], ignore_index=True)
     markdown = risk_markdown(table)
-    write_csv(f"{out_stem}.csv", table)
-    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    write_csv_markdown(out_stem, table, markdown)
     print(markdown)
 
 
@@ -331,8 +324,7 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
     ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells") for p in inputs], ignore_index=True)
     table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation)
     markdown = summary_markdown(table)
-    write_csv(f"{out_stem}.csv", table)
-    atomic_write(f"{out_stem}.md", lambda tmp: Path(tmp).write_text(markdown))
+    write_csv_markdown(out_stem, table, markdown)
     figures.save(figures.subsets(table), figure_stem)
     print(markdown)
 

@@ -62,7 +62,8 @@ def member_report(env, member, q_hat: float, grid_value, *, seed: int, n_states:
     states, _ = visited_states(env, SwitchingFilter(member, 0.0, env=env), n_states,
                                initial_generator=stream("known-answer", seed, device=device),
                                pick_generator=stream("known-answer-pick", seed, device=device))
-    bound = member.value(states) - q_hat
+    v_theta = member.value(states)
+    bound = v_theta - q_hat
     v_grid = grid_value(states)
     own = safe_return(env, member, states, member.gamma, env.horizon)
     n = states.shape[0]
@@ -72,7 +73,7 @@ def member_report(env, member, q_hat: float, grid_value, *, seed: int, n_states:
         "iou_true": iou(learned, truth),
         "iou_grid": iou(learned, reference),
         "iou_grid_true": iou(reference, truth),
-        "value_mae_grid": float((member.value(states) - v_grid).abs().mean()),
+        "value_mae_grid": float((v_theta - v_grid).abs().mean()),
         "coverage_own": by_own["rate"], "coverage_own_low": by_own["low"], "coverage_own_high": by_own["high"],
         "coverage_grid": by_grid["rate"], "coverage_grid_low": by_grid["low"],
         "coverage_grid_high": by_grid["high"],

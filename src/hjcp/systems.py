@@ -77,6 +77,24 @@ class Env(Protocol):
         """The networks' input map, ``(..., feature_dim)``."""
 
 
+def uniform_box(low, high, n: int, generator: torch.Generator, dtype=None) -> torch.Tensor:
+    """``n`` states drawn uniformly from the box ``[low, high]``, on the generator's device (float32 by default).
+
+    The generator is required: every random stream in hjcp is explicit.
+    """
+    import torch
+
+    if not isinstance(generator, torch.Generator):
+        raise TypeError("sampling states needs a torch.Generator (generator=...)")
+    if int(n) != n or n < 0:
+        raise ValueError(f"n must be a non-negative integer, got {n!r}")
+    dtype = torch.float32 if dtype is None else dtype
+    device = generator.device
+    lo = torch.tensor(low, dtype=dtype, device=device)
+    hi = torch.tensor(high, dtype=dtype, device=device)
+    return lo + (hi - lo) * torch.rand((int(n), len(lo)), generator=generator, dtype=dtype, device=device)
+
+
 def check_options(options: Mapping | None) -> None:
     """Raise a ValueError naming any ``env:`` key that the named system does not take (no import needed)."""
     options = dict(options or {})
