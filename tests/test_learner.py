@@ -230,3 +230,20 @@ def test_injected_validator_chooses_the_checkpoint_and_the_learner_stands_alone(
     assert result.history.dropna(subset=["val_success"])["update"].tolist() == [100, 200, 300, 400]
     last = train(cfg, 3, log=lambda line: None)  # no validator: the last checkpoint
     assert last.selected_update == 400 and "val_success" not in last.history
+
+
+def test_actor_objective_counts_progress_only_above_the_gate():
+    class Flat:  # progress = the first control
+        def progress(self, x, u):
+            return u[:, 0]
+
+    x = torch.zeros(4, 1)
+    u = torch.tensor([[1.0], [2.0], [3.0], [4.0]])
+    q = torch.tensor([-1.0, 0.5, 2.0, 3.0])
+    from hjcp.ddpg import actor_objective
+    everywhere = actor_objective(Flat(), DDPGConfig(progress_weight=0.5), x, u, q)
+    gated = actor_objective(Flat(), DDPGConfig(progress_weight=0.5, progress_above=1.0), x, u, q)
+    pure = actor_objective(Flat(), DDPGConfig(), x, u, q)
+    assert pure.item() == pytest.approx(-4.5 / 4)
+    assert everywhere.item() == pytest.approx(-4.5 / 4 - 0.5 * 10 / 4)
+    assert gated.item() == pytest.approx(-4.5 / 4 - 0.5 * (3 + 4) / 4)  # only the rows with Q > 1

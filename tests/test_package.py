@@ -37,3 +37,10 @@ def test_the_papers_alpha_is_defined_once():
     assert schema["tables"]["properties"]["alpha"]["default"] == PAPER_ALPHA
     assert schema["certify"]["properties"]["alpha"]["default"] == PAPER_ALPHA
     assert DDPGConfig().eval_alpha == PAPER_ALPHA
+
+
+def test_help_lists_every_benchmark():
+    from hjcp import bench
+    from hjcp.__main__ import BENCH_COMMANDS
+
+    assert list(BENCH_COMMANDS) == bench.commands()

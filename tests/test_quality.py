@@ -97,3 +97,25 @@ def test_actor_gap_against_a_critic_with_a_known_maximiser():
     off, q_pi = actor_gap(Quadratic(torch.tensor([0.5, 0.0])), x, controls=4096, generator=stream("t", 1))
     assert torch.allclose(q_pi, torch.full((50,), -0.25))
     assert bool((off <= 0.25).all()) and bool((off > 0.24).all())  # the best random control comes close to 0
+
+
+def test_curve_validation_judges_on_the_held_out_validation_streams():
+    from hjcp.calibration import calibrate
+    from hjcp.quality import CurveValidation
+
+    env = Highway()
+    member = ColumnMember(X_L, 0.0, offset=1.0)
+    member.gamma = 0.99
+    alphas = [0.05, 0.2, 0.5]
+    validate = CurveValidation(env, 3, n_cal=60, trials=80, alphas=alphas, max_violation=1.0)
+    got = validate(member)
+    # Recomputed from the named streams by hand: calibration, then the curve on the validation trials.
+    scores = calibrate(env, member, 60, initial_generator=stream("validation-calibration", 3),
+                       pick_generator=stream("validation-pick", 3)).score.to_numpy()
+    c = alpha_curve(env, member, scores, alphas, env.sample_initial(80, generator=stream("validation", 3)))
+    chosen = c[c.alpha == choose_alpha(c, 1.0)].iloc[0]
+    assert got == {"val_quality": chosen.success, "val_alpha": chosen.alpha, "val_violation": chosen.violation}
+
+    strict = CurveValidation(env, 3, n_cal=60, trials=80, alphas=alphas, max_violation=-1.0)(member)
+    assert strict["val_quality"] == 0.0 and math.isnan(strict["val_alpha"])
+    assert strict["val_violation"] == c.violation.min()

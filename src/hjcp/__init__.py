@@ -25,7 +25,7 @@ _EXPORTS = {
     "hjcp.rollout": ["Rollout", "simulate"],
     "hjcp.seeding": ["stream"],
     "hjcp.training": ["fit", "train_member"],
-    "hjcp.quality": ["alpha_curve", "best_member", "judge"],
+    "hjcp.quality": ["CurveValidation", "alpha_curve", "best_member", "judge"],
     "hjcp.risk": ["learn_then_test"],
     "hjcp.coverage": ["deployment_coverage", "fresh_coverage"],
     "hjcp.ensemble_calibration": ["MODES", "joint_calibration", "residuals"],

@@ -15,6 +15,10 @@ from pathlib import Path
 
 from hjcp.config import ConfigError, load_config, resolve_device, validate_config
 
+# hjcp.bench's subcommands, spelled here so that --help does not import torch (a test keeps them equal).
+BENCH_COMMANDS = ("rollout", "ddpg", "nominal", "quality", "coverage", "ensembles", "failures", "actor-gap",
+                  "time-to-quality", "risk")
+
 
 def _seed(text: str) -> int:
     try:
@@ -165,8 +169,7 @@ def parser() -> argparse.ArgumentParser:
     # Listed for --help; main() hands their arguments to their own parsers.
     for name, helptext in (
             ("quality", "members judged on their alpha curve (hjcp bench quality)"),
-            ("bench", "benchmarks and measurements: rollout, ddpg, nominal, quality, coverage, ensembles, "
-                      "failures, risk"),
+            ("bench", "benchmarks and measurements: " + ", ".join(BENCH_COMMANDS)),
             ("diagnostics", "diagnostics of a member: myopia")):
         sub.add_parser(name, help=helptext, add_help=False)
     return top

@@ -468,7 +468,50 @@ def bench_actor_gap(args) -> None:
               f"{float(gap[near].median()):.3f}, share above 0.1 {float((gap[near] > 0.1).float().mean()):.3f}")
 
 
-def main(argv=None) -> None:
+def bench_time_to_quality(args) -> None:
+    """Wall time to a member of quality >= --target on its alpha curve: hjcp's DDPG, then SB3's on the same backup."""
+    import dataclasses
+    import json
+
+    import pandas as pd
+
+    try:
+        from hjcp.time_to_quality import race
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        raise SystemExit("python -m hjcp.bench time-to-quality needs the bench extra: pip install -e '.[bench]'")
+    from hjcp.config import load_config
+    from hjcp.ddpg import DDPGConfig
+
+    torch.set_num_threads(1)
+    torch.set_flush_denormal(True)
+    train_section = load_config(args.config)["train"] if args.config else {}
+    cfg = DDPGConfig.from_dict({**train_section, **json.loads(args.train)})
+    cfg = dataclasses.replace(cfg, eval_every=args.eval_every, threads=1)
+    env = Highway()
+    options = {"n_cal": args.n_cal, "trials": args.trials, "max_violation": args.max_violation}
+    print(f"setup: {'x'.join(map(str, cfg.hidden_sizes))} nets, batch {cfg.batch_size}, one thread each; "
+          f"validation every {cfg.eval_every} updates: {args.n_cal} calibration trajectories and "
+          f"{args.trials} trials per alpha, quality = best success at violation <= {args.max_violation:g}; "
+          f"SB3 capped at {args.cap:g}x hjcp's time", flush=True)
+    pd.set_option("display.width", 200)
+    for seed in args.seeds:
+        ours, theirs = race(env, cfg, seed, target=args.target, cap_factor=args.cap, validator_options=options)
+        for run in (ours, theirs):
+            print(f"\nseed {seed}, {run.learner} (training clock; validation took {run.validating_s:.0f} s more):")
+            print(run.history.round(3).to_string(index=False))
+        print(ours.line(args.target))
+        print(theirs.line(args.target))
+        if ours.first and theirs.first:
+            print(f"time to quality: hjcp is {theirs.first['train_s'] / ours.first['train_s']:.2f}x faster")
+        elif ours.first:
+            print(f"time to quality: SB3 not reached within {args.cap:g}x hjcp's {ours.first['train_s']:.0f} s, "
+                  f"so hjcp is more than {args.cap:g}x faster")
+        else:
+            print("time to quality: hjcp did not reach the target within its budget")
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hjcp bench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="batched filter rollouts against a per-trial Python loop")
@@ -534,6 +577,17 @@ def main(argv=None) -> None:
     g.add_argument("--near", type=float, default=2.0)
     g.add_argument("--threads", type=int, default=1)
     g.set_defaults(run=bench_actor_gap)
+    t = sub.add_parser("time-to-quality", help="wall time to a good member: hjcp's DDPG against SB3's, same backup")
+    t.add_argument("--seeds", type=int, nargs="+", default=[1])
+    t.add_argument("--config", default="config.yaml", help="workflow config whose train: section is the recipe")
+    t.add_argument("--train", default="{}", help="JSON DDPGConfig overrides on top of it")
+    t.add_argument("--target", type=float, default=0.90, help="quality to reach (success at violation <= bound)")
+    t.add_argument("--max-violation", type=float, default=MAX_VIOLATION)
+    t.add_argument("--eval-every", type=int, default=2500, help="updates between validations")
+    t.add_argument("--n-cal", type=int, default=1000, help="held-out calibration trajectories per validation")
+    t.add_argument("--trials", type=int, default=500, help="held-out trials per alpha per validation")
+    t.add_argument("--cap", type=float, default=3.0, help="SB3's time limit, as a multiple of hjcp's")
+    t.set_defaults(run=bench_time_to_quality)
     r = sub.add_parser("risk", help="risk-controlled alpha (Learn then Test) and its Phase 2 certificate")
     _member_flags(r, n_cal=True)
     r.add_argument("--alphas", type=float, nargs="+", default=list(CURVE_ALPHAS))
@@ -542,7 +596,17 @@ def main(argv=None) -> None:
     r.add_argument("--trials", type=int, default=2000, help="selection trials")
     r.add_argument("--n-cert", type=int, default=2000, help="fresh certification trials")
     r.set_defaults(run=bench_risk)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def commands() -> list[str]:
+    """The benchmark subcommands, for ``hjcp --help``."""
+    action = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return list(action.choices)
+
+
+def main(argv=None) -> None:
+    args = build_parser().parse_args(argv)
     args.run(args)
 
 

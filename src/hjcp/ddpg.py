@@ -74,6 +74,9 @@ class DDPGConfig:
     # The actor maximises Q + progress_weight * (forward speed after its control): where Q is flat, as
     # far from every hazard, pi_safe drives on instead of idling; 0 is the paper's pure safety maximiser.
     progress_weight: float = 0.0
+    # If set, the progress term acts only where Q(x, pi_safe(x)) > progress_above: nearer the failure set,
+    # pi_safe is the pure safety maximiser again. None: the term acts everywhere.
+    progress_above: float | None = None
     eval_every: int = 2_500  # updates between validations (and checkpoint candidates)
     eval_trials: int = 500  # held-out trials of each validation
     eval_threshold: float = 0.0  # switching threshold q of the validation filter (when eval_alpha is null)
@@ -243,6 +246,18 @@ class _Collector:
         return x, u, x_next
 
 
+def actor_objective(env: Env, cfg: DDPGConfig, x: torch.Tensor, u_safe: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    """The actor's loss: ``-mean Q(x, pi_safe(x))``, less ``progress_weight`` times the mean forward speed after
+    pi_safe's control, counted only where ``Q > progress_above`` when that is set."""
+    loss = -q.mean()
+    if cfg.progress_weight:
+        progress = env.progress(x, u_safe)
+        if cfg.progress_above is not None:
+            progress = torch.where(q.detach() > cfg.progress_above, progress, torch.zeros_like(progress))
+        loss = loss - cfg.progress_weight * progress.mean()
+    return loss
+
+
 def _descend(opt: torch.optim.Optimizer, params: list, loss: torch.Tensor, clip: float) -> None:
     grads = torch.autograd.grad(loss, params)
     for p, gr in zip(params, grads):
@@ -316,9 +331,7 @@ class _Learner:
         _descend(self.critic_opt, self.critic_params, critic_loss, cfg.grad_clip)
         # Gradients for the actor only: the critic's weight gradients would be thrown away.
         u_safe = self.actor(x)
-        actor_loss = -self.critic(x, u_safe).mean()
-        if cfg.progress_weight:
-            actor_loss = actor_loss - cfg.progress_weight * self.env.progress(x, u_safe).mean()
+        actor_loss = actor_objective(self.env, cfg, x, u_safe, self.critic(x, u_safe))
         _descend(self.actor_opt, self.actor_params, actor_loss, cfg.grad_clip)
         with torch.no_grad():
             torch._foreach_lerp_(self.target, self.online, cfg.tau)

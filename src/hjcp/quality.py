@@ -112,6 +112,39 @@ def judge(env, member, scores, selection_x0, report_x0,
     return CurveJudgement(selection, alpha, report)
 
 
+class CurveValidation:
+    """A validate step for ``ddpg.train`` (or another learner's loop): the member's quality on its alpha curve.
+
+    ``n_cal`` held-out calibration trajectories give the scores, Algorithm 1
+    runs at every alpha's q_hat on ``trials`` held-out trials, and the quality is
+    the highest success among the alphas whose violation is at most
+    ``max_violation`` (0 when none is). The streams are the validation streams of
+    member ``seed``, disjoint from the calibration, evaluation and quality streams.
+    """
+
+    columns = ("val_quality", "val_alpha", "val_violation")
+
+    def __init__(self, env, seed: int, *, n_cal: int = 1000, trials: int = 500,
+                 alphas: Sequence[float] = CURVE_ALPHAS, max_violation: float = MAX_VIOLATION, device="cpu"):
+        from hjcp.seeding import stream
+
+        self.env, self.seed, self.n_cal = env, int(seed), int(n_cal)
+        self.alphas, self.max_violation = tuple(alphas), float(max_violation)
+        self.x0 = env.sample_initial(int(trials), generator=stream("validation", self.seed, device=device))
+
+    def __call__(self, member) -> dict[str, float]:
+        from hjcp.calibration import calibrate_seeded
+
+        scores = calibrate_seeded(self.env, member, self.n_cal, self.seed,
+                                  streams=("validation-calibration", "validation-pick")).score.to_numpy()
+        curve = alpha_curve(self.env, member, scores, self.alphas, self.x0)
+        alpha = choose_alpha(curve, self.max_violation)
+        if alpha is None:
+            return {"val_quality": 0.0, "val_alpha": float("nan"), "val_violation": float(curve.violation.min())}
+        chosen = curve[curve.alpha == alpha].iloc[0]
+        return {"val_quality": float(chosen.success), "val_alpha": alpha, "val_violation": float(chosen.violation)}
+
+
 def actor_gap(member, x, *, controls: int = 1024, generator=None, chunk: int = 64):
     """How far pi_safe is from maximising its own critic at each state of ``x``:
     ``max_u Q(x, u) - Q(x, pi_safe(x))`` over ``controls`` uniform random controls (and pi_safe's own), >= 0.

@@ -77,6 +77,7 @@ properties:
       grad_clip: {type: number, minimum: 0}
       twin_critics: {type: boolean}
       progress_weight: {description: "weight of forward speed in pi_safe's objective (0: pure safety)", type: number, minimum: 0}
+      progress_above: {description: "the progress term acts only where Q(x, pi_safe(x)) exceeds this (null: everywhere)", type: ["number", "null"]}
       eval_every: {type: integer, minimum: 1}
       eval_trials: {type: integer, minimum: 1}
       eval_threshold: {type: number}

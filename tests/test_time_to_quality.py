@@ -1,0 +1,86 @@
+import time
+
+import pytest
+import torch
+
+from hjcp.ddpg import DDPGConfig, _Learner
+from hjcp.env import Highway
+from hjcp.seeding import stream
+from hjcp.time_to_quality import run_hjcp
+
+TINY = dict(hidden_sizes=[16, 16], n_envs=8, batch_size=32, total_updates=120, warmup_steps=8, eval_every=40,
+            eval_trials=20, log_every=40, probe_states=16, progress_weight=0.1)
+
+
+class SleepyValidator:
+    """Quality rises by 0.25 per call; each call sleeps, which the training clock must not count."""
+
+    columns = ("val_quality", "val_alpha", "val_violation")
+
+    def __init__(self, pause: float):
+        self.pause, self.calls = pause, 0
+
+    def __call__(self, member):
+        self.calls += 1
+        time.sleep(self.pause)
+        return {"val_quality": 0.25 * self.calls, "val_alpha": 0.1, "val_violation": 0.0}
+
+
+def test_hjcp_run_stops_at_the_first_validation_at_target_and_its_clock_skips_validation():
+    validator = SleepyValidator(pause=0.4)
+    began = time.perf_counter()
+    run = run_hjcp(Highway(), DDPGConfig(**TINY), 0, validator, target=0.5)
+    wall = time.perf_counter() - began
+    assert validator.calls == 2  # 0.25, then 0.5 meets the target: the third validation never runs
+    assert run.first is not None and run.first["updates"] == 2 * TINY["eval_every"]
+    assert list(run.history.updates) == [40, 80]
+    assert run.validating_s >= 0.8
+    assert run.train_s <= wall - 0.8 + 0.05
+    assert run.first["train_s"] <= run.train_s
+
+
+def test_hjcp_run_that_never_reaches_reports_its_whole_budget():
+    run = run_hjcp(Highway(), DDPGConfig(**TINY), 0, SleepyValidator(pause=0.0), target=2.0)
+    assert run.first is None
+    assert list(run.history.updates) == [40, 80, 120]
+    assert run.updates == TINY["total_updates"]
+
+
+def test_sb3_update_equals_hjcps_update_from_the_same_weights_and_batch():
+    """One SB3 train step and one hjcp learner step, from equal weights on one batch, give equal weights."""
+    pytest.importorskip("stable_baselines3")
+    from hjcp.gym_env import HighwayEnv
+    from hjcp.sb3_hj import make_sb3
+
+    env = Highway()
+    cfg = DDPGConfig(**{**TINY, "grad_clip": 0.5})  # a low clip, so that clipping acts and is compared
+    model = make_sb3(HighwayEnv(), env, cfg, seed=0)
+    learner = _Learner(cfg, env, stream("init", 0), torch.device("cpu"))
+    learner.fit_normalizer(env.sample_initial(64, generator=stream("t", 1)))
+    theirs = model.member()
+    learner.actor.normalizer.load_state_dict(theirs.actor.normalizer.state_dict())
+    for mine, sb3 in ((learner.actor.net, theirs.actor.net), (learner.critic.net, theirs.critic.net),
+                      (learner.actor_target.net, model.actor_target.mu[:-1]),
+                      (learner.critic_targets[0].net, model.critic_target.q_networks[0])):
+        mine.load_state_dict(sb3.state_dict())
+    for module in (learner.actor_target, learner.critic_targets[0]):
+        module.normalizer.load_state_dict(learner.actor.normalizer.state_dict())
+
+    g = stream("t", 2)
+    x = env.sample_initial(cfg.batch_size, generator=g)
+    u = torch.rand(cfg.batch_size, 2, generator=g) * 2 - 1
+    batch = (x, u, env.step(x, u))
+
+    class Data:
+        observations, actions, next_observations = batch
+
+    model.replay_buffer.sample = lambda *args, **kwargs: Data
+    model.train(gradient_steps=1, batch_size=cfg.batch_size)
+    learner.step(batch, update=0)
+
+    for mine, sb3 in ((learner.actor.net, theirs.actor.net), (learner.critic.net, theirs.critic.net),
+                      (learner.actor_target.net, model.actor_target.mu[:-1])):
+        for (name, a), b in zip(mine.state_dict().items(), sb3.state_dict().values()):
+            torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6, msg=name)
+    moved = (theirs.critic.net[0].weight - model.critic_target.q_networks[0][0].weight).abs().max()
+    assert moved > 0  # the step changed the weights, so equality is not that of two untouched copies
