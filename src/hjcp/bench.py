@@ -326,71 +326,35 @@ def bench_coverage(args) -> None:
 
 
 def bench_ensembles(args) -> None:
-    """Every subset of two or more members at one alpha, both strategies, every calibration mode, against its
-    mean member and its best member (chosen on a selection stream by hjcp.quality.best_member, reported on the
-    evaluation stream). An ensemble is 'no worse' when its violation's upper 95% bound is at most the best
-    member's and its success is at least the best member's minus 0.02."""
-    import itertools
-
+    """The workflow's subsets stage (hjcp.subsets) at any trial count: every subset of two or more members at one
+    alpha, both strategies, every calibration mode, against its mean member and its best member (Table 2's rule
+    on the selection stream, both rates on the evaluation stream). The streams are the workflow's, so its
+    1,000 trials are the first 1,000 here."""
     import pandas as pd
 
-    from hjcp.conformal import conformal_quantile, wilson_interval
-    from hjcp.ensemble_calibration import MODES, joint_calibration, residuals
-    from hjcp.evaluation import subset_label
-    from hjcp.quality import best_member
+    from hjcp.conformal import conformal_quantile
+    from hjcp.ensemble_calibration import MODES
+    from hjcp.evaluation import initial_states, outcome_frame, parse_controller, subset_label
+    from hjcp.subsets import all_subsets, compare, evaluate_subsets, summary_markdown
 
     env = Highway()
     seeds = list(args.seeds)
     members, scores = _calibrated_members(args, env)
-    streams = {name: env.sample_initial(args.trials, generator=stream(name, 0)) for name in ("selection", "evaluation")}
-
-    def rates(controller, x0) -> dict:
-        out = simulate(env, controller, x0)
-        n, v, s = len(out), int(out.violated.sum()), int(out.success.sum())
-        return {"violation_rate": v / n, "violation_high": wilson_interval(v, n)[1], "success_rate": s / n,
-                "success_low": wilson_interval(s, n)[0]}
-
-    single = {(s, name): rates(EnsembleFilter([members[s]], [conformal_quantile(scores[s], args.alpha)], env=env), x0)
-              for s in seeds for name, x0 in streams.items()}
-    rows = []
-    for size in range(2, len(seeds) + 1):
-        for subset in itertools.combinations(seeds, size):
-            chosen_on = pd.DataFrame([{"controller": f"member{s}", **single[(s, "selection")]} for s in subset])
-            best = int(best_member(chosen_on, args.max_violation).removeprefix("member"))
-            b = single[(best, "evaluation")]
-            mean_v = sum(single[(s, "evaluation")]["violation_rate"] for s in subset) / size
-            mean_s = sum(single[(s, "evaluation")]["success_rate"] for s in subset) / size
-            joint = joint_calibration(residuals(env, [members[s] for s in subset], args.n_cal,
-                                                initial_generator=stream("joint-calibration", *subset),
-                                                pick_generator=stream("joint-pick", *subset)))
-            for mode, quantiles in MODES.items():
-                qs = quantiles([scores[s] for s in subset], joint, args.alpha)
-                for strategy in STRATEGIES:
-                    e = rates(EnsembleFilter([members[s] for s in subset], qs, strategy, env=env),
-                              streams["evaluation"])
-                    rows.append({"subset": subset_label(subset), "mode": mode, "strategy": strategy,
-                                 "violation": e["violation_rate"], "violation_high": e["violation_high"],
-                                 "success": e["success_rate"], "best": f"member{best}",
-                                 "best_violation": b["violation_rate"], "best_violation_high": b["violation_high"],
-                                 "best_success": b["success_rate"], "mean_violation": mean_v,
-                                 "mean_success": mean_s,
-                                 "no_worse": e["violation_high"] <= b["violation_high"]
-                                 and e["success_rate"] >= b["success_rate"] - 0.02})
-        print(f"subsets of {size} done", flush=True)
-    table = pd.DataFrame(rows)
-    pd.set_option("display.width", 250)
-    print(f"\nalpha {args.alpha:g}, {args.trials} evaluation trials per cell; best member chosen on {args.trials} "
-          "disjoint selection trials")
+    streams = {name: initial_states(env, args.trials, name, 0) for name in ("selection", "evaluation")}
+    cells = {name: pd.concat([outcome_frame(parse_controller(f"member{s}"), simulate(
+        env, EnsembleFilter([members[s]], [conformal_quantile(scores[s], args.alpha)], env=env), x0), args.alpha)
+        for s in seeds]) for name, x0 in streams.items()}
+    ensembles = evaluate_subsets(env, members, scores, all_subsets(seeds), args.alpha, streams["evaluation"],
+                                 strategies=list(STRATEGIES), modes=list(MODES), n_joint=args.n_joint)
+    table = compare(ensembles, cells["evaluation"], cells["selection"], args.max_violation)
     if args.save_table:
         table.to_csv(args.save_table, index=False)
-    summary = table.groupby(["mode", "strategy"]).agg(
-        subsets=("subset", "size"), no_worse=("no_worse", "sum"),
-        mean_violation_gap=("violation", lambda v: (v - table.loc[v.index, "best_violation"]).mean()),
-        mean_success_gap=("success", lambda v: (v - table.loc[v.index, "best_success"]).mean()))
-    print(summary.round(4).to_string())
+    markdown = summary_markdown(table)
+    print(markdown[: markdown.index("| subset |")])
+    pd.set_option("display.width", 250)
     full = table[table.subset == subset_label(seeds)]
-    print(f"\nthe full ensemble {subset_label(seeds)} (best member {full.best.iloc[0]}):")
-    print(full.round(4).to_string(index=False))
+    print(f"the full ensemble {subset_label(seeds)} (best member {full.best_member.iloc[0]}):")
+    print(full.drop(columns=["size", "alpha"]).round(4).to_string(index=False))
 
 
 def bench_failures(args) -> None:
@@ -561,6 +525,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--alpha", type=float, default=PAPER_ALPHA)
     e.add_argument("--max-violation", type=float, default=MAX_VIOLATION, help="the best-member rule's bound")
     e.add_argument("--trials", type=int, default=2000)
+    e.add_argument("--n-joint", type=int, default=2000, help="states of each subset's joint calibration (the "
+                   "workflow's subsets.n_joint)")
     e.add_argument("--save-table", default=None)
     e.set_defaults(run=bench_ensembles)
     f = sub.add_parser("failures", help="the full ensemble's failures where every member alone passes, in counts")

@@ -162,6 +162,11 @@ def run_cell(
     spec = parse_controller(controller_name)
     env, controller = load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
     out = run_named(spec, simulate, env, controller, initial_states(env, trials, stream_name, seed, device=device))
+    return outcome_frame(spec, out, alpha)
+
+
+def outcome_frame(spec: ControllerSpec, out, alpha: float | None) -> pd.DataFrame:
+    """A rollout's per-trial outcomes as one cell's rows, named by the controller and its alpha."""
     frame = out.to_frame()
     frame.insert(0, "controller", spec.name)
     frame.insert(1, "kind", spec.kind)
