@@ -84,3 +84,15 @@ def test_sb3_update_equals_hjcps_update_from_the_same_weights_and_batch():
             torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6, msg=name)
     moved = (theirs.critic.net[0].weight - model.critic_target.q_networks[0][0].weight).abs().max()
     assert moved > 0  # the step changed the weights, so equality is not that of two untouched copies
+
+
+def test_race_refuses_twin_critics_before_any_training(monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    from hjcp import time_to_quality
+
+    def must_not_train(*args, **kwargs):
+        raise AssertionError("hjcp's learner ran before the unsupported key was named")
+
+    monkeypatch.setattr(time_to_quality, "run_hjcp", must_not_train)
+    with pytest.raises(ValueError, match="train.twin_critics"):
+        time_to_quality.race(Highway(), DDPGConfig(**{**TINY, "twin_critics": True}), 0)

@@ -258,6 +258,15 @@ def actor_objective(env: Env, cfg: DDPGConfig, x: torch.Tensor, u_safe: torch.Te
     return loss
 
 
+def set_learning_rates(cfg: DDPGConfig, update: int, actor_opt: torch.optim.Optimizer,
+                       critic_opt: torch.optim.Optimizer) -> None:
+    """The schedule's learning rates for the ``update``-th update (counted from 0)."""
+    factor = _lr_factor(cfg, update)
+    for opt, lr in ((actor_opt, cfg.actor_lr), (critic_opt, cfg.critic_lr)):
+        for group in opt.param_groups:
+            group["lr"] = lr * factor
+
+
 def _descend(opt: torch.optim.Optimizer, params: list, loss: torch.Tensor, clip: float) -> None:
     grads = torch.autograd.grad(loss, params)
     for p, gr in zip(params, grads):
@@ -318,10 +327,7 @@ class _Learner:
     def step(self, batch: tuple[torch.Tensor, ...], update: int) -> tuple[torch.Tensor, torch.Tensor]:
         """One critic and one actor update on ``batch``; returns the two losses."""
         cfg = self.cfg
-        factor = _lr_factor(cfg, update)
-        for opt, lr in ((self.actor_opt, cfg.actor_lr), (self.critic_opt, cfg.critic_lr)):
-            for group in opt.param_groups:
-                group["lr"] = lr * factor
+        set_learning_rates(cfg, update, self.actor_opt, self.critic_opt)
         x, u, x_next = batch
         with torch.no_grad():
             u_next = self.actor_target(x_next)

@@ -11,8 +11,9 @@ comparison must hold equal to hjcp's learner:
 - the same networks: the system's features under a fixed affine map
   (``FixedFeatures``, fitted once on hjcp's warm-up distribution), then ReLU
   MLPs with a tanh actor;
-- the same optimiser (AdamW), learning rates and their schedule (by update
-  count), gradient clipping and actor objective (``ddpg.actor_objective``) as ``DDPGConfig``.
+- the same optimiser (AdamW), learning-rate and discount schedules (by update
+  count), gradient step (``ddpg._descend``, with its clipping) and actor
+  objective (``ddpg.actor_objective``) as ``DDPGConfig``.
 
 Needs the bench extra: ``pip install -e '.[bench]'``.
 """
@@ -27,7 +28,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
 
-from hjcp.ddpg import DDPGConfig, _Collector, _lr_factor, actor_objective, backup_target
+from hjcp.ddpg import DDPGConfig, _Collector, _descend, _gamma, actor_objective, backup_target, set_learning_rates
 from hjcp.member import DDPGMember, build_networks
 from hjcp.networks import Normalizer
 from hjcp.seeding import stream
@@ -65,31 +66,22 @@ class HJDDPG(DDPG):
         cfg, env = self.hj_config, self.hj_env
         self.policy.set_training_mode(True)
         for _ in range(gradient_steps):
-            # hjcp's schedule, by update count: it ends at cfg.total_updates, as hjcp's does, and stays there.
-            factor = _lr_factor(cfg, self._n_updates)
-            for net, lr in ((self.actor, cfg.actor_lr), (self.critic, cfg.critic_lr)):
-                for group in net.optimizer.param_groups:
-                    group["lr"] = lr * factor
+            # hjcp's schedules, by update count: they end at cfg.total_updates, as hjcp's do, and stay there.
+            update = self._n_updates
+            set_learning_rates(cfg, update, self.actor.optimizer, self.critic.optimizer)
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             x, u, x_next = data.observations, data.actions, data.next_observations
             with torch.no_grad():
                 v_next = self.critic_target.q1_forward(x_next, self.actor_target(x_next)).squeeze(-1)
-                y = backup_target(env.margin(x), env.margin(x_next), v_next, self.gamma)
+                y = backup_target(env.margin(x), env.margin(x_next), v_next, _gamma(cfg, update))
             critic_loss = nn.functional.mse_loss(self.critic.q1_forward(x, u).squeeze(-1), y)
-            self._descend(self.critic, critic_loss)
+            _descend(self.critic.optimizer, list(self.critic.parameters()), critic_loss, cfg.grad_clip)
             u_safe = self.actor(x)
             actor_loss = actor_objective(env, cfg, x, u_safe, self.critic.q1_forward(x, u_safe).squeeze(-1))
-            self._descend(self.actor, actor_loss)
+            _descend(self.actor.optimizer, list(self.actor.parameters()), actor_loss, cfg.grad_clip)
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
             polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
-
-    def _descend(self, net: nn.Module, loss: torch.Tensor) -> None:
-        net.optimizer.zero_grad()
-        loss.backward()
-        if self.hj_config.grad_clip > 0:
-            nn.utils.clip_grad_norm_(net.parameters(), self.hj_config.grad_clip)
-        net.optimizer.step()
 
     def member(self) -> DDPGMember:
         """The live networks as an hjcp member (shared weights, not a copy), for calibration and filters."""
@@ -101,10 +93,17 @@ class HJDDPG(DDPG):
         return DDPGMember(actor, critic, self.hj_env, self.gamma)
 
 
+def check_supported(cfg: DDPGConfig) -> None:
+    """What of ``DDPGConfig`` ``HJDDPG`` does not follow, as an error that names the key."""
+    if cfg.twin_critics:
+        raise ValueError("train.twin_critics: the SB3 side of time-to-quality has one critic; set it to false")
+
+
 def make_sb3(gym_env, env: Env, cfg: DDPGConfig, seed: int) -> HJDDPG:
     """``HJDDPG`` on ``gym_env`` with ``cfg``'s networks, batch, buffer, discount, tau and noise."""
     from stable_baselines3.common.noise import NormalActionNoise
 
+    check_supported(cfg)
     normalizer = fitted_normalizer(env, cfg, seed)
     return HJDDPG(
         "MlpPolicy", gym_env, hj_env=env, hj_config=cfg, learning_rate=cfg.critic_lr,

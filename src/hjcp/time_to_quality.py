@@ -123,8 +123,11 @@ def run_sb3(env: Env, cfg: DDPGConfig, seed: int, validator: CurveValidation, ta
 def race(env: Env, cfg: DDPGConfig, seed: int, *, target: float = 0.90, cap_factor: float = 3.0,
          validator_options: dict | None = None) -> tuple[Run, Run]:
     """hjcp, then SB3 capped at ``cap_factor`` times hjcp's time to ``target`` (or its whole run, if not reached)."""
-    options = validator_options or {}
-    ours = run_hjcp(env, cfg, seed, CurveValidation(env, seed, **options), target)
+    from hjcp.sb3_hj import check_supported
+
+    check_supported(cfg)  # before hjcp's run, not after it
+    validator = CurveValidation(env, seed, **(validator_options or {}))  # the same held-out trials for both
+    ours = run_hjcp(env, cfg, seed, validator, target)
     reference_s = ours.first["train_s"] if ours.first else ours.train_s
-    theirs = run_sb3(env, cfg, seed, CurveValidation(env, seed, **options), target, cap_factor * reference_s)
+    theirs = run_sb3(env, cfg, seed, validator, target, cap_factor * reference_s)
     return ours, theirs
