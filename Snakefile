@@ -33,6 +33,7 @@ localrules:
     all,
     quantile,
     quantiles,
+    ensemble_quantiles,
     eval_summary,
     certify_summary,
     table1,

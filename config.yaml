@@ -36,13 +36,14 @@ evaluation:
   seed: 0
   subsets: ["1-2", "1-3", "1-4", "1-5"]
   strategies: [single, multiple]
+  modes: [per_member, bonferroni, joint]   # hjcp.ensemble_calibration.MODES; per_member is the paper's
 
 tables:
   alpha: 0.06
 
 certify:
   alpha: 0.06
-  policies: ["ensemble1-5_multiple", "members"]
+  policies: ["ensemble1-5_multiple", "ensemble1-5_multiple_bonferroni", "ensemble1-5_multiple_joint", "members"]
   n_cert: [50, 100, 500, 1000, 5000]
   delta: 0.05
   seed: 0

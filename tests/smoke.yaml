@@ -23,7 +23,7 @@ evaluation:
   trials: 40
   subsets: ["1-2", "1-3", "1-4", "1-5"]
 certify:
-  policies: ["ensemble1-5_multiple", "members"]
+  policies: ["ensemble1-5_multiple", "ensemble1-5_multiple_joint", "members"]
   n_cert: [20, 50]
 coverage:
   n_fresh: 100

@@ -59,3 +59,61 @@ def test_residuals_come_from_the_ensembles_switching_rollouts():
     again = residuals(env, [a, b], 64, initial_generator=stream("test", 2), pick_generator=stream("test-pick", 2),
                       horizon=20)
     assert torch.equal(r, again)
+
+
+def test_controller_names_carry_the_mode_and_round_trip():
+    from hjcp.evaluation import configuration, parse_controller
+
+    spec = parse_controller("ensemble1-5_single_joint")
+    assert (spec.members, spec.strategy, spec.mode) == ((1, 2, 3, 4, 5), "single", "joint")
+    assert spec.name == "ensemble1-5_single_joint" and spec.configuration == "single_joint"
+    assert parse_controller("ensemble1+3_multiple").mode == "per_member"  # the paper's mode has no suffix
+    assert parse_controller("ensemble1+3_multiple").name == "ensemble1+3_multiple"
+    assert configuration("multiple", "bonferroni") == "multiple_bonferroni"
+    for bad in ("ensemble1-5_multiple_per_member", "ensemble1-5_multiple_median", "ensemble1-5_joint"):
+        with pytest.raises(ValueError, match="ensemble<subset>_<strategy>_<mode>"):
+            parse_controller(bad)
+
+
+def test_one_registry_entry_makes_a_usable_mode(monkeypatch):
+    """A mode is one entry: it is then a controller name, passes the config check and writes quantile files."""
+    from hjcp.ensemble_calibration import Mode, config_problems, quantile_record
+    from hjcp.evaluation import parse_controller
+
+    monkeypatch.setitem(MODES, "doubled", Mode("doubled", "twice the paper's quantile",
+                                               lambda scores, joint, alpha: [2 * conformal_quantile(s, alpha)
+                                                                             for s in scores], False))
+    assert parse_controller("ensemble1-2_multiple_doubled").mode == "doubled"
+    config = {"evaluation": {"modes": ["per_member", "doubled"]}}
+    assert config_problems(config) == []
+    scores = [np.arange(1.0, 101.0), np.arange(1.0, 101.0) * 3]
+    record = quantile_record("doubled", [1, 2], scores, None, 0.1)
+    assert record["q_hat"] == {"1": 2 * 91.0, "2": 6 * 91.0}  # rank ceil(101 * 0.9) = 91 of 1..100
+
+
+def test_unknown_or_missing_modes_are_named():
+    from hjcp.ensemble_calibration import config_problems
+
+    problems = config_problems({"evaluation": {"modes": ["joint", "median"]}})
+    assert any("'median'" in p for p in problems) and any("'per_member'" in p for p in problems)
+
+
+def test_ensemble_quantile_files_round_trip_and_refuse_what_does_not_match(tmp_path):
+    import json
+
+    from hjcp.ensemble_calibration import quantile_record
+    from hjcp.io import ArtifactError, read_ensemble_quantiles
+
+    scores = [np.arange(1.0, 101.0), np.full(5, 2.0)]  # the second set is too small for alpha / 2 = 0.05
+    record = quantile_record("bonferroni", [3, 5], scores, None, 0.1)
+    path = tmp_path / "alpha0.1.json"
+    path.write_text(json.dumps(record))
+    q = read_ensemble_quantiles(path, 0.1, [5, 3], "bonferroni")
+    assert q == {3: conformal_quantile(scores[0], 0.05), 5: float("inf")}
+    assert q[3] == 96.0  # rank ceil(101 * 0.95) = 96 of 1..100, by hand
+    for args, message in (((0.2, [3, 5], "bonferroni"), "alpha = 0.1"), ((0.1, [3], "bonferroni"), "seeds"),
+                          ((0.1, [3, 5], "joint"), "mode 'bonferroni'")):
+        with pytest.raises(ArtifactError, match=message):
+            read_ensemble_quantiles(path, *args)
+    with pytest.raises(ValueError, match="needs a JointCalibration"):
+        quantile_record("joint", [3, 5], scores, None, 0.1)

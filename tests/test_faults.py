@@ -76,6 +76,8 @@ def _half(path: Path):
 
 CALIBRATION = ("calibration/seed1.csv", lambda p: io.read_scores(p, n_cal=200), "calibrate")
 QUANTILE = ("quantiles/seed1/alpha0.06.json", lambda p: io.read_quantile(p, 0.06), "quantile")
+ENSEMBLE_QUANTILE = ("quantiles/ensemble1-5_joint/alpha0.06.json",
+                     lambda p: io.read_ensemble_quantiles(p, 0.06, range(1, 6), "joint"), "ensemble_quantiles")
 CELL = ("eval/cells/member1/alpha0.06.csv", lambda p: io.read_cell(p, trials=40), "evaluate")
 NOMINAL_CELL = ("eval/cells/nominal.csv", lambda p: io.read_cell(p, trials=40), "evaluate_nominal")
 CERTIFICATE = ("certify/member1_alpha0.06.csv", lambda p: io.read_certificate(p, [20, 50]), "certify")
@@ -86,7 +88,8 @@ SUMMARY = ("eval/summary.csv", lambda p: io.read_summary(p, controllers=_smoke_c
 def _smoke_controllers():
     members = [f"member{s}" for s in range(1, 6)]
     ensembles = [f"ensemble{sub}_{st}" for sub in ("1-2", "1-3", "1-4", "1-5") for st in ("single", "multiple")]
-    return ["nominal", *members, *ensembles]
+    modes = [f"ensemble1-5_{st}_{mode}" for st in ("single", "multiple") for mode in ("bonferroni", "joint")]
+    return ["nominal", *members, *ensembles, *modes]
 
 
 FILE_FAULTS = {
@@ -113,6 +116,16 @@ FILE_FAULTS = {
     "quantile: not JSON": (QUANTILE, _bytes(b"q_hat = 1.2\n"), "not a quantile file"),
     "quantile: another alpha's file": (QUANTILE, _json(lambda r: r.update(alpha=0.2)), "alpha = 0.2"),
     "quantile: missing file": (QUANTILE, lambda p: p.unlink(), "no such quantile file"),
+    # an ensemble's quantiles in another calibration mode, read by its evaluation cells and certificates
+    "ensemble quantile: negative q_hat": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].update({"3": -1.0})),
+                                          "q_hat of seed 3 = -1.0 is impossible"),
+    "ensemble quantile: a member missing": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].pop("5")),
+                                            "one quantile per seed"),
+    "ensemble quantile: another mode's file": (ENSEMBLE_QUANTILE, _json(lambda r: r.update(mode="bonferroni")),
+                                               "mode 'bonferroni'"),
+    "ensemble quantile: another alpha's file": (ENSEMBLE_QUANTILE, _json(lambda r: r.update(alpha=0.2)),
+                                                "alpha = 0.2"),
+    "ensemble quantile: missing file": (ENSEMBLE_QUANTILE, lambda p: p.unlink(), "no such ensemble quantile file"),
     # evaluation cells, read by the summary, the tables and the figures
     "cell: cut in half": (CELL, _half, "trials"),
     "cell: last trial lost": (CELL, _lines(lambda ls: ls[:-1]), "holds 39 trials"),
@@ -380,18 +393,24 @@ def test_truncated_cell_stops_the_table_naming_the_file(smoke_run, tmp_path):
 def test_kill_during_evaluation_then_unlock_and_rerun_gives_the_same_bytes(smoke_run, tmp_path):
     work = _copy_run(smoke_run, tmp_path / "run")
     before = _digests(work)
-    shutil.rmtree(work / SMOKE_RESULTS / "eval")
+    # The members' cells (ten) and the summary are deleted, so the run redoes those cells and all that reads
+    # them; the ensembles' cells stay, which keeps the rerun short without weakening what it checks. (Without
+    # the summary, Snakemake would leave the missing cells alone: everything they feed is up to date.)
+    member_cells = sorted((work / SMOKE_RESULTS / "eval/cells").glob("member*/alpha*.csv"))
+    assert len(member_cells) == 10
+    for cell in member_cells + [work / SMOKE_RESULTS / "eval/summary.csv"]:
+        cell.unlink()
     cmd = [sys.executable, "-m", "snakemake", "-c2", "all", "--configfile", "smoke.yaml"]
     proc = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
-    cells = work / SMOKE_RESULTS / "eval/cells"
+    written = lambda: sum(cell.exists() for cell in member_cells)  # noqa: E731
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(list(cells.rglob("*.csv"))) < 3 and proc.poll() is None:
+    while time.monotonic() < deadline and written() < 3 and proc.poll() is None:
         time.sleep(0.05)
     assert proc.poll() is None, "the run ended before it could be killed"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert 0 < len(list(cells.rglob("*.csv"))) < 27
+    assert 0 < written() < len(member_cells)
     locked = snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work, check=False)
     assert locked.returncode != 0 and "unlock" in (locked.stdout + locked.stderr)
     snakemake("--unlock", "--configfile", "smoke.yaml", cwd=work)
@@ -417,7 +436,7 @@ def _edit(path: Path, old: str, new: str):
 DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_selection", "eval_summary", "certify",
                        "certify_summary", "table1", "table2", "fig2_robustness", "fig3a_strategies",
                        "fig3b_certificate", "fig4_env", "member_figures", "member_curves", "coverage_fresh",
-                       "coverage_joint", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
+                       "joint_residuals", "ensemble_quantiles", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
                        "risk_table", "subset_cells", "subsets_table", "all"}
 FIGURES = {"fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_figures", "member_curves",
            "coverage_validity", "subsets_table", "all"}
@@ -449,4 +468,4 @@ def test_rerun_triggers_plan_exactly_the_stages_whose_code_or_parameters_changed
             (trigger_run / edit[0]).write_text(original)
     assert set(planned) == set(expected), planned
     if "train" in expected:
-        assert planned["train"] == 5 and planned["evaluate"] == 26
+        assert planned["train"] == 5 and planned["evaluate"] == 34

@@ -86,7 +86,7 @@ def test_tables_grow_a_column_per_strategy(lowest):
     strategies = ordered(["single", "lowest", "multiple"])
     assert strategies == ["multiple", "single", "lowest"]  # the registry's order, whatever the config's
     rates = {"member1": 2, "member2": 4, **{f"ensemble1-2_{s}": i for i, s in enumerate(strategies)}}
-    t = table2(_cells(rates, rates), _cells(["member1", "member2"], rates), [(1, 2)], 0.06, strategies=strategies)
+    t = table2(_cells(rates, rates), _cells(["member1", "member2"], rates), [(1, 2)], 0.06, configurations=strategies)
     assert t.violation_lowest.iloc[0] == pytest.approx(2 / 20)
     assert "ensemble lowest (ours)" in table2_markdown(t)
     tex = table2_latex(t)

@@ -43,13 +43,17 @@ def fresh(tmp_path_factory):
 def test_default_dry_run_job_counts(fresh):
     config = yaml.safe_load((ROOT / "config.yaml").read_text())
     n_seeds, n_alphas = len(config["seeds"]), len(config["alphas"])
-    n_ensembles = len(config["evaluation"]["subsets"]) * len(config["evaluation"]["strategies"])
+    n_strategies, n_modes = len(config["evaluation"]["strategies"]), len(config["evaluation"]["modes"])
+    # every subset in the paper's mode, and the full ensemble in each other mode, under each strategy
+    n_ensembles = (len(config["evaluation"]["subsets"]) + n_modes - 1) * n_strategies
     counts = planned("all", cwd=fresh)
     assert counts["train"] == 5 and counts["calibrate"] == 5
     assert counts["quantile"] == n_seeds * n_alphas
+    assert counts["ensemble_quantiles"] == (n_modes - 1) * n_alphas  # the full ensemble, per mode and alpha
     assert counts["evaluate"] == n_alphas * (n_seeds + n_ensembles)  # one per alpha x controller cell
     assert counts["evaluate_nominal"] == 1  # pi_nom does not depend on alpha
-    assert counts["certify"] == 1 + n_seeds  # the 1-5 ensemble and each member
+    assert counts["certify"] == 3 + n_seeds  # the 1-5 ensemble in each of three modes, and each member
+    assert counts["joint_residuals"] == 1  # the joint mode's calibration set, of the full ensemble only
 
 
 def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
@@ -61,9 +65,10 @@ def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
 
 def test_single_table_target_plans_only_what_table1_needs(fresh):
     counts = planned("results/tables/table1.md", cwd=fresh)
-    assert set(counts) == {"train", "calibrate", "quantile", "evaluate", "evaluate_nominal", "table1"}
-    assert counts["quantile"] == 5
-    assert counts["evaluate"] == 7  # five members and the ensemble under both strategies
+    assert set(counts) == {"train", "calibrate", "quantile", "ensemble_quantiles", "joint_residuals", "evaluate",
+                           "evaluate_nominal", "table1"}
+    assert counts["quantile"] == 5 and counts["ensemble_quantiles"] == 2  # bonferroni and joint, at 0.06 only
+    assert counts["evaluate"] == 11  # five members, and the ensemble under both strategies in three modes
     outputs = planned_outputs("results/tables/table1.md", cwd=fresh)
     cells = [o for o in outputs if "/eval/cells/" in o and "nominal" not in o]
     assert cells and all(o.endswith("alpha0.06.csv") for o in cells)
@@ -81,6 +86,9 @@ def test_single_table_target_plans_only_what_table1_needs(fresh):
         ({"tables": {"alpha": 0.05}}, ["tables.alpha", "not in alphas"]),
         ({"evaluation": {"subsets": ["1-7"]}}, ["subsets", "1-7", "not in seeds"]),
         ({"evaluation": {"strategies": ["majority"]}}, ["evaluation.strategies", "unknown strategy 'majority'"]),
+        ({"evaluation": {"modes": ["per_member", "median"]}}, ["evaluation.modes", "unknown calibration mode 'median'"]),
+        ({"evaluation": {"modes": ["joint"]}}, ["evaluation.modes", "keep the paper's mode 'per_member'"]),
+        ({"certify": {"policies": ["ensemble1-5_multiple_median"]}}, ["certify.policies", "multiple_median"]),
         ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
         ({"env": {"system": "pendulum"}}, ["system", "enum"]),
     ],
@@ -119,11 +127,16 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
 
 def test_smoke_tables_have_the_papers_rows_and_columns(smoke_run):
     t1 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table1.csv")
-    assert t1.controller.tolist() == [f"member{s}" for s in range(1, 6)] + [
-        "ensemble1-5_multiple", "ensemble1-5_single", "nominal"]
-    assert t1.paper_violation.tolist() == [0.08, 0.22, 0.02, 0.04, 0.06, 0.04, 0.06, 0.46]
+    modes = ["ensemble1-5_multiple", "ensemble1-5_single"] + [
+        f"ensemble1-5_{st}_{mode}" for mode in ("bonferroni", "joint") for st in ("multiple", "single")]
+    assert t1.controller.tolist() == [f"member{s}" for s in range(1, 6)] + modes + ["nominal"]
+    # the paper's numbers sit beside its own (per-member) mode only
+    assert t1.paper_violation.tolist()[:7] + t1.paper_violation.tolist()[-1:] == [0.08, 0.22, 0.02, 0.04, 0.06,
+                                                                                   0.04, 0.06, 0.46]
+    assert t1.paper_violation.iloc[7:11].isna().all()
     tex = (smoke_run / SMOKE_RESULTS / "tables/table1.tex").read_text()
-    for row in ("Violation", "Success", r"$\hat{q}(\alpha=0.06)$", r"\toprule", r"\bottomrule"):
+    for row in ("Violation", "Success", r"$\hat{q}(\alpha=0.06)$", r"\toprule", r"\bottomrule",
+                r"\texttt{single, joint}", r"\multicolumn{6}{c}{Ensemble 1-5}"):
         assert row in tex
     t2 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table2.csv")
     assert t2.subset.tolist() == ["1-2", "1-3", "1-4", "1-5"]
@@ -170,7 +183,7 @@ def test_smoke_rates_match_per_trial_outcomes(smoke_run):
     for _, row in t1.iterrows():
         assert math.isclose(row.violation_rate, s06.loc[row.controller, "violation_rate"])
     cert = pd.read_csv(r / "certify/summary.csv")
-    assert set(cert.policy) == {"ensemble1-5_multiple"} | {f"member{s}" for s in range(1, 6)}
+    assert set(cert.policy) == {"ensemble1-5_multiple", "ensemble1-5_multiple_joint"} | {f"member{s}" for s in range(1, 6)}
     assert ((cert.beta_a == cert.n_cert - cert.k) & (cert.beta_b == cert.k + 1)).all()
     assert (cert.lower_bound <= cert["mean"]).all()
 
@@ -182,7 +195,8 @@ def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     counts = planned("all", "--configfile", "more_alphas.yaml", cwd=smoke_run)
     assert "train" not in counts and "calibrate" not in counts and "certify" not in counts
     assert counts["quantile"] == 5  # the new alpha only
-    assert counts["evaluate"] == 5 + 8  # one new cell per controller
+    assert counts["ensemble_quantiles"] == 2  # bonferroni and joint, for the full ensemble, at the new alpha
+    assert counts["evaluate"] == 5 + 8 + 4  # one new cell per controller (the full ensemble in three modes)
     assert "table1" not in counts and "table2" not in counts  # they use alpha 0.06 only
 
     config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
@@ -262,3 +276,36 @@ def test_report_renders_in_a_headless_browser(smoke_report, tmp_path):
                           "--dump-dom", smoke_report.as_uri()], capture_output=True, text=True, timeout=120).stdout
     for word in ("Figures", "Tables", "fig2_robustness.png", "table1.md"):
         assert word in dom, word
+
+
+def test_an_ensemble_in_another_mode_reads_its_own_quantiles_and_the_cli_agrees(smoke_run, tmp_path):
+    """The workflow's joint-mode cell: its quantiles are the joint calibration of the ensemble's own residuals,
+    and `hjcp evaluate` on that one quantile file gives the same bytes."""
+    import json
+    import subprocess
+    import sys
+
+    from hjcp.ensemble_calibration import joint_calibration
+
+    r = smoke_run / SMOKE_RESULTS
+    residuals = pd.read_csv(r / "calibration/ensemble1-5_joint.csv")
+    calibration = residuals[residuals.split == "calibration"][[f"r{s}" for s in range(1, 6)]].to_numpy()
+    stored = json.loads((r / "quantiles/ensemble1-5_joint/alpha0.06.json").read_text())
+    expected = joint_calibration(calibration).quantiles(0.06)
+    assert [stored["q_hat"][str(s)] for s in range(1, 6)] == pytest.approx(expected, rel=1e-12)
+    cell = pd.read_csv(r / "eval/cells/ensemble1-5_multiple_joint/alpha0.06.csv")
+    assert set(cell.controller) == {"ensemble1-5_multiple_joint"} and set(cell.strategy) == {"multiple"}
+
+    members = [str(r / f"members/seed{s}.pt") for s in range(1, 6)]
+    args = [sys.executable, "-m", "hjcp", "evaluate", "--controller", "ensemble1-5_multiple_joint", "--members",
+            *members, "--quantiles", str(r / "quantiles/ensemble1-5_joint/alpha0.06.json"), "--alpha", "0.06",
+            "--config", str(smoke_run / "smoke.yaml"), "--out", str(tmp_path / "cell.csv")]
+    proc = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "cell.csv").read_bytes() == (r / "eval/cells/ensemble1-5_multiple_joint/alpha0.06.csv").read_bytes()
+    # The member quantile files in its place are refused, naming the count it needs.
+    args[args.index("--quantiles") + 1] = str(r / "quantiles/seed1/alpha0.06.json")
+    args[args.index("--quantiles") + 1:args.index("--quantiles") + 1] = [str(r / f"quantiles/seed{s}/alpha0.06.json")
+                                                                           for s in range(2, 6)]
+    proc = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode != 0 and "1 quantile file(s)" in proc.stderr

@@ -96,15 +96,20 @@ def _calibrate(args) -> int:
 def _policy(args):
     from hjcp.evaluation import parse_controller
 
+    from hjcp.ensemble_calibration import PAPER_MODE
+
     try:
-        seeds = parse_controller(args.controller).members
+        spec = parse_controller(args.controller)
     except ValueError as exc:
         raise ConfigError(f"--controller: {exc}") from None
+    seeds = spec.members
     members = _existing("--members", args.members or [])
     quantiles = _existing("--quantiles", args.quantiles or [])
-    if len(members) != len(seeds) or len(quantiles) != len(seeds):
-        raise ConfigError(f"--members and --quantiles: {args.controller} needs {len(seeds)} of each, in the order "
-                          f"of its seeds {list(seeds)}; got {len(members)} and {len(quantiles)}")
+    n_quantiles = len(seeds) if spec.mode == PAPER_MODE or not seeds else 1
+    if len(members) != len(seeds) or len(quantiles) != n_quantiles:
+        raise ConfigError(f"--members and --quantiles: {args.controller} needs {len(seeds)} member(s) in the order "
+                          f"of its seeds {list(seeds)} and {n_quantiles} quantile file(s); got {len(members)} and "
+                          f"{len(quantiles)}")
     return members, quantiles
 
 
@@ -159,9 +164,11 @@ def parser() -> argparse.ArgumentParser:
     for name, helptext, run in (("evaluate", "one evaluation cell: per-trial outcomes of a controller", _evaluate),
                                 ("certify", "Phase 2 certificates of a controller for the config's N_cert", _certify)):
         e = sub.add_parser(name, help=helptext)
-        e.add_argument("--controller", required=True, help="nominal, member<S> or ensemble<subset>_<strategy>")
+        e.add_argument("--controller", required=True,
+                       help="nominal, member<S>, ensemble<subset>_<strategy> or ensemble<subset>_<strategy>_<mode>")
         e.add_argument("--members", nargs="*", help="member checkpoints, in the order of the controller's seeds")
-        e.add_argument("--quantiles", nargs="*", help="per-alpha quantile files (JSON), in the same order")
+        e.add_argument("--quantiles", nargs="*", help="per-alpha quantile files (JSON), in the same order; "
+                       "for an ensemble in a mode other than per_member, its one file at that alpha")
         e.add_argument("--alpha", type=float, default=None, help="the quantiles' alpha (recorded, and checked)")
         e.add_argument("--config", required=True, help="YAML config; its 'evaluation' or 'certify' section is read")
         e.add_argument("--out", required=True, help="output CSV")

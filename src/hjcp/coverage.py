@@ -95,9 +95,11 @@ def ensemble_fresh_coverage(fresh_residuals, quantiles) -> Coverage:
 
 
 def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, x0: torch.Tensor, *,
-          joint=None, fresh_residuals=None, strategies=("multiple",), pick_seed: int = 0) -> list[dict]:
+          joint=None, fresh_residuals=None, strategies=("multiple",), modes=None,
+          pick_seed: int = 0) -> list[dict]:
     """Coverage at one alpha, (a) and (b), for every member (Algorithm 1) and the ensemble of all of
-    ``members`` under every calibration mode (``hjcp.ensemble_calibration.MODES``) and strategy.
+    ``members`` under every calibration mode of ``modes`` (default: all of ``hjcp.ensemble_calibration.MODES``)
+    and strategy.
 
     ``scores`` are each member's calibration scores, ``fresh_scores`` its scores on fresh calibration-like
     states; ``joint`` and ``fresh_residuals`` (the ensemble's own fresh states) serve the joint mode and the
@@ -126,10 +128,10 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, x0
             EnsembleFilter([members[s]], [q], env=env))
     if len(seeds) > 1:
         label = "ensemble" + subset_label(seeds)
-        for mode, quantiles_of in MODES.items():
-            if mode == "joint" and joint is None:
+        for mode in modes or MODES:
+            if MODES[mode].needs_joint and joint is None:
                 continue
-            qs = quantiles_of([scores[s] for s in seeds], joint, alpha)
+            qs = MODES[mode]([scores[s] for s in seeds], joint, alpha)
             fresh = ensemble_fresh_coverage(fresh_residuals, qs) if fresh_residuals is not None else None
             for strategy in strategies:
                 row(f"{label}_{strategy}", "ensemble", mode, strategy, qs, fresh,

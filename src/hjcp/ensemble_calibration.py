@@ -62,13 +62,14 @@ def residuals(env, members: Sequence, n: int, *, initial_generator: torch.Genera
         return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
 
 
-def joint_calibration(r: torch.Tensor, scale_share: float = 0.5) -> JointCalibration:
-    """Scales from the first ``scale_share`` of the rows of ``r`` (their standard deviation), scores from the rest."""
+def joint_calibration(r, scale_share: float = 0.5) -> JointCalibration:
+    """Scales from the first ``scale_share`` of the rows of ``r`` (``(n, M)``, a tensor or an array; their
+    standard deviation), scores from the rest."""
     n = r.shape[0]
     k = int(round(scale_share * n))
     if not 0 < k < n:
         raise ValueError(f"joint calibration needs states for both splits, got {n} states and share {scale_share}")
-    r = r.double().cpu().numpy()
+    r = r.double().cpu().numpy() if hasattr(r, "cpu") else np.asarray(r, dtype=np.float64)
     sigma = np.maximum(r[:k].std(axis=0), 1e-6)
     scores = np.maximum(0.0, (r[k:] / sigma).max(axis=1))
     return JointCalibration(sigma=sigma, scores=scores)
@@ -80,9 +81,83 @@ def _joint(scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: 
     return joint.quantiles(alpha)
 
 
-# name -> (per-member scores, the ensemble's joint calibration or None, alpha) -> one quantile per member
-MODES: Mapping[str, Callable[[Sequence[np.ndarray], JointCalibration | None, float], list[float]]] = {
-    "per_member": lambda scores, joint, alpha: [conformal_quantile(s, alpha) for s in scores],
-    "bonferroni": lambda scores, joint, alpha: [conformal_quantile(s, alpha / len(scores)) for s in scores],
-    "joint": _joint,
-}
+@dataclass(frozen=True)
+class Mode:
+    """One calibration mode: ``quantiles(per-member scores, joint or None, alpha)`` -> one quantile per member."""
+
+    name: str
+    description: str
+    quantiles: Callable[[Sequence[np.ndarray], JointCalibration | None, float], list[float]]
+    needs_joint: bool  # calibrated on the ensemble's own states (a JointCalibration), not the members' sets
+
+    def __call__(self, scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: float) -> list[float]:
+        return self.quantiles(scores, joint, alpha)
+
+
+PAPER_MODE = "per_member"
+
+# In this order in tables and figures. Everything that names a mode follows from here: the controller names
+# (``ensemble1-5_multiple_joint``; the paper's mode has no suffix), the config check, the workflow's cells,
+# Tables 1 and 2, Fig. 3a, the coverage audit and the risk stage. Adding a mode is one entry.
+MODES: Mapping[str, Mode] = {m.name: m for m in (
+    Mode(PAPER_MODE, "the paper: each member at alpha on its own calibration set",
+         lambda scores, joint, alpha: [conformal_quantile(s, alpha) for s in scores], False),
+    Mode("bonferroni", "each member at alpha / M on its own set: all M bounds hold together w.p. >= 1 - alpha",
+         lambda scores, joint, alpha: [conformal_quantile(s, alpha / len(scores)) for s in scores], False),
+    Mode("joint", "one max-of-scaled-residuals score on the ensemble's own switching states, one quantile",
+         _joint, True),
+)}
+
+
+def mode(name: str) -> Mode:
+    if name not in MODES:
+        raise ValueError(f"unknown calibration mode {name!r}; known modes: {list(MODES)}")
+    return MODES[name]
+
+
+def ordered(names) -> list[str]:
+    """``names`` in the registry's order."""
+    return [name for name in MODES if name in set(names)]
+
+
+def suffix(name: str) -> str:
+    """What a mode adds to an ensemble's controller name and table key: nothing for the paper's mode."""
+    mode(name)
+    return "" if name == PAPER_MODE else f"_{name}"
+
+
+def suffix_pattern() -> str:
+    """The alternatives of the mode suffixes in a controller-name regex (the paper's mode has none)."""
+    return "|".join(name for name in MODES if name != PAPER_MODE)
+
+
+def config_problems(config: dict) -> list[str]:
+    """What in a validated config names a mode this registry lacks, one message per problem."""
+    modes = config["evaluation"].get("modes", [PAPER_MODE])
+    problems = [f"evaluation.modes: unknown calibration mode {name!r}; known modes: {list(MODES)}"
+                for name in modes if name not in MODES]
+    if PAPER_MODE not in modes:
+        problems.append(f"evaluation.modes must keep the paper's mode {PAPER_MODE!r}: Tables 1 and 2 set the "
+                        "paper's numbers beside it")
+    return problems
+
+
+def quantile_record(name: str, seeds: Sequence[int], scores: Sequence[np.ndarray], joint: JointCalibration | None,
+                    alpha: float) -> dict:
+    """One ensemble's quantiles in mode ``name`` at ``alpha``, as its quantile file stores them: one q_hat per
+    member (``"inf"`` where none is finite), read back by ``hjcp.io.read_ensemble_quantiles``."""
+    from hjcp.io import q_hat_json
+
+    m = mode(name)
+    if len(scores) != len(seeds):
+        raise ValueError(f"{len(seeds)} seeds but {len(scores)} score sets")
+    if m.needs_joint and joint is None:
+        raise ValueError(f"the {name} mode needs a JointCalibration of the ensemble's own states")
+    qs = m(scores, joint, float(alpha))
+    record = {"mode": name, "alpha": float(alpha), "seeds": [int(s) for s in seeds],
+              "q_hat": {str(int(s)): q_hat_json(q) for s, q in zip(seeds, qs)}}
+    if m.needs_joint:
+        record["joint"] = {"sigma": [float(x) for x in joint.sigma], "n_scores": int(len(joint.scores))}
+    else:
+        record["n_cal"] = [int(len(s)) for s in scores]
+    return record

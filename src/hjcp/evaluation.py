@@ -5,7 +5,11 @@ Controllers are named so that a file name says what ran:
 * ``nominal``: pi_nom alone;
 * ``member3``: Algorithm 1 with the member of seed 3;
 * ``ensemble1-5_multiple``: Algorithm 2 over seeds 1..5 (``1+3+5`` for a
-  subset that is not a range) with the ``multiple`` strategy.
+  subset that is not a range) with the ``multiple`` strategy, each member
+  calibrated on its own (the paper's ``per_member`` mode);
+* ``ensemble1-5_multiple_joint``: the same under another calibration mode of
+  ``hjcp.ensemble_calibration.MODES`` (its quantiles come from one file per
+  ensemble, mode and alpha).
 """
 
 from __future__ import annotations
@@ -19,18 +23,21 @@ import numpy as np
 import pandas as pd
 
 from hjcp.conformal import wilson_interval
-from hjcp.io import read_quantile
+from hjcp.ensemble_calibration import PAPER_MODE, suffix, suffix_pattern
+from hjcp.io import read_ensemble_quantiles, read_quantile
 from hjcp.strategies import pattern as strategy_pattern
 
 # Naming and summaries need no torch (the Snakefile imports this module); the functions
 # that build and run controllers import it when called.
 
-CONTROLLER_PATTERN = rf"nominal|member\d+|ensemble\d+(?:(?:-|\+)\d+)*_(?:{strategy_pattern()})"
+CONTROLLER_PATTERN = (rf"nominal|member\d+|ensemble\d+(?:(?:-|\+)\d+)*_(?:{strategy_pattern()})"
+                      rf"(?:_(?:{suffix_pattern()}))?")
 
 
 def _ensemble_name(name: str):
-    # Built on each call (it is cheap), so that a strategy registered at run time is a valid name too.
-    return re.fullmatch(rf"ensemble(?P<subset>\d+(?:(?:-|\+)\d+)*)_(?P<strategy>{strategy_pattern()})", name)
+    # Built on each call (it is cheap), so that a strategy or mode registered at run time is a valid name too.
+    return re.fullmatch(rf"ensemble(?P<subset>\d+(?:(?:-|\+)\d+)*)_(?P<strategy>{strategy_pattern()})"
+                        rf"(?:_(?P<mode>{suffix_pattern()}))?", name)
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,7 @@ class ControllerSpec:
     kind: str  # "nominal", "member" or "ensemble"
     members: tuple[int, ...] = ()
     strategy: str = ""
+    mode: str = PAPER_MODE  # how the members got their quantiles (hjcp.ensemble_calibration.MODES)
 
     @property
     def name(self) -> str:
@@ -45,11 +53,27 @@ class ControllerSpec:
             return "nominal"
         if self.kind == "member":
             return f"member{self.members[0]}"
-        return f"ensemble{subset_label(self.members)}_{self.strategy}"
+        return f"ensemble{subset_label(self.members)}_{self.configuration}"
+
+    @property
+    def configuration(self) -> str:
+        """An ensemble's strategy and mode as one key (``multiple``, ``multiple_joint``), as tables name it."""
+        return configuration(self.strategy, self.mode)
 
     @property
     def members_label(self) -> str:
         return subset_label(self.members) if self.members else ""
+
+
+def configuration(strategy: str, mode: str = PAPER_MODE) -> str:
+    """The key of an ensemble configuration: the strategy, then the mode's suffix (none for the paper's)."""
+    return f"{strategy}{suffix(mode)}"
+
+
+def configuration_label(key: str) -> str:
+    """``multiple_joint`` -> ``multiple, joint``: a configuration key as tables and legends print it."""
+    strategy, _, mode = key.partition("_")
+    return f"{strategy}, {mode}" if mode else strategy
 
 
 def subset_label(seeds: Sequence[int]) -> str:
@@ -85,8 +109,10 @@ def parse_controller(name: str) -> ControllerSpec:
         return ControllerSpec("member", (int(name[len("member"):]),))
     match = _ensemble_name(name)
     if match:
-        return ControllerSpec("ensemble", parse_subset(match["subset"]), match["strategy"])
-    raise ValueError(f"controller {name!r}: expected 'nominal', 'member<seed>' or 'ensemble<subset>_<strategy>'")
+        return ControllerSpec("ensemble", parse_subset(match["subset"]), match["strategy"],
+                              match["mode"] or PAPER_MODE)
+    raise ValueError(f"controller {name!r}: expected 'nominal', 'member<seed>', 'ensemble<subset>_<strategy>' or "
+                     f"'ensemble<subset>_<strategy>_<mode>' (modes: {suffix_pattern().replace('|', ', ')})")
 
 
 def alpha_label(alpha: float) -> str:
@@ -124,12 +150,17 @@ def initial_states(env, trials: int, stream_name: str, *keys: int, device: str =
 
 
 def load_controller(spec, member_paths, quantile_paths, env_options, device, alpha=None):
+    """``quantile_paths``: seed -> its member's quantile file, or, for an ensemble in a mode other than the
+    paper's, the one file of that ensemble and mode at ``alpha`` (``hjcp.ensemble_calibration.quantile_record``)."""
     from hjcp.member import load_member
     from hjcp.systems import make_env
 
     env = make_env(env_options)
     members = {int(s): load_member(p, device) for s, p in member_paths.items()}
-    quantiles = {int(s): read_quantile(p, alpha) for s, p in quantile_paths.items()}
+    if spec.mode == PAPER_MODE:
+        quantiles = {int(s): read_quantile(p, alpha) for s, p in quantile_paths.items()}
+    else:
+        quantiles = read_ensemble_quantiles(quantile_paths, alpha, spec.members, spec.mode)
     return env, build_controller(spec, members, quantiles, env)
 
 

@@ -127,7 +127,7 @@ def strategies(summary: pd.DataFrame, controllers: Mapping[str, str]):
         radar.set_rlabel_position(90 / len(alphas))  # the ring labels sit between two alpha spokes
         radar.set_xticks(angles, [f"α={a:g}" for a in alphas], fontsize=7)
         radar.set_title(f"{metric.capitalize()} (radar, as in the paper)", fontsize=9)
-    fig.suptitle("Ensemble switching strategies: " + " vs ".join(controllers.values()), fontsize=10)
+    fig.suptitle("The ensemble under each switching strategy and calibration mode", fontsize=10)
     fig.tight_layout()
     return fig
 

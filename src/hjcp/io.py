@@ -137,19 +137,51 @@ def read_quantile(path: str | os.PathLike, alpha: float | None = None) -> float:
         raw = record["q_hat"]
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
         raise artifact_error(path, f"not a quantile file ({type(exc).__name__}: {exc})", "quantile") from exc
+    q = _q_hat(raw, path, "quantile")
+    if alpha is not None and record.get("alpha") != float(alpha):
+        raise artifact_error(path, f"is the quantile at alpha = {record.get('alpha')!r}, expected {float(alpha)!r}",
+                             "quantile")
+    return q
+
+
+def _q_hat(raw, path, rule: str, what: str = "q_hat") -> float:
     if raw == "inf":
         q = math.inf
     elif isinstance(raw, (int, float)) and not isinstance(raw, bool):
         q = float(raw)
     else:
-        raise artifact_error(path, f"q_hat must be a number or \"inf\", got {raw!r}", "quantile")
+        raise artifact_error(path, f"{what} must be a number or \"inf\", got {raw!r}", rule)
     if math.isnan(q) or q < 0:
-        raise artifact_error(path, f"q_hat = {q!r} is impossible: a quantile of scores >= 0 is >= 0 or +inf",
-                             "quantile")
-    if alpha is not None and record.get("alpha") != float(alpha):
-        raise artifact_error(path, f"is the quantile at alpha = {record.get('alpha')!r}, expected {float(alpha)!r}",
-                             "quantile")
+        raise artifact_error(path, f"{what} = {q!r} is impossible: a quantile of scores >= 0 is >= 0 or +inf", rule)
     return q
+
+
+def q_hat_json(q: float) -> float | str:
+    """q_hat as a quantile file stores it: ``"inf"`` where no finite quantile exists."""
+    return "inf" if math.isinf(q) else float(q)
+
+
+def read_ensemble_quantiles(path: str | os.PathLike, alpha: float, seeds: Iterable[int], mode: str) -> dict[int, float]:
+    """One ensemble's quantiles in one calibration mode at ``alpha`` (its own file for that alpha):
+    seed -> q_hat, for exactly ``seeds``."""
+    rule = "ensemble_quantiles"
+    path = Path(path)
+    if not path.is_file():
+        raise artifact_error(path, "no such ensemble quantile file", rule)
+    try:
+        record = json.loads(path.read_text())
+        stored_seeds, stored_mode, stored_alpha, entry = record["seeds"], record["mode"], record["alpha"], record["q_hat"]
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
+        raise artifact_error(path, f"not an ensemble quantile file ({type(exc).__name__}: {exc})", rule) from exc
+    seeds = sorted(int(s) for s in seeds)
+    if stored_mode != mode or sorted(stored_seeds) != seeds:
+        raise artifact_error(path, f"holds mode {stored_mode!r} for seeds {stored_seeds}, expected {mode!r} for "
+                                   f"{seeds}", rule)
+    if stored_alpha != float(alpha):
+        raise artifact_error(path, f"holds the quantiles at alpha = {stored_alpha!r}, expected {float(alpha)!r}", rule)
+    if not isinstance(entry, dict) or sorted(entry) != sorted(str(s) for s in seeds):
+        raise artifact_error(path, f"q_hat must give one quantile per seed {seeds}", rule)
+    return {s: _q_hat(entry[str(s)], path, rule, f"q_hat of seed {s}") for s in seeds}
 
 
 # -- evaluation cells (rules evaluate and evaluate_nominal) -------------------------------------

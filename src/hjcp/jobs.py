@@ -20,7 +20,7 @@ from hjcp.io import (artifact_error, read_cells, read_certificate, read_quantile
 
 
 TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "evaluate_selection", "certify", "fig4_env",
-               "known_answer", "coverage_fresh", "coverage_joint", "coverage_audit", "risk", "subset_cells"}
+               "known_answer", "coverage_fresh", "joint_residuals", "coverage_audit", "risk", "subset_cells"}
 
 
 @contextlib.contextmanager
@@ -85,12 +85,40 @@ def _seeded(controller: str, paths: Sequence[str]) -> dict[int, str]:
     return dict(zip(seeds, paths))
 
 
+def _quantile_source(controller: str, paths: Sequence[str]):
+    """A controller's quantile files as ``load_controller`` takes them: seed -> file in the paper's mode, else
+    the one file of the ensemble and its mode."""
+    from hjcp.ensemble_calibration import PAPER_MODE
+    from hjcp.evaluation import parse_controller
+
+    spec = parse_controller(controller)
+    if spec.mode == PAPER_MODE:
+        return _seeded(controller, paths)
+    if len(paths) != 1:
+        raise ValueError(f"{controller}: one ensemble quantile file expected, got {len(paths)}")
+    return paths[0]
+
+
+def ensemble_quantiles_job(calibrations: Sequence[str], joint_csv, out_json, *, seeds, mode: str, alpha: float,
+                           n_cal=None) -> None:
+    """One ensemble's quantiles in one calibration mode at one alpha (``hjcp.ensemble_calibration``)."""
+    from hjcp.ensemble_calibration import joint_calibration, quantile_record
+    from hjcp.ensemble_calibration import mode as calibration_mode
+
+    scores = [read_scores(p, n_cal) for p in calibrations]
+    joint = joint_calibration(_joint_residuals(joint_csv, seeds)["calibration"]) if calibration_mode(mode).needs_joint \
+        else None
+    record = quantile_record(mode, seeds, scores, joint, alpha)
+    write_json(out_json, record)
+    print(json.dumps(record))
+
+
 def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed, env, device,
                  stream_name="evaluation") -> None:
     from hjcp.config import resolve_device
     from hjcp.evaluation import run_cell
 
-    frame = run_cell(controller, _seeded(controller, members), _seeded(controller, quantiles),
+    frame = run_cell(controller, _seeded(controller, members), _quantile_source(controller, quantiles),
                      trials=trials, seed=seed, alpha=alpha, env_options=env, device=resolve_device(device),
                      stream_name=stream_name)
     write_csv(out_csv, frame)
@@ -108,7 +136,7 @@ def certify_job(controller, members, quantiles, out_csv, *, alpha, n_cert, delta
     from hjcp.config import resolve_device
     from hjcp.certification import run_certification
 
-    frame = run_certification(controller, _seeded(controller, members), _seeded(controller, quantiles),
+    frame = run_certification(controller, _seeded(controller, members), _quantile_source(controller, quantiles),
                               alpha=alpha, n_cert=n_cert, delta=delta, seed=seed, env_options=env,
                               device=resolve_device(device))
     write_csv(out_csv, frame)
@@ -154,9 +182,9 @@ def coverage_fresh_job(member_path, out_csv, *, seed: int, n_fresh: int, env: di
     print(f"member {seed}: {len(table)} fresh calibration-like states")
 
 
-def coverage_joint_job(members: Sequence[str], out_csv, *, seeds, n_cal: int, n_fresh: int, env: dict,
-                       device: str) -> None:
-    """The ensemble's residuals ``V_j - V*_j`` at its own q = 0 switching states: ``n_cal`` for the joint
+def joint_residuals_job(members: Sequence[str], out_csv, *, seeds, n_cal: int, n_fresh: int, env: dict,
+                        device: str) -> None:
+    """An ensemble's residuals ``V_j - V*_j`` at its own q = 0 switching states: ``n_cal`` for the joint
     calibration mode and ``n_fresh`` fresh ones for its coverage (a); one column ``r<seed>`` per member."""
     from hjcp.config import resolve_device
     from hjcp.ensemble_calibration import residuals
@@ -176,18 +204,18 @@ def coverage_joint_job(members: Sequence[str], out_csv, *, seeds, n_cal: int, n_
 
 
 def _joint_residuals(path, seeds):
-    frame = read_table(path, ["split", *(f"r{s}" for s in seeds)], "coverage_joint")
+    frame = read_table(path, ["split", *(f"r{s}" for s in seeds)], "joint_residuals")
     columns = [f"r{s}" for s in seeds]
     parts = {split: frame.loc[frame.split == split, columns].to_numpy(dtype=float) for split in ("calibration", "fresh")}
     for split, values in parts.items():
         if values.shape[0] == 0 or not np.isfinite(values).all():
-            raise artifact_error(path, f"its {split} rows are missing or not finite", "coverage_joint")
+            raise artifact_error(path, f"its {split} rows are missing or not finite", "joint_residuals")
     return parts
 
 
 def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
-                       out_csv, *, seeds, alpha: float, trials: int, strategies, n_cal=None, env: dict,
-                       device: str) -> None:
+                       out_csv, *, seeds, alpha: float, trials: int, strategies, modes=None, n_cal=None,
+                       env: dict, device: str) -> None:
     """The coverage audit at one alpha (``hjcp.coverage.audit``): members, and the full ensemble in every mode."""
     import torch
 
@@ -207,7 +235,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     joint = joint_calibration(torch.as_tensor(parts["calibration"]))
     x0 = environment.sample_initial(int(trials), generator=stream("coverage-deployment", 0, device=device))
     rows = audit(environment, loaded, scores, fresh_scores, alpha, x0, joint=joint, fresh_residuals=parts["fresh"],
-                 strategies=strategies)
+                 strategies=strategies, modes=modes)
     write_csv(out_csv, pd.DataFrame(rows))
     print(pd.DataFrame(rows).round(4).to_string(index=False))
 
@@ -289,8 +317,8 @@ def risk_table_job(inputs: Sequence[str], out_stem) -> None:
 # -- every subset ----------------------------------------------------------------------------------
 
 def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, alpha: float,
-                     trials: int, evaluation_seed: int, strategies, n_joint: int, n_cal=None, env: dict,
-                     device: str) -> None:
+                     trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None, n_cal=None,
+                     env: dict, device: str) -> None:
     """Algorithm 2 for every subset of ``size`` members, in every mode and strategy, on the evaluation trials."""
     from hjcp.config import resolve_device
     from hjcp.ensemble_calibration import MODES
@@ -306,7 +334,7 @@ def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_cs
     chosen = [s for s in all_subsets(seeds) if len(s) == int(size)]
     x0 = initial_states(environment, trials, "evaluation", evaluation_seed, device=device)
     table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
-                             modes=list(MODES), n_joint=n_joint)
+                             modes=list(modes or MODES), n_joint=n_joint)
     write_csv(out_csv, table)
     print(table.round(4).to_string(index=False))
 
@@ -331,23 +359,23 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
 
 # -- paper outputs ---------------------------------------------------------------------------------
 
-def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, strategies, trials=None,
-               paper=True) -> None:
+def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, configurations,
+               trials=None, paper=True) -> None:
     from hjcp.tables import table1, table1_latex, table1_markdown, write_table
 
     qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
-    t = table1(read_cells(cells, trials), qs, seeds, alpha, paper=paper, strategies=strategies)
+    t = table1(read_cells(cells, trials), qs, seeds, alpha, paper=paper, configurations=configurations)
     write_table(out_stem, t, table1_markdown(t), table1_latex(t))
     print(table1_markdown(t))
 
 
 def table2_job(cells: Sequence[str], selection: Sequence[str], out_stem, *, subsets, alpha, max_violation,
-               strategies, trials=None, paper=True) -> None:
+               configurations, trials=None, paper=True) -> None:
     from hjcp.evaluation import parse_subset
     from hjcp.tables import table2, table2_latex, table2_markdown, write_table
 
     t = table2(read_cells(cells, trials), read_cells(selection, trials), [parse_subset(s) for s in subsets], alpha,
-               max_violation, paper=paper, strategies=strategies)
+               max_violation, paper=paper, configurations=configurations)
     write_table(out_stem, t, table2_markdown(t), table2_latex(t))
     print(table2_markdown(t))
 
@@ -369,7 +397,7 @@ def alpha_curves_figure_job(cells: Sequence[str], out_stem, *, controllers, titl
 
 
 def strategies_figure_job(cells: Sequence[str], out_stem, *, controllers, trials=None) -> None:
-    """Fig. 3a over ``controllers``: strategy name -> the full ensemble's controller under it."""
+    """Fig. 3a over ``controllers``: a configuration's label -> the full ensemble's controller in it."""
     from hjcp import figures
     from hjcp.evaluation import summarize
 

@@ -55,8 +55,13 @@ def config_problems(config: dict) -> list[str]:
     problems = [f"evaluation.strategies: unknown strategy {name!r}; known strategies: {list(STRATEGIES)}"
                 for name in config["evaluation"]["strategies"] if name not in STRATEGIES]
     for policy in config["certify"]["policies"]:
-        if policy.startswith("ensemble") and policy.rpartition("_")[2] not in STRATEGIES:
-            problems.append(f"certify.policies entry {policy!r}: unknown strategy {policy.rpartition('_')[2]!r}; "
+        if not policy.startswith("ensemble"):
+            continue
+        # ensemble<subset>_<strategy>[_<mode>]: a subset label has no underscore; the mode is checked where
+        # controller names are parsed (hjcp.evaluation), which this module does not import.
+        rest = policy.partition("_")[2]
+        if not any(rest == name or rest.startswith(name + "_") for name in STRATEGIES):
+            problems.append(f"certify.policies entry {policy!r}: unknown strategy {rest.partition('_')[0]!r}; "
                             f"known strategies: {list(STRATEGIES)}")
     return problems
 

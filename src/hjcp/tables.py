@@ -11,10 +11,10 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from hjcp.evaluation import subset_label, summarize
+from hjcp.evaluation import configuration_label, parse_controller, subset_label, summarize
 from hjcp.io import atomic_write
 from hjcp.paper_values import PAPER_TRIALS, TABLE1, TABLE2
-from hjcp.strategies import STRATEGIES, ordered
+from hjcp.strategies import STRATEGIES
 
 INTERVAL = "95% Wilson"
 
@@ -39,23 +39,30 @@ def _cell_rows(cells: pd.DataFrame) -> dict[str, pd.Series]:
     return {row.controller: row for _, row in summarize(cells).iterrows()}
 
 
-def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[int], alpha: float, *,
-           paper: bool = True, strategies: Sequence[str] = tuple(STRATEGIES)) -> pd.DataFrame:
-    """Members under Algorithm 1, the full ensemble under each strategy, and pi_nom alone.
+def _tex(key: str) -> str:
+    return configuration_label(key).replace("_", r"\_")
 
-    ``paper=False`` (a system other than the paper's highway) leaves the paper's columns empty.
+
+def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[int], alpha: float, *,
+           paper: bool = True, configurations: Sequence[str] = tuple(STRATEGIES)) -> pd.DataFrame:
+    """Members under Algorithm 1, the full ensemble in each configuration, and pi_nom alone.
+
+    ``configurations`` are keys of ``hjcp.evaluation.configuration`` (a strategy, then a calibration mode's
+    suffix: ``multiple``, ``multiple_joint``), in the order of the table's columns. The paper's numbers sit
+    beside its own mode only. ``paper=False`` (a system other than the paper's highway) leaves them empty.
     """
     summary, compare = _cell_rows(cells), paper
     full = subset_label(seeds)
     order = [(f"member{s}", f"{s}", f"member{s}") for s in seeds]
-    order += [(f"ensemble{full}_{st}", f"ensemble {full} {st}", f"ensemble_{st}") for st in ordered(strategies)]
+    order += [(f"ensemble{full}_{c}", f"ensemble {full} {configuration_label(c)}", f"ensemble_{c}")
+              for c in configurations]
     order += [("nominal", "pi_nom only", "nominal")]
     rows = []
     for controller, label, paper_key in order:
         if controller not in summary:
             raise ValueError(f"table1 needs the cell {controller!r}, which is missing")
         r = summary[controller]
-        strategy = controller.rpartition("_")[2] if controller.startswith("ensemble") else None
+        strategy = parse_controller(controller).configuration if controller.startswith("ensemble") else None
         paper = TABLE1.get(paper_key, {}) if compare and (full == "1-5" or paper_key == "nominal") else {}
         seed = int(controller[len("member"):]) if controller.startswith("member") else None
         rows.append({
@@ -102,7 +109,7 @@ def table1_latex(t: pd.DataFrame) -> str:
     columns = [{"violation": _tex_ci(r, "violation"), "success": _tex_ci(r, "success"),
                 "q_hat": "-" if np.isnan(r.q_hat) else _q(r.q_hat)} for _, r in t.iterrows()]
     members = [{"label": r.label} for _, r in t.iterrows() if r.controller.startswith("member")]
-    strategies = [s for s in t.strategy if isinstance(s, str)]
+    strategies = [_tex(s) for s in t.strategy if isinstance(s, str)]
     ensemble = t.label.iloc[len(members)].split()[1]
     return _latex.get_template("table1.tex.j2").render(
         columns=columns, members=members, ensemble=ensemble, ens_first=len(members) + 2, strategies=strategies,
@@ -116,8 +123,9 @@ BEST_RULE = ("best: the member with the highest success among those with violati
 
 def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Sequence[int]], alpha: float,
            max_violation: float = 0.05, *, paper: bool = True,
-           strategies: Sequence[str] = tuple(STRATEGIES)) -> pd.DataFrame:
-    """Per subset: members' mean +- std, one best member, and the ensemble under each strategy.
+           configurations: Sequence[str] = tuple(STRATEGIES)) -> pd.DataFrame:
+    """Per subset: members' mean +- std, one best member, and the ensemble in each configuration (a strategy
+    and a calibration mode, keyed as in ``table1``), in that order.
 
     ``paper=False`` (a system other than the paper's highway) leaves the paper's columns empty.
 
@@ -145,7 +153,7 @@ def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Seque
             row[f"{metric}_std"] = rates.std(ddof=1) if len(rates) > 1 else 0.0
             row[f"{metric}_best"] = best[f"{metric}_rate"]
             row[f"{metric}_best_low"], row[f"{metric}_best_high"] = best[f"{metric}_low"], best[f"{metric}_high"]
-            for strategy in ordered(strategies):
+            for strategy in configurations:
                 e = summary[f"ensemble{label}_{strategy}"]
                 row[f"{metric}_{strategy}"] = e[f"{metric}_rate"]
                 row[f"{metric}_{strategy}_low"] = e[f"{metric}_low"]
@@ -154,12 +162,12 @@ def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Seque
             (pm, ps), pb, pmu, psi = published if published else ((np.nan, np.nan), np.nan, np.nan, np.nan)
             row.update({f"paper_{metric}_mean": pm, f"paper_{metric}_std": ps, f"paper_{metric}_best": pb})
             for strategy, value in (("multiple", pmu), ("single", psi)):
-                if strategy in strategies:
+                if strategy in configurations:
                     row[f"paper_{metric}_{strategy}"] = value
-            for strategy in ordered(strategies):
-                row.setdefault(f"paper_{metric}_{strategy}", np.nan)  # the paper ran only its two
+            for strategy in configurations:
+                row.setdefault(f"paper_{metric}_{strategy}", np.nan)  # the paper ran only its two, in its mode
         rows.append(row)
-    return pd.DataFrame(rows).assign(max_violation=float(max_violation), strategies=",".join(ordered(strategies)))
+    return pd.DataFrame(rows).assign(max_violation=float(max_violation), strategies=",".join(configurations))
 
 
 def _ci(r, key: str) -> str:
@@ -177,7 +185,7 @@ def table2_markdown(t: pd.DataFrame) -> str:
     for metric in ("violation", "success"):
         out += [f"**{metric.capitalize()} rate**", "",
                 "| members | mean ± std (ours) | best (ours) | "
-                + " | ".join(f"ensemble {st} (ours)" for st in strategies) + " |",
+                + " | ".join(f"ensemble {configuration_label(st)} (ours)" for st in strategies) + " |",
                 "|---|---|---|" + "---|" * len(strategies)]
         for _, r in t.iterrows():
             p = lambda k: _paper(r[f"paper_{metric}_{k}"])
@@ -195,18 +203,18 @@ def _tex_interval(r, key: str) -> str:
 
 
 def table2_latex(t: pd.DataFrame) -> str:
-    strategies = t.strategies.iloc[0].split(",")
+    keys = t.strategies.iloc[0].split(",")
     rows = []
     for _, r in t.iterrows():
         row = {"subset": r.subset, "best_member": r.best_member.removeprefix("member")}
         for metric in ("violation", "success"):
             row[f"{metric}_mean"] = f"{r[f'{metric}_mean']:.2f} $\\pm$ {r[f'{metric}_std']:.2f}"
             row[f"{metric}_best"] = _tex_interval(r, f"{metric}_best")
-            row[f"{metric}_ensembles"] = [_tex_interval(r, f"{metric}_{st}") for st in strategies]
+            row[f"{metric}_ensembles"] = [_tex_interval(r, f"{metric}_{st}") for st in keys]
         rows.append(row)
     rule = BEST_RULE.format(max_violation=t.max_violation.iloc[0], trials=int(t.selection_trials.iloc[0]))
     return _latex.get_template("table2.tex.j2").render(
-        rows=rows, strategies=strategies, trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL,
+        rows=rows, strategies=[_tex(k) for k in keys], trials=int(t.trials.iloc[0]), alpha=f"{t.alpha.iloc[0]:g}", interval=INTERVAL,
         rule=rule.replace("<=", r"$\le$"))
 
 

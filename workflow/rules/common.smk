@@ -5,8 +5,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
-from hjcp.evaluation import CONTROLLER_PATTERN, alpha_label, parse_controller, parse_subset, subset_label
-from hjcp.ensemble_calibration import MODES
+from hjcp.evaluation import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
+                             parse_subset, subset_label)
+from hjcp.ensemble_calibration import (MODES, PAPER_MODE, config_problems as mode_problems,
+                                       ordered as in_mode_order, suffix_pattern)
 from hjcp.provenance import code_digest, tracked
 from hjcp.strategies import config_problems as strategy_problems, ordered as in_registry_order
 from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS, check_options
@@ -19,6 +21,12 @@ CERT_ALPHA = alpha_label(config["certify"]["alpha"])
 SUBSETS = [subset_label(parse_subset(s)) for s in config["evaluation"]["subsets"]]
 STRATEGIES = list(config["evaluation"]["strategies"])
 TABLE_STRATEGIES = in_registry_order(STRATEGIES)  # tables and figures list strategies in the registry's order
+EVAL_MODES = in_mode_order(config["evaluation"]["modes"])
+OTHER_MODES = [m for m in EVAL_MODES if m != PAPER_MODE]
+# Each ensemble configuration (a strategy in a mode) as tables and figures name it, mode by mode.
+CONFIGURATIONS = [configuration(st, m) for m in EVAL_MODES for st in TABLE_STRATEGIES]
+SUBSET_PATTERN = r"\d+(?:(?:-|\+)\d+)*"
+MODE_SUFFIX_PATTERN = suffix_pattern()
 FULL = subset_label(SEEDS)
 TRIALS = config["evaluation"]["trials"]
 # Sorted, so that reordering keys in a config file does not count as a parameter change;
@@ -36,7 +44,7 @@ def library_code(entry):
 
 
 def _check_config():
-    problems = strategy_problems(config)
+    problems = strategy_problems(config) + mode_problems(config)
     try:
         check_options(config["env"])
     except ValueError as exc:
@@ -51,7 +59,11 @@ def _check_config():
     for policy in config["certify"]["policies"]:
         if policy == "members" or any(policy in p for p in problems):  # an unknown strategy, reported above
             continue
-        unknown = sorted(set(parse_controller(policy).members) - set(SEEDS))
+        try:
+            unknown = sorted(set(parse_controller(policy).members) - set(SEEDS))
+        except ValueError as exc:
+            problems.append(f"certify.policies entry {policy!r}: {exc}")
+            continue
         if unknown:
             problems.append(f"certify.policies entry {policy!r} names seeds {unknown} that are not in seeds {SEEDS}")
     if problems:
@@ -61,8 +73,11 @@ def _check_config():
 _check_config()
 
 MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
-ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES]
-CALIBRATION_MODES = list(MODES)
+# The paper's mode for every subset, the other modes for the full ensemble, each at every alpha. Every
+# subset in every mode is in the subsets stage (at tables.alpha), so Table 2 keeps the paper's mode.
+ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES] + [
+    f"ensemble{FULL}_{configuration(st, m)}" for m in OTHER_MODES for st in STRATEGIES]
+CALIBRATION_MODES = EVAL_MODES
 SUBSET_SIZES = list(range(2, len(SEEDS) + 1)) if config["subsets"]["all"] else []
 RISK_POLICIES = [(c, "per_member") for c in MEMBER_CONTROLLERS] + [
     (f"ensemble{FULL}_{st}", mode) for st in TABLE_STRATEGIES for mode in CALIBRATION_MODES]
@@ -97,12 +112,31 @@ def controller_seeds(controller):
     return list(parse_controller(controller).members)
 
 
+def joint_residuals_file(subset):
+    return f"{R}/calibration/ensemble{subset}_joint.csv"
+
+
+def ensemble_quantile_file(subset, mode, alpha):
+    return f"{R}/quantiles/ensemble{subset}_{mode}/alpha{alpha}.json"
+
+
 def policy_inputs(wildcards):
-    """Members and quantiles that a controller at one alpha reads."""
-    seeds = controller_seeds(wildcards.controller)
+    """Members and quantiles that a controller at one alpha reads: each member's quantile in the paper's
+    mode, else the one quantile file of the ensemble in its mode."""
+    spec = parse_controller(wildcards.controller)
+    seeds = list(spec.members)
+    if spec.mode == PAPER_MODE:
+        quantiles = [quantile_file(s, wildcards.alpha) for s in seeds]
+    else:
+        quantiles = [ensemble_quantile_file(spec.members_label, spec.mode, wildcards.alpha)]
+    return {"members": [member_file(s) for s in seeds], "quantiles": quantiles}
+
+
+def ensemble_quantile_inputs(wildcards):
+    seeds = parse_subset(wildcards.subset)
     return {
-        "members": [member_file(s) for s in seeds],
-        "quantiles": [quantile_file(s, wildcards.alpha) for s in seeds],
+        "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds],
+        "joint": [joint_residuals_file(wildcards.subset)] if MODES[wildcards.mode].needs_joint else [],
     }
 
 
@@ -122,7 +156,7 @@ def figure_files(stem, **report_args):
 
 
 def table1_cells(wildcards):
-    controllers = MEMBER_CONTROLLERS + [f"ensemble{FULL}_{st}" for st in STRATEGIES]
+    controllers = MEMBER_CONTROLLERS + [f"ensemble{FULL}_{c}" for c in CONFIGURATIONS]
     return [cell_file(c, TABLE_ALPHA) for c in controllers] + [cell_file("nominal", None)]
 
 
@@ -131,7 +165,7 @@ def table2_cells(wildcards):
     for subset in SUBSETS:
         seeds = parse_subset(subset)
         cells += [cell_file(f"member{s}", TABLE_ALPHA) for s in seeds]
-        cells += [cell_file(f"ensemble{subset}_{st}", TABLE_ALPHA) for st in STRATEGIES]
+        cells += [cell_file(f"ensemble{subset}_{st}", TABLE_ALPHA) for st in TABLE_STRATEGIES]
     return sorted(set(cells))
 
 
@@ -178,5 +212,5 @@ def risk_inputs(wildcards):
     return {
         "members": [member_file(s) for s in seeds],
         "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds],
-        "joint": [f"{R}/coverage/joint_residuals.csv"] if wildcards.mode == "joint" else [],
+        "joint": [joint_residuals_file(FULL)] if MODES[wildcards.mode].needs_joint else [],
     }

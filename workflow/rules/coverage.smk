@@ -24,29 +24,31 @@ rule coverage_fresh:
         "../scripts/coverage_fresh.py"
 
 
-rule coverage_joint:
-    """The full ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set and
-    fresh states for the ensemble's coverage (a)."""
+rule joint_residuals:
+    """An ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set, and fresh
+    states for the ensemble's coverage (a)."""
     input:
-        [member_file(s) for s in SEEDS],
+        lambda wc: [member_file(s) for s in parse_subset(wc.subset)],
     output:
-        f"{R}/coverage/joint_residuals.csv",
+        joint_residuals_file("{subset}"),
+    wildcard_constraints:
+        subset=SUBSET_PATTERN,
     params:
-        seeds=SEEDS,
+        seeds=lambda wc: list(parse_subset(wc.subset)),
         n_cal=config["calibration"]["n_cal"],
         n_fresh=config["coverage"]["n_fresh"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:coverage_joint_job"),
+        code=library_code("hjcp.jobs:joint_residuals_job"),
     log:
-        f"{R}/logs/coverage/joint.log",
+        f"{R}/logs/calibration/joint_{{subset}}.log",
     benchmark:
-        f"{R}/benchmarks/coverage/joint.tsv"
+        f"{R}/benchmarks/calibration/joint_{{subset}}.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"
     script:
-        "../scripts/coverage_joint.py"
+        "../scripts/joint_residuals.py"
 
 
 rule coverage_audit:
@@ -55,13 +57,14 @@ rule coverage_audit:
         members=[member_file(s) for s in SEEDS],
         calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
         fresh=[f"{R}/coverage/fresh/seed{s}.csv" for s in SEEDS],
-        joint=f"{R}/coverage/joint_residuals.csv",
+        joint=joint_residuals_file(FULL),
     output:
         f"{R}/coverage/alpha{{alpha}}.csv",
     params:
         seeds=SEEDS,
         trials=config["coverage"]["trials"],
         strategies=TABLE_STRATEGIES,
+        modes=EVAL_MODES,
         n_cal=config["calibration"]["n_cal"],
         env=ENV,
         device=DEVICE,

@@ -1,8 +1,9 @@
 # Figs. 2, 3b and 4 draw the full ensemble under the first configured strategy in the registry's
-# order (the paper's multiple); Fig. 3a sets every configured strategy side by side.
+# order (the paper's multiple), in the paper's mode; Fig. 3a sets every configured strategy and
+# calibration mode side by side.
 MAIN_STRATEGY = TABLE_STRATEGIES[0]
 ENSEMBLE_MAIN = f"ensemble{FULL}_{MAIN_STRATEGY}"
-ENSEMBLE_BY_STRATEGY = {st: f"ensemble{FULL}_{st}" for st in TABLE_STRATEGIES}
+ENSEMBLE_BY_STRATEGY = {configuration_label(c): f"ensemble{FULL}_{c}" for c in CONFIGURATIONS}
 
 
 rule fig2_robustness:

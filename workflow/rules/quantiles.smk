@@ -36,3 +36,28 @@ rule quantiles:
         "../envs/hjcp.yaml"
     script:
         "../scripts/quantiles.py"
+
+
+rule ensemble_quantiles:
+    """One ensemble's quantiles in a calibration mode other than the paper's, at one alpha (one file each,
+    as for the members, so that a new alpha adds jobs only)."""
+    input:
+        unpack(ensemble_quantile_inputs),
+    output:
+        ensemble_quantile_file("{subset}", "{mode}", "{alpha}"),
+    wildcard_constraints:
+        subset=SUBSET_PATTERN,
+        mode=MODE_SUFFIX_PATTERN,
+    params:
+        seeds=lambda wc: list(parse_subset(wc.subset)),
+        n_cal=config["calibration"]["n_cal"],
+        code=library_code("hjcp.jobs:ensemble_quantiles_job"),
+    log:
+        f"{R}/logs/quantiles/ensemble{{subset}}_{{mode}}_alpha{{alpha}}.log",
+    benchmark:
+        f"{R}/benchmarks/quantiles/ensemble{{subset}}_{{mode}}_alpha{{alpha}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/ensemble_quantiles.py"

@@ -17,6 +17,7 @@ rule subset_cells:
         trials=TRIALS,
         evaluation_seed=config["evaluation"]["seed"],
         strategies=TABLE_STRATEGIES,
+        modes=EVAL_MODES,
         n_joint=config["subsets"]["n_joint"],
         n_cal=config["calibration"]["n_cal"],
         env=ENV,

@@ -14,7 +14,7 @@ rule table1:
         alpha=float(TABLE_ALPHA),
         trials=TRIALS,
         paper=PAPER_SYSTEM,
-        strategies=TABLE_STRATEGIES,
+        configurations=CONFIGURATIONS,
         code=library_code("hjcp.jobs:table1_job"),
     log:
         f"{R}/logs/tables/table1.log",
@@ -44,7 +44,7 @@ rule table2:
         max_violation=config["quality"]["max_violation"],
         trials=TRIALS,
         paper=PAPER_SYSTEM,
-        strategies=TABLE_STRATEGIES,
+        configurations=TABLE_STRATEGIES,  # the paper's mode; every mode per subset: the subsets table
         code=library_code("hjcp.jobs:table2_job"),
     log:
         f"{R}/logs/tables/table2.log",

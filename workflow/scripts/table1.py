@@ -2,5 +2,5 @@ from hjcp.jobs import stem, job, table1_job
 
 with job(snakemake):
     p = snakemake.params
-    table1_job(snakemake.input.cells, snakemake.input.quantiles, stem(snakemake.output[0]), seeds=p.seeds, alpha=p.alpha, strategies=p.strategies,
+    table1_job(snakemake.input.cells, snakemake.input.quantiles, stem(snakemake.output[0]), seeds=p.seeds, alpha=p.alpha, configurations=p.configurations,
                trials=p.trials, paper=p.paper)

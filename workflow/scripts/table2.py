@@ -3,4 +3,4 @@ from hjcp.jobs import stem, job, table2_job
 with job(snakemake):
     p = snakemake.params
     table2_job(snakemake.input.cells, snakemake.input.selection, stem(snakemake.output[0]), subsets=p.subsets,
-               alpha=p.alpha, strategies=p.strategies, max_violation=p.max_violation, trials=p.trials, paper=p.paper)
+               alpha=p.alpha, configurations=p.configurations, max_violation=p.max_violation, trials=p.trials, paper=p.paper)

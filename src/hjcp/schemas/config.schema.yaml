@@ -120,6 +120,16 @@ properties:
         minItems: 1
         uniqueItems: true
         default: [single, multiple]
+      modes:
+        description: >-
+          calibration modes in hjcp.ensemble_calibration.MODES, which checks them (a new mode is one entry there).
+          per_member (the paper's) is evaluated for every subset at every alpha; each other mode for the full
+          ensemble at every alpha and for every subset at tables.alpha
+        type: array
+        items: {type: string}
+        minItems: 1
+        uniqueItems: true
+        default: [per_member, bonferroni, joint]
   coverage:
     description: the coverage audit (hjcp.coverage)
     type: object

@@ -1,6 +1,0 @@
-from hjcp.jobs import coverage_joint_job, job
-
-with job(snakemake):
-    p = snakemake.params
-    coverage_joint_job(list(snakemake.input), snakemake.output[0], seeds=p.seeds, n_cal=p.n_cal,
-                       n_fresh=p.n_fresh, env=p.env, device=p.device)

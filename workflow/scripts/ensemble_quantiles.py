@@ -1,0 +1,6 @@
+from hjcp.jobs import ensemble_quantiles_job, job
+
+with job(snakemake):
+    p = snakemake.params
+    ensemble_quantiles_job(snakemake.input.calibrations, (snakemake.input.joint or [None])[0], snakemake.output[0],
+                           seeds=p.seeds, mode=snakemake.wildcards.mode, alpha=float(snakemake.wildcards.alpha), n_cal=p.n_cal)

@@ -1,0 +1,6 @@
+from hjcp.jobs import job, joint_residuals_job
+
+with job(snakemake):
+    p = snakemake.params
+    joint_residuals_job(list(snakemake.input), snakemake.output[0], seeds=p.seeds, n_cal=p.n_cal,
+                        n_fresh=p.n_fresh, env=p.env, device=p.device)
