@@ -91,3 +91,20 @@ def test_tables_grow_a_column_per_strategy(lowest):
     assert "ensemble lowest (ours)" in table2_markdown(t)
     tex = table2_latex(t)
     assert r"\texttt{lowest}" in tex and r"\begin{tabular}{c" + "c" * 10 + "}" in tex
+
+
+def test_table1_gets_a_column_per_mode_with_the_papers_numbers_beside_its_own_mode_only():
+    from hjcp.tables import table1, table1_latex, table1_markdown
+
+    configurations = ["multiple", "single", "multiple_joint"]
+    rates = {"member1": 2, "member2": 4, "nominal": 9,
+             **{f"ensemble1-2_{c}": i for i, c in enumerate(configurations, start=1)}}
+    cells = _cells(rates, rates)
+    t = table1(cells, {1: 1.5, 2: 2.5}, [1, 2], 0.06, configurations=configurations)
+    assert t.controller.tolist() == ["member1", "member2", "ensemble1-2_multiple", "ensemble1-2_single",
+                                     "ensemble1-2_multiple_joint", "nominal"]
+    assert t.strategy.tolist()[2:5] == configurations
+    assert t.violation_rate.tolist()[2:5] == pytest.approx([1 / 20, 2 / 20, 3 / 20])
+    assert "| ensemble 1-2 multiple, joint |" in table1_markdown(t)
+    tex = table1_latex(t)
+    assert r"\texttt{multiple, joint}" in tex and r"\multicolumn{3}{c}{Ensemble 1-2}" in tex
