@@ -117,3 +117,11 @@ def test_ensemble_quantile_files_round_trip_and_refuse_what_does_not_match(tmp_p
             read_ensemble_quantiles(path, *args)
     with pytest.raises(ValueError, match="needs a JointCalibration"):
         quantile_record("joint", [3, 5], scores, None, 0.1)
+
+
+def test_configuration_labels_split_at_the_modes_suffix_only():
+    from hjcp.evaluation import configuration, configuration_label
+
+    assert configuration_label(configuration("multiple", "joint")) == "multiple, joint"
+    assert configuration_label(configuration("single")) == "single"
+    assert configuration_label("two_step") == "two_step"  # an underscore that is no mode's suffix stays

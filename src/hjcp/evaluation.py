@@ -72,8 +72,12 @@ def configuration(strategy: str, mode: str = PAPER_MODE) -> str:
 
 def configuration_label(key: str) -> str:
     """``multiple_joint`` -> ``multiple, joint``: a configuration key as tables and legends print it."""
-    strategy, _, mode = key.partition("_")
-    return f"{strategy}, {mode}" if mode else strategy
+    from hjcp.ensemble_calibration import MODES
+
+    for mode in MODES:
+        if suffix(mode) and key.endswith(suffix(mode)):
+            return f"{key[:-len(suffix(mode))]}, {mode}"
+    return key
 
 
 def subset_label(seeds: Sequence[int]) -> str:
