@@ -259,10 +259,10 @@ def validity_figure_job(summary_csv, out_stem) -> None:
 
 # -- risk-controlled alpha -----------------------------------------------------------------------
 
-def risk_job(controller: str, mode: str, members: Sequence[str], calibrations: Sequence[str], joint_csv, out_csv,
+def risk_job(controller: str, members: Sequence[str], calibrations: Sequence[str], joint_csv, out_csv,
              *, alphas, epsilon, delta, selection_trials, n_cert, n_cal=None, env: dict, device: str) -> None:
-    """Learn then Test for one policy (a member, or an ensemble in one calibration mode), then Phase 2 on a
-    fresh stream (``hjcp.risk.risk_controlled``)."""
+    """Learn then Test for one policy (a member, or an ensemble in the calibration mode its name carries), then
+    Phase 2 on a fresh stream (``hjcp.risk.risk_controlled``)."""
     from hjcp.config import resolve_device
     from hjcp.ensemble_calibration import MODES, joint_calibration
     from hjcp.evaluation import build_controller, parse_controller
@@ -272,20 +272,13 @@ def risk_job(controller: str, mode: str, members: Sequence[str], calibrations: S
     from hjcp.systems import make_env
 
     spec = parse_controller(controller)
-    if mode not in MODES:
-        raise ValueError(f"unknown calibration mode {mode!r}; known modes: {list(MODES)}")
-    if spec.kind == "member" and mode != "per_member":
-        raise ValueError(f"{controller}: a member has only the per_member mode, got {mode!r}")
+    mode = spec.mode
     device = resolve_device(device)
     environment = make_env(env)
     seeds = list(spec.members)
     loaded = {s: load_member(p, device) for s, p in zip(seeds, members)}
     scores = [read_scores(p, n_cal) for p in calibrations]
-    joint = None
-    if mode == "joint":
-        import torch
-
-        joint = joint_calibration(torch.as_tensor(_joint_residuals(joint_csv, seeds)["calibration"]))
+    joint = joint_calibration(_joint_residuals(joint_csv, seeds)["calibration"]) if MODES[mode].needs_joint else None
 
     def make(alpha):
         qs = MODES[mode](scores, joint, alpha)

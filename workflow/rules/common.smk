@@ -77,10 +77,9 @@ MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
 # subset in every mode is in the subsets stage (at tables.alpha), so Table 2 keeps the paper's mode.
 ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES] + [
     f"ensemble{FULL}_{configuration(st, m)}" for m in OTHER_MODES for st in STRATEGIES]
-CALIBRATION_MODES = EVAL_MODES
 SUBSET_SIZES = list(range(2, len(SEEDS) + 1)) if config["subsets"]["all"] else []
-RISK_POLICIES = [(c, "per_member") for c in MEMBER_CONTROLLERS] + [
-    (f"ensemble{FULL}_{st}", mode) for st in TABLE_STRATEGIES for mode in CALIBRATION_MODES]
+RISK_POLICIES = MEMBER_CONTROLLERS + [f"ensemble{FULL}_{configuration(st, m)}" for m in EVAL_MODES
+                                      for st in TABLE_STRATEGIES]
 CERT_POLICIES = []
 for _policy in config["certify"]["policies"]:
     for _name in MEMBER_CONTROLLERS if _policy == "members" else [parse_controller(_policy).name]:
@@ -212,5 +211,5 @@ def risk_inputs(wildcards):
     return {
         "members": [member_file(s) for s in seeds],
         "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds],
-        "joint": [joint_residuals_file(FULL)] if MODES[wildcards.mode].needs_joint else [],
+        "joint": [joint_residuals_file(FULL)] if MODES[parse_controller(wildcards.controller).mode].needs_joint else [],
     }

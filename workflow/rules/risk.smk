@@ -8,9 +8,7 @@ rule risk:
     input:
         unpack(risk_inputs),
     output:
-        f"{R}/risk/{{controller}}/{{mode}}.csv",
-    wildcard_constraints:
-        mode="|".join(CALIBRATION_MODES),
+        f"{R}/risk/{{controller}}.csv",
     params:
         alphas=[float(a) for a in ALPHAS],
         epsilon=config["risk"]["epsilon"],
@@ -22,9 +20,9 @@ rule risk:
         device=DEVICE,
         code=library_code("hjcp.jobs:risk_job"),
     log:
-        f"{R}/logs/risk/{{controller}}_{{mode}}.log",
+        f"{R}/logs/risk/{{controller}}.log",
     benchmark:
-        f"{R}/benchmarks/risk/{{controller}}_{{mode}}.tsv"
+        f"{R}/benchmarks/risk/{{controller}}.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"
@@ -35,7 +33,7 @@ rule risk:
 rule risk_table:
     """Every policy's risk-controlled alpha in one table."""
     input:
-        [f"{R}/risk/{policy}/{mode}.csv" for policy, mode in RISK_POLICIES],
+        [f"{R}/risk/{policy}.csv" for policy in RISK_POLICIES],
     output:
         report(multiext(f"{R}/tables/risk", ".csv", ".md"), category="Tables", caption="../report/risk.rst"),
     params:
