@@ -151,9 +151,7 @@ def quantile_record(name: str, seeds: Sequence[int], scores: Sequence[np.ndarray
     m = mode(name)
     if len(scores) != len(seeds):
         raise ValueError(f"{len(seeds)} seeds but {len(scores)} score sets")
-    if m.needs_joint and joint is None:
-        raise ValueError(f"the {name} mode needs a JointCalibration of the ensemble's own states")
-    qs = m(scores, joint, float(alpha))
+    qs = m(scores, joint, float(alpha))  # a mode that needs a JointCalibration refuses None itself
     record = {"mode": name, "alpha": float(alpha), "seeds": [int(s) for s in seeds],
               "q_hat": {str(int(s)): q_hat_json(q) for s, q in zip(seeds, qs)}}
     if m.needs_joint:

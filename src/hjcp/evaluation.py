@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from hjcp.conformal import wilson_interval
-from hjcp.ensemble_calibration import PAPER_MODE, suffix, suffix_pattern
+from hjcp.ensemble_calibration import MODES, PAPER_MODE, suffix, suffix_pattern
 from hjcp.io import read_ensemble_quantiles, read_quantile
 from hjcp.strategies import pattern as strategy_pattern
 
@@ -72,8 +72,6 @@ def configuration(strategy: str, mode: str = PAPER_MODE) -> str:
 
 def configuration_label(key: str) -> str:
     """``multiple_joint`` -> ``multiple, joint``: a configuration key as tables and legends print it."""
-    from hjcp.ensemble_calibration import MODES
-
     for mode in MODES:
         if suffix(mode) and key.endswith(suffix(mode)):
             return f"{key[:-len(suffix(mode))]}, {mode}"

@@ -102,13 +102,10 @@ def _quantile_source(controller: str, paths: Sequence[str]):
 def ensemble_quantiles_job(calibrations: Sequence[str], joint_csv, out_json, *, seeds, mode: str, alpha: float,
                            n_cal=None) -> None:
     """One ensemble's quantiles in one calibration mode at one alpha (``hjcp.ensemble_calibration``)."""
-    from hjcp.ensemble_calibration import joint_calibration, quantile_record
-    from hjcp.ensemble_calibration import mode as calibration_mode
+    from hjcp.ensemble_calibration import quantile_record
 
     scores = [read_scores(p, n_cal) for p in calibrations]
-    joint = joint_calibration(_joint_residuals(joint_csv, seeds)["calibration"]) if calibration_mode(mode).needs_joint \
-        else None
-    record = quantile_record(mode, seeds, scores, joint, alpha)
+    record = quantile_record(mode, seeds, scores, _joint_calibration_for(mode, joint_csv, seeds), alpha)
     write_json(out_json, record)
     print(json.dumps(record))
 
@@ -213,12 +210,20 @@ def _joint_residuals(path, seeds):
     return parts
 
 
+def _joint_calibration_for(mode: str, joint_csv, seeds):
+    """The JointCalibration that ``mode`` calibrates on, from a ``joint_residuals`` file; None if it needs none."""
+    from hjcp.ensemble_calibration import joint_calibration
+    from hjcp.ensemble_calibration import mode as calibration_mode
+
+    if not calibration_mode(mode).needs_joint:
+        return None
+    return joint_calibration(_joint_residuals(joint_csv, seeds)["calibration"])
+
+
 def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
                        out_csv, *, seeds, alpha: float, trials: int, strategies, modes=None, n_cal=None,
                        env: dict, device: str) -> None:
     """The coverage audit at one alpha (``hjcp.coverage.audit``): members, and the full ensemble in every mode."""
-    import torch
-
     from hjcp.config import resolve_device
     from hjcp.coverage import audit
     from hjcp.ensemble_calibration import joint_calibration
@@ -232,7 +237,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
     fresh_scores = {int(s): read_scores(p, rule="coverage_fresh") for s, p in zip(seeds, fresh)}
     parts = _joint_residuals(joint_csv, seeds)
-    joint = joint_calibration(torch.as_tensor(parts["calibration"]))
+    joint = joint_calibration(parts["calibration"])
     x0 = environment.sample_initial(int(trials), generator=stream("coverage-deployment", 0, device=device))
     rows = audit(environment, loaded, scores, fresh_scores, alpha, x0, joint=joint, fresh_residuals=parts["fresh"],
                  strategies=strategies, modes=modes)
@@ -264,7 +269,7 @@ def risk_job(controller: str, members: Sequence[str], calibrations: Sequence[str
     """Learn then Test for one policy (a member, or an ensemble in the calibration mode its name carries), then
     Phase 2 on a fresh stream (``hjcp.risk.risk_controlled``)."""
     from hjcp.config import resolve_device
-    from hjcp.ensemble_calibration import MODES, joint_calibration
+    from hjcp.ensemble_calibration import MODES
     from hjcp.evaluation import build_controller, parse_controller
     from hjcp.member import load_member
     from hjcp.risk import risk_controlled
@@ -278,7 +283,7 @@ def risk_job(controller: str, members: Sequence[str], calibrations: Sequence[str
     seeds = list(spec.members)
     loaded = {s: load_member(p, device) for s, p in zip(seeds, members)}
     scores = [read_scores(p, n_cal) for p in calibrations]
-    joint = joint_calibration(_joint_residuals(joint_csv, seeds)["calibration"]) if MODES[mode].needs_joint else None
+    joint = _joint_calibration_for(mode, joint_csv, seeds)
 
     def make(alpha):
         qs = MODES[mode](scores, joint, alpha)
