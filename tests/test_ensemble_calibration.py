@@ -69,6 +69,9 @@ def test_controller_names_carry_the_mode_and_round_trip():
     assert spec.name == "ensemble1-5_single_joint" and spec.configuration == "single_joint"
     assert parse_controller("ensemble1+3_multiple").mode == "per_member"  # the paper's mode has no suffix
     assert parse_controller("ensemble1+3_multiple").name == "ensemble1+3_multiple"
+    # The paper's mode reads a quantile file per member; every other mode one file for the ensemble.
+    assert parse_controller("ensemble1+3_multiple").quantiles_per_member and parse_controller("member2").quantiles_per_member
+    assert not spec.quantiles_per_member
     assert configuration("multiple", "bonferroni") == "multiple_bonferroni"
     for bad in ("ensemble1-5_multiple_per_member", "ensemble1-5_multiple_median", "ensemble1-5_joint"):
         with pytest.raises(ValueError, match="ensemble<subset>_<strategy>_<mode>"):

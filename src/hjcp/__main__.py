@@ -96,8 +96,6 @@ def _calibrate(args) -> int:
 def _policy(args):
     from hjcp.evaluation import parse_controller
 
-    from hjcp.ensemble_calibration import PAPER_MODE
-
     try:
         spec = parse_controller(args.controller)
     except ValueError as exc:
@@ -105,7 +103,7 @@ def _policy(args):
     seeds = spec.members
     members = _existing("--members", args.members or [])
     quantiles = _existing("--quantiles", args.quantiles or [])
-    n_quantiles = len(seeds) if spec.mode == PAPER_MODE or not seeds else 1
+    n_quantiles = len(seeds) if spec.quantiles_per_member else 1
     if len(members) != len(seeds) or len(quantiles) != n_quantiles:
         raise ConfigError(f"--members and --quantiles: {args.controller} needs {len(seeds)} member(s) in the order "
                           f"of its seeds {list(seeds)} and {n_quantiles} quantile file(s); got {len(members)} and "
@@ -177,7 +175,7 @@ def parser() -> argparse.ArgumentParser:
     for name, helptext in (
             ("quality", "members judged on their alpha curve (hjcp bench quality)"),
             ("bench", "benchmarks and measurements: " + ", ".join(BENCH_COMMANDS)),
-            ("diagnostics", "diagnostics of a member: myopia")):
+            ("diagnostics", "diagnostics of a member: myopia, timeouts")):
         sub.add_parser(name, help=helptext, add_help=False)
     return top
 

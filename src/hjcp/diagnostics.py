@@ -1,10 +1,14 @@
-"""Diagnostics behind design choices: ``python -m hjcp.diagnostics myopia MEMBER``.
+"""Diagnostics behind design choices: ``python -m hjcp.diagnostics myopia | timeouts MEMBER``.
 
 ``myopia`` asks whether the discounted safety objective itself rewards
 escaping. It takes the states where a member's filter handed control to
 pi_safe in trials that then failed, optimises open-loop control sequences from
 each of them by gradient ascent on the discounted return through the true
 dynamics, and reports how often the best plan for each gamma still fails.
+
+``timeouts`` asks how the trials that neither fail nor succeed end: where the
+ego is after the last step, how fast it goes, and how its steps split between
+pi_nom and pi_safe.
 """
 
 from __future__ import annotations
@@ -12,12 +16,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+import pandas as pd
 import torch
 
-from hjcp.env import Highway
+from hjcp.env import STATE_NAMES, Highway
 from hjcp.filters import SwitchingFilter
 from hjcp.member import load_member
-from hjcp.rollout import simulate
+from hjcp.rollout import Rollout, simulate
 from hjcp.seeding import stream
 
 
@@ -87,6 +92,69 @@ def myopia(args) -> None:
               f"some optimised plan escapes from {escapable.double().mean():.2f}")
 
 
+def timeout_endings(out: Rollout) -> pd.DataFrame:
+    """One row per timed-out trial of a recorded rollout: its first and last states, its share of steps on
+    pi_safe and its policy switches; ``reversing`` (``v_e < 0`` at the end) and ``behind_front`` (the ego has
+    not yet passed the front vehicle, ``y_e < y_f``) classify how it ended."""
+    if out.states is None:
+        raise ValueError("timeout_endings needs a rollout simulated with record=True")
+    rows = out.timed_out.nonzero().squeeze(1)
+    last = out.states[out.steps[rows], rows].double()
+    first = out.states[0, rows].double()
+    frame = pd.DataFrame({f"{name}_end": last[:, i].numpy() for i, name in enumerate(STATE_NAMES)})
+    for i, name in enumerate(STATE_NAMES):
+        frame[f"{name}_start"] = first[:, i].numpy()
+    frame.insert(0, "trial", rows.numpy())
+    frame["safe_fraction"] = out.safe_fraction[rows].double().numpy()
+    frame["switches"] = out.switches[rows].numpy()
+    frame["reversing"] = frame.v_e_end < 0
+    frame["behind_front"] = frame.y_e_end < frame.y_f_end
+    return frame
+
+
+def front_passes(out: Rollout) -> pd.Series:
+    """Per trial of a recorded rollout, ``x_e - x_f`` at the first state where the ego has drawn level with the
+    front vehicle (``y_e >= y_f``): positive passes on its right. NaN where the ego never draws level."""
+    if out.states is None:
+        raise ValueError("front_passes needs a rollout simulated with record=True")
+    level = out.states[:, :, 4] >= out.states[:, :, 1]
+    first = level.double().argmax(0)
+    trials = torch.arange(level.shape[1])
+    offset = (out.states[first, trials, 3] - out.states[first, trials, 0]).double()
+    return pd.Series(torch.where(level.any(0), offset, torch.nan).numpy(), name="pass_offset")
+
+
+def timeouts(args) -> None:
+    torch.set_num_threads(args.threads)
+    env = Highway()
+    member = load_member(args.member)
+    x0 = env.sample_initial(args.trials, generator=stream("diagnostics", 0))
+    out = simulate(env, SwitchingFilter(member, args.q, env=env), x0, record=True)
+    endings = timeout_endings(out)
+    n = len(out)
+    print(f"{args.member} at q = {args.q:g} on {n} trials: violation {out.violated.double().mean():.3f}, "
+          f"success {out.success.double().mean():.3f}, timeouts {len(endings) / n:.3f}")
+    if endings.empty:
+        return
+    print(f"of the {len(endings)} timeouts: reversing at the end {endings.reversing.mean():.2f}, ego still "
+          f"behind the front vehicle {endings.behind_front.mean():.2f}, both {(endings.reversing & endings.behind_front).mean():.2f}; "
+          f"median share of steps on pi_safe {endings.safe_fraction.median():.2f}, median switches "
+          f"{endings.switches.median():.0f}")
+    columns = ["x_f_start", "x_f_end", "y_f_end", "x_e_end", "y_e_end", "v_e_end", "theta_e_end"]
+    quantiles = endings[columns].quantile([0.1, 0.5, 0.9]).T
+    quantiles.columns = ["10%", "median", "90%"]
+    print(quantiles.round(2).to_string())
+    print(f"median x_f of all trials at the start: {float(x0[:, 0].median()):.2f} (pi_nom steers to x = 1)")
+    offsets = front_passes(out)
+    passed = offsets.dropna()
+    print(f"trials that draw level with the front vehicle: {len(passed)}; on its right {(passed > 0).mean():.2f}, "
+          f"median |x_e - x_f| there {passed.abs().median():.2f}")
+    centred = (x0[:, 0] > args.centred_front).numpy()
+    print(f"trials whose front vehicle starts at x_f > {args.centred_front:g} (in pi_nom's path): {int(centred.sum())}; "
+          f"success {out.success.numpy()[centred].mean():.3f}, timeouts {out.timed_out.numpy()[centred].mean():.3f}, "
+          f"violations {out.violated.numpy()[centred].mean():.3f}")
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(prog="hjcp diagnostics", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -98,6 +166,14 @@ def main(argv=None) -> None:
     p.add_argument("--gammas", type=float, nargs="+", default=[0.95, 0.99, 0.999])
     p.add_argument("--threads", type=int, default=torch.get_num_threads())
     p.set_defaults(run=myopia)
+    p = sub.add_parser("timeouts", help="how do the trials that neither fail nor succeed end?")
+    p.add_argument("member")
+    p.add_argument("--q", type=float, default=2.0, help="switching threshold of the member's filter")
+    p.add_argument("--trials", type=int, default=2000)
+    p.add_argument("--centred-front", type=float, default=0.6,
+                   help="also report the trials whose front vehicle starts at x_f above this")
+    p.add_argument("--threads", type=int, default=torch.get_num_threads())
+    p.set_defaults(run=timeouts)
     args = parser.parse_args(argv)
     args.run(args)
 

@@ -64,6 +64,11 @@ class ControllerSpec:
     def members_label(self) -> str:
         return subset_label(self.members) if self.members else ""
 
+    @property
+    def quantiles_per_member(self) -> bool:
+        """Whether the controller reads one quantile file per member (the paper's mode) or one for the ensemble."""
+        return self.mode == PAPER_MODE
+
 
 def configuration(strategy: str, mode: str = PAPER_MODE) -> str:
     """The key of an ensemble configuration: the strategy, then the mode's suffix (none for the paper's)."""

@@ -88,11 +88,9 @@ def _seeded(controller: str, paths: Sequence[str]) -> dict[int, str]:
 def _quantile_source(controller: str, paths: Sequence[str]):
     """A controller's quantile files as ``load_controller`` takes them: seed -> file in the paper's mode, else
     the one file of the ensemble and its mode."""
-    from hjcp.ensemble_calibration import PAPER_MODE
     from hjcp.evaluation import parse_controller
 
-    spec = parse_controller(controller)
-    if spec.mode == PAPER_MODE:
+    if parse_controller(controller).quantiles_per_member:
         return _seeded(controller, paths)
     if len(paths) != 1:
         raise ValueError(f"{controller}: one ensemble quantile file expected, got {len(paths)}")

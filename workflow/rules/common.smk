@@ -124,7 +124,7 @@ def policy_inputs(wildcards):
     mode, else the one quantile file of the ensemble in its mode."""
     spec = parse_controller(wildcards.controller)
     seeds = list(spec.members)
-    if spec.mode == PAPER_MODE:
+    if spec.quantiles_per_member:
         quantiles = [quantile_file(s, wildcards.alpha) for s in seeds]
     else:
         quantiles = [ensemble_quantile_file(spec.members_label, spec.mode, wildcards.alpha)]
