@@ -57,3 +57,26 @@ def test_front_passes_gives_the_lateral_offset_where_the_ego_first_draws_level()
                   torch.zeros(2, dtype=torch.long), torch.zeros(2, dtype=torch.long), states=states)
     offsets = front_passes(out)
     assert offsets[0] == pytest.approx(0.8) and math.isnan(offsets[1])
+
+
+def test_first_handovers_reads_the_state_at_each_trials_first_step_on_pi_safe():
+    from hjcp.controller import NOMINAL
+    from hjcp.diagnostics import first_handovers
+    from hjcp.rollout import Rollout
+
+    horizon = 4
+    states = torch.zeros(horizon + 1, 3, 10)
+    states[:, 0, 3] = torch.tensor([1.0, 1.1, 1.2, 1.3, 1.4])  # trial 0: x_e climbs by 0.1 a step
+    states[:, 0, 8] = 3.0  # the lateral vehicle's y; the ego's stays 0
+    sources = torch.full((horizon, 3), NOMINAL)
+    sources[1:, 0] = 0  # trial 0 hands over at step 1; trial 1 never does; trial 2 at step 0
+    sources[0, 2] = 0
+    out = Rollout(violated=torch.tensor([False, False, True]), success=torch.tensor([False, True, False]),
+                  timed_out=torch.tensor([True, False, False]), steps=torch.tensor([4, 4, 1]), margin_min=torch.ones(3),
+                  safe_steps=torch.tensor([3, 0, 1]), switches=torch.tensor([1, 0, 1]), states=states, sources=sources)
+    h = first_handovers(out, lookahead=2)
+    assert h.trial.tolist() == [0, 2] and h.step.tolist() == [1, 0]
+    assert h.x_e.tolist() == pytest.approx([1.1, 0.0])
+    assert h.x_e_moved.tolist() == pytest.approx([0.2, 0.0])
+    assert h.lateral_lead.tolist() == pytest.approx([3.0, 0.0])
+    assert list(h.outcome) == ["timeout", "violation"]

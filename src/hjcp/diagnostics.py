@@ -124,6 +124,27 @@ def front_passes(out: Rollout) -> pd.Series:
     return pd.Series(torch.where(level.any(0), offset, torch.nan).numpy(), name="pass_offset")
 
 
+def first_handovers(out: Rollout, lookahead: int = 10) -> pd.DataFrame:
+    """Per trial of a recorded rollout in which pi_safe ever acted: the state at its first step on pi_safe, the
+    lateral vehicle's lead over the ego there (``y_l - y_e``), how far the ego's x moves in the next
+    ``lookahead`` steps, and how the trial ended."""
+    if out.states is None or out.sources is None:
+        raise ValueError("first_handovers needs a rollout simulated with record=True")
+    on_safe = out.sources >= 0
+    trials = on_safe.any(0).nonzero().squeeze(1)
+    first = on_safe[:, trials].double().argmax(0)
+    at = out.states[first, trials].double()
+    later = out.states[(first + lookahead).clamp(max=out.states.shape[0] - 1), trials].double()
+    outcome = torch.where(out.violated[trials], 0, torch.where(out.success[trials], 1, 2))
+    return pd.DataFrame({
+        "trial": trials.numpy(), "step": first.numpy(),
+        "x_e": at[:, 3].numpy(), "x_f": at[:, 0].numpy(),
+        "front_gap": (at[:, 1] - at[:, 4]).numpy(), "lateral_lead": (at[:, 8] - at[:, 4]).numpy(),
+        "x_e_moved": (later[:, 3] - at[:, 3]).numpy(),
+        "outcome": pd.Categorical.from_codes(outcome.numpy(), ["violation", "success", "timeout"]),
+    })
+
+
 def timeouts(args) -> None:
     torch.set_num_threads(args.threads)
     env = Highway()
@@ -153,6 +174,19 @@ def timeouts(args) -> None:
     print(f"trials whose front vehicle starts at x_f > {args.centred_front:g} (in pi_nom's path): {int(centred.sum())}; "
           f"success {out.success.numpy()[centred].mean():.3f}, timeouts {out.timed_out.numpy()[centred].mean():.3f}, "
           f"violations {out.violated.numpy()[centred].mean():.3f}")
+    handovers = first_handovers(out)
+    handovers = handovers[centred[handovers.trial]]
+    print("at the first step on pi_safe of those trials, medians by outcome (lateral_lead = y_l - y_e; "
+          "x_e_moved over the next 10 steps):")
+    print(handovers.groupby("outcome", observed=True)[["x_e", "x_f", "front_gap", "lateral_lead", "x_e_moved"]]
+          .median().assign(trials=handovers.groupby("outcome", observed=True).size()).round(2).to_string())
+    alongside = handovers.lateral_lead.abs() < args.alongside
+    for label, rows in ((f"within {args.alongside:g}", handovers[alongside]),
+                        (f"further than {args.alongside:g}", handovers[~alongside])):
+        shares = rows.outcome.value_counts(normalize=True)
+        print(f"  lateral vehicle {label} of the ego in y at that step: {len(rows)} trials; success "
+              f"{shares.get('success', 0.0):.3f}, timeouts {shares.get('timeout', 0.0):.3f}, "
+              f"violations {shares.get('violation', 0.0):.3f}")
 
 
 def main(argv=None) -> None:
@@ -172,6 +206,8 @@ def main(argv=None) -> None:
     p.add_argument("--trials", type=int, default=2000)
     p.add_argument("--centred-front", type=float, default=0.6,
                    help="also report the trials whose front vehicle starts at x_f above this")
+    p.add_argument("--alongside", type=float, default=2.0,
+                   help="split those trials by whether |y_l - y_e| is below this at the first step on pi_safe")
     p.add_argument("--threads", type=int, default=torch.get_num_threads())
     p.set_defaults(run=timeouts)
     args = parser.parse_args(argv)
