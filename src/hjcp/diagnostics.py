@@ -19,7 +19,7 @@ import sys
 import pandas as pd
 import torch
 
-from hjcp.env import STATE_NAMES, Highway
+from hjcp.env import STATE_NAMES, X_E, X_F, Y_E, Y_F, Y_L, Highway
 from hjcp.filters import SwitchingFilter
 from hjcp.member import load_member
 from hjcp.rollout import Rollout, simulate
@@ -117,10 +117,10 @@ def front_passes(out: Rollout) -> pd.Series:
     front vehicle (``y_e >= y_f``): positive passes on its right. NaN where the ego never draws level."""
     if out.states is None:
         raise ValueError("front_passes needs a rollout simulated with record=True")
-    level = out.states[:, :, 4] >= out.states[:, :, 1]
+    level = out.states[:, :, Y_E] >= out.states[:, :, Y_F]
     first = level.double().argmax(0)
     trials = torch.arange(level.shape[1])
-    offset = (out.states[first, trials, 3] - out.states[first, trials, 0]).double()
+    offset = (out.states[first, trials, X_E] - out.states[first, trials, X_F]).double()
     return pd.Series(torch.where(level.any(0), offset, torch.nan).numpy(), name="pass_offset")
 
 
@@ -138,9 +138,9 @@ def first_handovers(out: Rollout, lookahead: int = 10) -> pd.DataFrame:
     outcome = torch.where(out.violated[trials], 0, torch.where(out.success[trials], 1, 2))
     return pd.DataFrame({
         "trial": trials.numpy(), "step": first.numpy(),
-        "x_e": at[:, 3].numpy(), "x_f": at[:, 0].numpy(),
-        "front_gap": (at[:, 1] - at[:, 4]).numpy(), "lateral_lead": (at[:, 8] - at[:, 4]).numpy(),
-        "x_e_moved": (later[:, 3] - at[:, 3]).numpy(),
+        "x_e": at[:, X_E].numpy(), "x_f": at[:, X_F].numpy(),
+        "front_gap": (at[:, Y_F] - at[:, Y_E]).numpy(), "lateral_lead": (at[:, Y_L] - at[:, Y_E]).numpy(),
+        "x_e_moved": (later[:, X_E] - at[:, X_E]).numpy(),
         "outcome": pd.Categorical.from_codes(outcome.numpy(), ["violation", "success", "timeout"]),
     })
 
@@ -155,22 +155,21 @@ def timeouts(args) -> None:
     n = len(out)
     print(f"{args.member} at q = {args.q:g} on {n} trials: violation {out.violated.double().mean():.3f}, "
           f"success {out.success.double().mean():.3f}, timeouts {len(endings) / n:.3f}")
-    if endings.empty:
-        return
-    print(f"of the {len(endings)} timeouts: reversing at the end {endings.reversing.mean():.2f}, ego still "
-          f"behind the front vehicle {endings.behind_front.mean():.2f}, both {(endings.reversing & endings.behind_front).mean():.2f}; "
-          f"median share of steps on pi_safe {endings.safe_fraction.median():.2f}, median switches "
-          f"{endings.switches.median():.0f}")
-    columns = ["x_f_start", "x_f_end", "y_f_end", "x_e_end", "y_e_end", "v_e_end", "theta_e_end"]
-    quantiles = endings[columns].quantile([0.1, 0.5, 0.9]).T
-    quantiles.columns = ["10%", "median", "90%"]
-    print(quantiles.round(2).to_string())
-    print(f"median x_f of all trials at the start: {float(x0[:, 0].median()):.2f} (pi_nom steers to x = 1)")
+    if not endings.empty:
+        print(f"of the {len(endings)} timeouts: reversing at the end {endings.reversing.mean():.2f}, ego still "
+              f"behind the front vehicle {endings.behind_front.mean():.2f}, both {(endings.reversing & endings.behind_front).mean():.2f}; "
+              f"median share of steps on pi_safe {endings.safe_fraction.median():.2f}, median switches "
+              f"{endings.switches.median():.0f}")
+        columns = ["x_f_start", "x_f_end", "y_f_end", "x_e_end", "y_e_end", "v_e_end", "theta_e_end"]
+        quantiles = endings[columns].quantile([0.1, 0.5, 0.9]).T
+        quantiles.columns = ["10%", "median", "90%"]
+        print(quantiles.round(2).to_string())
+    print(f"median x_f of all trials at the start: {float(x0[:, X_F].median()):.2f} (pi_nom steers to x = 1)")
     offsets = front_passes(out)
     passed = offsets.dropna()
     print(f"trials that draw level with the front vehicle: {len(passed)}; on its right {(passed > 0).mean():.2f}, "
           f"median |x_e - x_f| there {passed.abs().median():.2f}")
-    centred = (x0[:, 0] > args.centred_front).numpy()
+    centred = (x0[:, X_F] > args.centred_front).numpy()
     print(f"trials whose front vehicle starts at x_f > {args.centred_front:g} (in pi_nom's path): {int(centred.sum())}; "
           f"success {out.success.numpy()[centred].mean():.3f}, timeouts {out.timed_out.numpy()[centred].mean():.3f}, "
           f"violations {out.violated.numpy()[centred].mean():.3f}")
