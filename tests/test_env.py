@@ -102,3 +102,16 @@ def test_progress_is_the_forward_speed_after_the_step():
     env.progress(x, u).sum().backward()
     # more throttle is more forward speed whenever the ego points forward (all headings of the box do)
     assert bool((u.grad[:, 0] > 0).all())
+
+
+def test_hard_reset_is_the_encounter_box_inside_the_papers_box():
+    from hjcp.env import HARD_HIGH, HARD_LOW
+
+    env = Highway()
+    a = env.hard_reset(4000, generator=torch.Generator().manual_seed(4))
+    assert torch.equal(a, env.hard_reset(4000, generator=torch.Generator().manual_seed(4)))
+    low, high = torch.tensor(HARD_LOW), torch.tensor(HARD_HIGH)
+    assert bool(((a >= low) & (a <= high)).all())
+    assert bool((low >= torch.tensor(INITIAL_LOW)).all() and (high <= torch.tensor(INITIAL_HIGH)).all())
+    # the front vehicle in pi_nom's path (it steers to x = 1), the lateral one close ahead of the ego
+    assert float(a[:, 0].min()) >= 0.6 and float((a[:, 8] - a[:, 4]).max()) <= 8.0

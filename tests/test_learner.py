@@ -247,3 +247,34 @@ def test_actor_objective_counts_progress_only_above_the_gate():
     assert pure.item() == pytest.approx(-4.5 / 4)
     assert everywhere.item() == pytest.approx(-4.5 / 4 - 0.5 * 10 / 4)
     assert gated.item() == pytest.approx(-4.5 / 4 - 0.5 * (3 + 4) / 4)  # only the rows with Q > 1
+
+
+def test_hard_reset_fraction_sets_the_share_of_resets_from_the_hard_box():
+    from hjcp.ddpg import _Collector
+    from hjcp.env import HARD_HIGH, HARD_LOW
+
+    env = Highway()
+    low, high = torch.tensor(HARD_LOW), torch.tensor(HARD_HIGH)
+
+    def share_in_box(fraction):
+        collector = _Collector(env, DDPGConfig(**TINY, hard_reset_fraction=fraction), torch.Generator().manual_seed(0))
+        x = collector._fresh(20000)
+        return float(((x >= low) & (x <= high)).all(1).double().mean())
+
+    natural = share_in_box(0.0)  # the paper's box alone: the box's volume share, 0.4 * 0.5 * 0.6 * 0.7
+    assert natural == pytest.approx(0.4 * 0.5 * 0.6 * 0.7, abs=4 * math.sqrt(0.084 * 0.916 / 20000))
+    assert share_in_box(1.0) == 1.0
+    expected = 0.25 + 0.75 * 0.084
+    assert share_in_box(0.25) == pytest.approx(expected, abs=4 * math.sqrt(expected * (1 - expected) / 20000))
+
+
+def test_hard_reset_fraction_is_refused_with_the_wide_box_or_a_system_without_one():
+    from hjcp.double_integrator import DoubleIntegrator
+
+    with pytest.raises(ValueError, match="wide_reset_fraction and train.hard_reset_fraction are both set"):
+        DDPGConfig(wide_reset_fraction=0.5, hard_reset_fraction=0.25)
+    with pytest.raises(ValueError, match="hard_reset_fraction"):
+        DDPGConfig(hard_reset_fraction=1.5)
+    with pytest.raises(ValueError, match="hard_reset_fraction needs a system with hard_reset"):
+        train(DDPGConfig(**{**TINY, "progress_weight": 0.0}, hard_reset_fraction=0.25), 1,
+              env=DoubleIntegrator(), log=lambda line: None)

@@ -64,6 +64,9 @@ class DDPGConfig:
     switching_fraction: float = 0.5  # share of environments that run the q = 0 switching rule
     switching_threshold_max: float = 3.0  # switching envs draw q ~ U[0, max] per episode (0: the paper's q = 0)
     wide_reset_fraction: float = 0.0  # share of resets drawn from the system's training_reset box, not the trial box
+    # Share of resets drawn from the system's hard_reset box (Highway: its hardest encounter, inside the trial
+    # box); exclusive with wide_reset_fraction, so that a run draws from one training box.
+    hard_reset_fraction: float = 0.0
     updates_per_step: int = 4  # gradient updates per batched environment step
     total_updates: int = 45_000  # gradient updates of the whole run (the budget)
     warmup_steps: int = 250  # batched steps of nominal/random data before the first update
@@ -99,6 +102,9 @@ class DDPGConfig:
             raise ValueError(f"train.threads must be a positive integer, got {self.threads!r}")
         check_section("train", {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
                                 if f.name not in RUNTIME_FIELDS})
+        if self.wide_reset_fraction and self.hard_reset_fraction:
+            raise ValueError("train.wide_reset_fraction and train.hard_reset_fraction are both set; training "
+                             "resets draw from one training box, so set one of them to 0")
 
     @classmethod
     def from_dict(cls, values: dict) -> "DDPGConfig":
@@ -215,9 +221,12 @@ class _Collector:
 
     def _fresh(self, n: int) -> torch.Tensor:
         paper = self.env.sample_initial(n, generator=self.g)
-        wide = self.env.training_reset(n, generator=self.g)
-        use_wide = torch.rand(n, generator=self.g, device=self.g.device) < self.cfg.wide_reset_fraction
-        return torch.where(use_wide[:, None], wide, paper)
+        if self.cfg.hard_reset_fraction:
+            other, share = self.env.hard_reset(n, generator=self.g), self.cfg.hard_reset_fraction
+        else:
+            other, share = self.env.training_reset(n, generator=self.g), self.cfg.wide_reset_fraction
+        use_other = torch.rand(n, generator=self.g, device=self.g.device) < share
+        return torch.where(use_other[:, None], other, paper)
 
     def step(self, actor: nn.Module | None, critic: nn.Module | None) -> tuple[torch.Tensor, ...]:
         x, cfg, g = self.x, self.cfg, self.g
@@ -297,6 +306,9 @@ class _Learner:
         self.cfg, self.env = cfg, env
         if cfg.progress_weight and not callable(getattr(env, "progress", None)):
             raise ValueError(f"train.progress_weight needs a system with progress(x, u); {env.name} has none")
+        if cfg.hard_reset_fraction and not callable(getattr(env, "hard_reset", None)):
+            raise ValueError(f"train.hard_reset_fraction needs a system with hard_reset(n, generator); "
+                             f"{env.name} has none")
         self.actor, critic = build_networks(cfg.hidden_sizes, env, generator)
         self.critics = [critic]
         if cfg.twin_critics:

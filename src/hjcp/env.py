@@ -36,6 +36,13 @@ INITIAL_HIGH = (1.0, 15.0, 2.0, 1.7, 5.0, 3.0, 3 * math.pi / 4, 2.0, 10.0, 1.5)
 WIDE_LOW = (0.0, 0.0, 0.5, 0.0, 0.0, 0.5, math.pi / 4, 1.6, 0.0, 0.5)
 WIDE_HIGH = (1.0, 20.0, 2.0, 2.0, 20.0, 3.0, 3 * math.pi / 4, 2.0, 20.0, 1.5)
 
+# Training-only reset box inside the paper's: its hardest encounter (`hjcp diagnostics timeouts`, README). The
+# front vehicle starts in pi_nom's path (pi_nom steers to x = 1) and the slow lateral vehicle close ahead of
+# the ego, so that it is beside the ego, on the side where the pass goes, when the two meet. Drawn for the
+# default oncoming front vehicle.
+HARD_LOW = (0.6, 10.0, 0.5, 0.3, 2.5, 0.5, math.pi / 4, 1.6, 5.0, 0.5)
+HARD_HIGH = (1.0, 15.0, 2.0, 1.7, 5.0, 3.0, 3 * math.pi / 4, 2.0, 8.0, 1.2)
+
 FEATURE_DIM = 16
 
 
@@ -132,6 +139,11 @@ class Highway:
     def training_reset(self, n: int, *, generator: torch.Generator) -> torch.Tensor:
         """``n`` states drawn uniformly from ``WIDE_LOW..WIDE_HIGH``, on the generator's device."""
         return uniform_box(WIDE_LOW, WIDE_HIGH, n, generator)
+
+    def hard_reset(self, n: int, *, generator: torch.Generator) -> torch.Tensor:
+        """``n`` states drawn uniformly from ``HARD_LOW..HARD_HIGH``, the paper's box narrowed to the encounter
+        that separates good members from bad ones, on the generator's device."""
+        return uniform_box(HARD_LOW, HARD_HIGH, n, generator)
 
     def nominal_action(self, x: torch.Tensor) -> torch.Tensor:
         """pi_nom(x): ``hjcp.nominal.nominal_action``."""

@@ -59,6 +59,9 @@ class Env(Protocol):
     def training_reset(self, n: int, *, generator: torch.Generator) -> torch.Tensor:
         """``n`` states of the wider box that training may reset to (``train.wide_reset_fraction``)."""
 
+    # Optional: ``hard_reset(n, *, generator)``, states of the system's hardest cases inside the trial box, that
+    # training may reset to (``train.hard_reset_fraction``). A system without it refuses that key.
+
     def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """The next state; ``u`` is clamped to the control box."""
 

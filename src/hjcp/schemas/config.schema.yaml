@@ -69,6 +69,7 @@ properties:
       switching_fraction: {type: number, minimum: 0, maximum: 1}
       switching_threshold_max: {type: number, minimum: 0}
       wide_reset_fraction: {type: number, minimum: 0, maximum: 1}
+      hard_reset_fraction: {description: "share of training resets from the system's hard_reset box (exclusive with wide_reset_fraction)", type: number, minimum: 0, maximum: 1}
       updates_per_step: {type: integer, minimum: 1}
       total_updates: {type: integer, minimum: 1}
       warmup_steps: {type: integer, minimum: 0}
