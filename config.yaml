@@ -19,6 +19,7 @@ train:
   eval_alpha: 0.06              # checkpoints chosen at the calibrated q_hat(0.06) on held-out trials
   progress_weight: 0.1          # pi_safe breaks near-ties towards progress (README, "Training the members")
   select_after: 1.0             # keep the last checkpoint: with progress_weight, validation-chosen early ones failed (README)
+  hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (README, "Training the members")
   eval_every: 2500
 
 calibration:
