@@ -15,6 +15,7 @@ train:
   eval_calibration: 500
   switching_threshold_max: 0.3  # margins are capped at 1 here (10x the highway's scale for its q)
   wide_reset_fraction: 0.5      # half the resets span both sides of the braking boundary
+  hard_reset_fraction: 0        # the highway's hard box is the highway's; this system resets from its wide box
 calibration:
   n_cal: 2000
 alphas: [0.01, 0.02, 0.06, 0.1, 0.2]

@@ -149,11 +149,12 @@ def timeouts(args) -> None:
     torch.set_num_threads(args.threads)
     env = Highway()
     member = load_member(args.member)
-    x0 = env.sample_initial(args.trials, generator=stream("diagnostics", 0))
+    draw = env.hard_reset if args.starts == "hard" else env.sample_initial
+    x0 = draw(args.trials, generator=stream("diagnostics", 0))
     out = simulate(env, SwitchingFilter(member, args.q, env=env), x0, record=True)
     endings = timeout_endings(out)
     n = len(out)
-    print(f"{args.member} at q = {args.q:g} on {n} trials: violation {out.violated.double().mean():.3f}, "
+    print(f"{args.member} at q = {args.q:g} on {n} trials from the {args.starts} box: violation {out.violated.double().mean():.3f}, "
           f"success {out.success.double().mean():.3f}, timeouts {len(endings) / n:.3f}")
     if not endings.empty:
         print(f"of the {len(endings)} timeouts: reversing at the end {endings.reversing.mean():.2f}, ego still "
@@ -203,6 +204,8 @@ def main(argv=None) -> None:
     p.add_argument("member")
     p.add_argument("--q", type=float, default=2.0, help="switching threshold of the member's filter")
     p.add_argument("--trials", type=int, default=2000)
+    p.add_argument("--starts", choices=("trial", "hard"), default="trial",
+                   help="initial states from the paper's trial box, or from Highway.hard_reset's box")
     p.add_argument("--centred-front", type=float, default=0.6,
                    help="also report the trials whose front vehicle starts at x_f above this")
     p.add_argument("--alongside", type=float, default=2.0,
