@@ -210,6 +210,9 @@ class _Collector:
 
     def __init__(self, env: Env, cfg: DDPGConfig, generator: torch.Generator):
         self.env, self.cfg, self.g = env, cfg, generator
+        if cfg.hard_reset_fraction and not callable(getattr(env, "hard_reset", None)):
+            raise ValueError(f"train.hard_reset_fraction needs a system with hard_reset(n, generator); "
+                             f"{env.name} has none")
         n = cfg.n_envs
         self.x = self._fresh(n)
         self.t = torch.zeros(n, dtype=torch.long, device=self.x.device)
@@ -306,9 +309,6 @@ class _Learner:
         self.cfg, self.env = cfg, env
         if cfg.progress_weight and not callable(getattr(env, "progress", None)):
             raise ValueError(f"train.progress_weight needs a system with progress(x, u); {env.name} has none")
-        if cfg.hard_reset_fraction and not callable(getattr(env, "hard_reset", None)):
-            raise ValueError(f"train.hard_reset_fraction needs a system with hard_reset(n, generator); "
-                             f"{env.name} has none")
         self.actor, critic = build_networks(cfg.hidden_sizes, env, generator)
         self.critics = [critic]
         if cfg.twin_critics:
