@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import pytest
@@ -230,6 +231,25 @@ def test_injected_validator_chooses_the_checkpoint_and_the_learner_stands_alone(
     assert result.history.dropna(subset=["val_success"])["update"].tolist() == [100, 200, 300, 400]
     last = train(cfg, 3, log=lambda line: None)  # no validator: the last checkpoint
     assert last.selected_update == 400 and "val_success" not in last.history
+
+
+def test_validations_do_not_touch_training_so_eval_every_leaves_the_last_checkpoint_unchanged():
+    # config.yaml validates only at the last update; that is sound only if the earlier validations
+    # (calibration and trials on their own streams) leave the training streams and weights alone.
+    from hjcp.training import fit
+
+    cfg = DDPGConfig(**{**TINY, "total_updates": 150, "eval_every": 50, "eval_calibration": 30, "eval_trials": 20,
+                        "select_after": 1.0})
+    often = fit(cfg, 3, log=lambda line: None)
+    once = fit(DDPGConfig(**{**dataclasses.asdict(cfg), "eval_every": cfg.total_updates}), 3, log=lambda line: None)
+    assert often.history.dropna(subset=["val_success"])["update"].tolist() == [50, 100, 150]
+    assert once.history.dropna(subset=["val_success"])["update"].tolist() == [150]
+    for mod in ("actor", "critic"):
+        a, b = getattr(often.member, mod).state_dict(), getattr(once.member, mod).state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a)
+    last = often.history.iloc[-1]
+    assert once.history.iloc[-1][["val_q", "val_violation", "val_success"]].equals(
+        last[["val_q", "val_violation", "val_success"]])
 
 
 def test_actor_objective_counts_progress_only_above_the_gate():

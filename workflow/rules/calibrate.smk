@@ -15,6 +15,8 @@ rule calibrate:
     benchmark:
         f"{R}/benchmarks/calibrate/seed{{seed}}.tsv"
     threads: 1
+    # Every quantile and cell of a member waits for its calibration.
+    priority: 1
     conda:
         "../envs/hjcp.yaml"
     resources:

@@ -13,6 +13,8 @@ rule train:
     benchmark:
         f"{R}/benchmarks/train/seed{{seed}}.tsv"
     threads: 1
+    # Members gate every later stage, so a free core trains the next one before it does anything else.
+    priority: 2
     conda:
         "../envs/hjcp.yaml"
     resources:
