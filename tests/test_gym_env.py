@@ -71,3 +71,23 @@ def test_vector_env_batches_the_same_dynamics_and_resets_on_the_next_step():
         assert not (terminated & truncated).any()
         ended = terminated | truncated
     assert venv.single_action_space.shape == (2,)
+
+
+def test_hard_reset_fraction_draws_that_share_of_starts_from_the_hard_box_and_nothing_extra_at_zero():
+    from hjcp.env import HARD_HIGH, HARD_LOW, INITIAL_HIGH, INITIAL_LOW
+
+    low, high = torch.tensor(HARD_LOW), torch.tensor(HARD_HIGH)
+    volume_share = ((high - low) / (torch.tensor(INITIAL_HIGH) - torch.tensor(INITIAL_LOW))).prod().item()
+    plain, zero = gym.make("hjcp/Highway-v0"), gym.make("hjcp/Highway-v0", hard_reset_fraction=0.0)
+    assert all(np.array_equal(plain.reset(seed=s)[0], zero.reset(seed=s)[0]) for s in range(5))
+
+    vector = gym.make_vec("hjcp/HighwayVector-v0", num_envs=4000, hard_reset_fraction=0.5)
+    obs, _ = vector.reset(seed=3)
+    in_hard = ((torch.as_tensor(obs) >= low) & (torch.as_tensor(obs) <= high)).all(dim=1).float().mean().item()
+    # Half the starts are hard ones; of the other half, the paper box's uniform starts land in the
+    # hard box at its volume share. The tolerance is four binomial standard deviations.
+    expected = 0.5 + 0.5 * volume_share
+    assert abs(in_hard - expected) < 4 * (expected * (1 - expected) / 4000) ** 0.5
+
+    with pytest.raises(ValueError, match="hard_reset_fraction must lie in"):
+        gym.make("hjcp/Highway-v0", hard_reset_fraction=1.5)

@@ -96,6 +96,6 @@ def test_race_refuses_twin_critics_before_any_training(monkeypatch):
     monkeypatch.setattr(time_to_quality, "run_hjcp", must_not_train)
     with pytest.raises(ValueError, match="train.twin_critics"):
         time_to_quality.race(Highway(), DDPGConfig(**{**TINY, "twin_critics": True}), 0)
-    # SB3 collects from the gym environment, which resets from the trial box only
-    with pytest.raises(ValueError, match="train.hard_reset_fraction: the SB3 side"):
-        time_to_quality.race(Highway(), DDPGConfig(**{**TINY, "hard_reset_fraction": 0.25}), 0)
+    # SB3 collects from the gym environment, which resets from the trial box and the hard box only
+    with pytest.raises(ValueError, match="train.wide_reset_fraction: the SB3 side"):
+        time_to_quality.race(Highway(), DDPGConfig(**{**TINY, "wide_reset_fraction": 0.25}), 0)

@@ -6,7 +6,10 @@ whichever comes first, and truncated after the horizon. The reward is the
 failure margin ``h`` of the next state, the signal of the HJ safety backup, and
 ``info["margin"]`` carries it too; ``info["success"]`` says whether the goal
 was reached. Resets draw from the paper's initial box with a torch generator
-seeded from gymnasium's own ``np_random``, so ``reset(seed=s)`` is reproducible.
+seeded from gymnasium's own ``np_random``, so ``reset(seed=s)`` is reproducible;
+``hard_reset_fraction`` (as in ``DDPGConfig``) draws that share of them from
+``Highway.hard_reset`` instead, so that a learner on this view sees the starts
+hjcp's default recipe trains on.
 An initial state that is already a failure (the box allows it; ``simulate``
 counts it as a violation) ends the episode, terminated, at its first step.
 
@@ -41,13 +44,30 @@ def _generator(np_random: np.random.Generator) -> torch.Generator:
     return torch.Generator().manual_seed(int(np_random.integers(2**63 - 1)))
 
 
+def _checked_share(hard_reset_fraction) -> float:
+    share = float(hard_reset_fraction)
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"hard_reset_fraction must lie in [0, 1], got {hard_reset_fraction!r}")
+    return share
+
+
+def _initial_states(highway: Highway, n: int, generator: torch.Generator, hard_share: float) -> torch.Tensor:
+    """``n`` starts from the paper's box, a ``hard_share`` of them from the hard box (no extra draw at 0)."""
+    paper = highway.sample_initial(n, generator=generator)
+    if not hard_share:
+        return paper
+    hard = highway.hard_reset(n, generator=generator)
+    return torch.where((torch.rand(n, generator=generator) < hard_share)[:, None], hard, paper)
+
+
 class HighwayEnv(gym.Env):
     """One trial at a time of ``Highway`` (its keyword arguments, e.g. ``oncoming``, pass through ``make``)."""
 
     metadata = {"render_modes": []}
 
-    def __init__(self, **highway_options):
+    def __init__(self, hard_reset_fraction: float = 0.0, **highway_options):
         self.highway = Highway(**highway_options)
+        self.hard_reset_fraction = _checked_share(hard_reset_fraction)
         self.observation_space, self.action_space = _spaces()
         self._x: torch.Tensor | None = None
         self._t = 0
@@ -57,7 +77,7 @@ class HighwayEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None or self._generator is None:
             self._generator = _generator(self.np_random)
-        self._x, self._t = self.highway.sample_initial(1, generator=self._generator), 0
+        self._x, self._t = _initial_states(self.highway, 1, self._generator, self.hard_reset_fraction), 0
         h = float(self.highway.margin(self._x)[0])
         self._failed_at_start = h <= 0
         return self._x[0].numpy(), {"margin": h, "success": False}
@@ -80,8 +100,9 @@ class HighwayVectorEnv(gym.vector.VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 64, **highway_options):
+    def __init__(self, num_envs: int = 64, hard_reset_fraction: float = 0.0, **highway_options):
         self.highway = Highway(**highway_options)
+        self.hard_reset_fraction = _checked_share(hard_reset_fraction)
         self.num_envs = int(num_envs)
         self.single_observation_space, self.single_action_space = _spaces()
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
@@ -96,7 +117,7 @@ class HighwayVectorEnv(gym.vector.VectorEnv):
         super().reset(seed=seed)
         if seed is not None or self._generator is None:
             self._generator = _generator(self.np_random)
-        self._x = self.highway.sample_initial(self.num_envs, generator=self._generator)
+        self._x = _initial_states(self.highway, self.num_envs, self._generator, self.hard_reset_fraction)
         self._t.zero_()
         self._ended.zero_()
         h = self.highway.margin(self._x)
@@ -106,8 +127,8 @@ class HighwayVectorEnv(gym.vector.VectorEnv):
     def step(self, actions):
         u = torch.as_tensor(np.asarray(actions, dtype=np.float32)).reshape(self.num_envs, ACTION_DIM)
         restart = self._ended
-        x = torch.where(restart[:, None], self.highway.sample_initial(self.num_envs, generator=self._generator),
-                        self.highway.step(self._x, u))
+        fresh = _initial_states(self.highway, self.num_envs, self._generator, self.hard_reset_fraction)
+        x = torch.where(restart[:, None], fresh, self.highway.step(self._x, u))
         self._t = torch.where(restart, 0, self._t + 1)
         h = self.highway.margin(x)
         failed_at_start = self._failed_at_start & ~restart

@@ -97,10 +97,9 @@ def check_supported(cfg: DDPGConfig) -> None:
     """What of ``DDPGConfig`` ``HJDDPG`` does not follow, as an error that names the key."""
     if cfg.twin_critics:
         raise ValueError("train.twin_critics: the SB3 side of time-to-quality has one critic; set it to false")
-    for key in ("wide_reset_fraction", "hard_reset_fraction"):
-        if getattr(cfg, key):
-            raise ValueError(f"train.{key}: the SB3 side of time-to-quality resets from the trial box only; race "
-                             f"both learners there with --train '{{\"{key}\": 0}}'")
+    if cfg.wide_reset_fraction:
+        raise ValueError("train.wide_reset_fraction: the SB3 side of time-to-quality resets from the trial box "
+                         "and the hard box only; race both learners there with --train '{\"wide_reset_fraction\": 0}'")
 
 
 def make_sb3(gym_env, env: Env, cfg: DDPGConfig, seed: int) -> HJDDPG:

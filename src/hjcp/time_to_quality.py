@@ -104,7 +104,7 @@ def run_sb3(env: Env, cfg: DDPGConfig, seed: int, validator: CurveValidation, ta
     if env.name != "highway":
         raise ValueError(f"time-to-quality's SB3 side has a gymnasium view of the highway only, not {env.name}")
     watch = Stopwatch(validator, target)
-    model = make_sb3(HighwayEnv(**env.options()), env, cfg, seed)
+    model = make_sb3(HighwayEnv(hard_reset_fraction=cfg.hard_reset_fraction, **env.options()), env, cfg, seed)
 
     class Validate(BaseCallback):
         def _on_step(self) -> bool:
