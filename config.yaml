@@ -21,8 +21,8 @@ train:
   select_after: 1.0             # keep the last checkpoint: with progress_weight, validation-chosen early ones failed (README)
   hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (README, "Training the members")
   # One validation, at the last update: with select_after 1.0 the earlier ones (every 2,500 updates) chose
-  # nothing and cost a tenth of training (README, "Training the members"); they do not touch the
-  # training streams, so the members are the same bit for bit. 2500 draws the validation curve again.
+  # nothing and cost about 16 s a member (README, "Measured"); they do not touch the training streams,
+  # so the members are the same bit for bit. 2500 draws the training figure's validation curve again.
   eval_every: 45000
 
 calibration:
