@@ -89,5 +89,5 @@ def test_hard_reset_fraction_draws_that_share_of_starts_from_the_hard_box_and_no
     expected = 0.5 + 0.5 * volume_share
     assert abs(in_hard - expected) < 4 * (expected * (1 - expected) / 4000) ** 0.5
 
-    with pytest.raises(ValueError, match="hard_reset_fraction must lie in"):
+    with pytest.raises(ValueError, match="hard_reset_fraction: 1.5 is greater than the maximum of 1"):
         gym.make("hjcp/Highway-v0", hard_reset_fraction=1.5)

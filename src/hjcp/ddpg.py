@@ -33,7 +33,7 @@ from hjcp.member import DDPGMember, build_networks
 from hjcp.networks import Critic
 from hjcp.paper_values import PAPER_ALPHA
 from hjcp.seeding import stream
-from hjcp.systems import Env
+from hjcp.systems import Env, mixed_starts
 
 
 # Fields set by the job that runs the training, not by the config's `train:` section.
@@ -228,8 +228,7 @@ class _Collector:
             other, share = self.env.hard_reset(n, generator=self.g), self.cfg.hard_reset_fraction
         else:
             other, share = self.env.training_reset(n, generator=self.g), self.cfg.wide_reset_fraction
-        use_other = torch.rand(n, generator=self.g, device=self.g.device) < share
-        return torch.where(use_other[:, None], other, paper)
+        return mixed_starts(paper, other, share, self.g)
 
     def step(self, actor: nn.Module | None, critic: nn.Module | None) -> tuple[torch.Tensor, ...]:
         x, cfg, g = self.x, self.cfg, self.g

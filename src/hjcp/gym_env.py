@@ -29,6 +29,7 @@ import torch
 from gymnasium.vector import AutoresetMode
 
 from hjcp.env import ACTION_DIM, STATE_DIM, Highway
+from hjcp.systems import mixed_starts
 
 ENV_ID = "hjcp/Highway-v0"
 VECTOR_ENV_ID = "hjcp/HighwayVector-v0"
@@ -45,10 +46,11 @@ def _generator(np_random: np.random.Generator) -> torch.Generator:
 
 
 def _checked_share(hard_reset_fraction) -> float:
-    share = float(hard_reset_fraction)
-    if not 0.0 <= share <= 1.0:
-        raise ValueError(f"hard_reset_fraction must lie in [0, 1], got {hard_reset_fraction!r}")
-    return share
+    """The share, checked against the schema's bound for ``train.hard_reset_fraction``, the one place that states it."""
+    from hjcp.config import check_section
+
+    check_section("train", {"hard_reset_fraction": hard_reset_fraction})
+    return float(hard_reset_fraction)
 
 
 def _initial_states(highway: Highway, n: int, generator: torch.Generator, hard_share: float) -> torch.Tensor:
@@ -56,8 +58,7 @@ def _initial_states(highway: Highway, n: int, generator: torch.Generator, hard_s
     paper = highway.sample_initial(n, generator=generator)
     if not hard_share:
         return paper
-    hard = highway.hard_reset(n, generator=generator)
-    return torch.where((torch.rand(n, generator=generator) < hard_share)[:, None], hard, paper)
+    return mixed_starts(paper, highway.hard_reset(n, generator=generator), hard_share, generator)
 
 
 class HighwayEnv(gym.Env):

@@ -35,6 +35,16 @@ SYSTEM_OPTIONS = {
 }
 
 
+def mixed_starts(paper: "torch.Tensor", other: "torch.Tensor", share: float,
+                 generator: "torch.Generator") -> "torch.Tensor":
+    """Row by row, ``other`` with probability ``share`` and ``paper`` otherwise (one uniform draw a row): how
+    training and the gym views mix a system's extra reset box into the trial box."""
+    import torch
+
+    use_other = torch.rand(paper.shape[0], generator=generator, device=generator.device) < share
+    return torch.where(use_other[:, None], other, paper)
+
+
 @runtime_checkable
 class Env(Protocol):
     """A batched, deterministic control system with a failure margin and a goal.
