@@ -16,14 +16,17 @@ train:
   updates_per_step: 4
   batch_size: 256
   switching_threshold_max: 3.0  # switching envs draw q ~ U[0, 3] per episode (0 = the paper's rule)
-  eval_alpha: 0.06              # checkpoints chosen at the calibrated q_hat(0.06) on held-out trials
   progress_weight: 0.1          # pi_safe breaks near-ties towards progress (README, "Training the members")
-  select_after: 1.0             # keep the last checkpoint: with progress_weight, validation-chosen early ones failed (README)
   hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (README, "Training the members")
-  # One validation, at the last update: with select_after 1.0 the earlier ones (every 2,500 updates) chose
-  # nothing and cost about 16 s a member (README, "Measured"); they do not touch the training streams,
-  # so the members are the same bit for bit. 2500 draws the training figure's validation curve again.
-  eval_every: 45000
+  # The checkpoint: of those every 5,000 updates from 30% of training on, the one of best quality on its alpha
+  # curve (best success among alphas with violation <= 0.05), on 1,000 held-out validation trials at q_hat
+  # from 1,000 held-out calibration trajectories. Ten seeds: worst 0.926 against the last checkpoint's 0.865
+  # (README, "Training the members"); the seven validations cost about 45 s a member.
+  select_by: curve
+  select_after: 0.3
+  eval_every: 5000
+  eval_trials: 1000
+  eval_calibration: 1000
 
 calibration:
   n_cal: 10000          # |D_cal| of the paper

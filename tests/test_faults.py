@@ -269,6 +269,27 @@ def test_evaluation_cell_names_the_controller_of_a_nan_state(smoke_run, tmp_path
                             trials=10, seed=0, alpha=0.06)
 
 
+def test_a_controllers_evaluate_job_equals_its_cells_run_one_by_one_and_refuses_unpaired_files(smoke_run, tmp_path):
+    from hjcp import evaluation
+    from hjcp.jobs import evaluate_controller_job
+
+    r = smoke_run / SMOKE_RESULTS
+    members = [r / f"members/seed{s}.pt" for s in (1, 2)]
+    quantiles = [r / f"quantiles/seed{s}/alpha{a}.json" for a in ("0.06", "0.2") for s in (1, 2)]
+    outs = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    options = {"trials": 30, "seed": 0, "env": None, "device": "cpu"}
+    evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, alphas=[0.06, 0.2], **options)
+    for out, alpha, pair in zip(outs, (0.06, 0.2), (quantiles[:2], quantiles[2:])):
+        alone = evaluation.run_cell("ensemble1-2_single", dict(zip((1, 2), members)), dict(zip((1, 2), pair)),
+                                    trials=30, seed=0, alpha=alpha)
+        io.write_csv(tmp_path / "alone.csv", alone)
+        assert out.read_bytes() == (tmp_path / "alone.csv").read_bytes()
+    with pytest.raises(ValueError, match="2 alphas, 2 output cells and 3 quantile files do not pair up"):
+        evaluate_controller_job("ensemble1-2_single", members, quantiles[:3], outs, alphas=[0.06, 0.2], **options)
+    with pytest.raises(ValueError, match="listed twice"):
+        evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, alphas=[0.06, 0.06], **options)
+
+
 # -- the CLI ------------------------------------------------------------------------------------
 
 def hjcp_cli(*args, cwd):
@@ -468,4 +489,4 @@ def test_rerun_triggers_plan_exactly_the_stages_whose_code_or_parameters_changed
             (trigger_run / edit[0]).write_text(original)
     assert set(planned) == set(expected), planned
     if "train" in expected:
-        assert planned["train"] == 5 and planned["evaluate"] == 34
+        assert planned["train"] == 5 and planned["evaluate"] == 17

@@ -1,8 +1,10 @@
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 import torch
+import yaml
 
 from hjcp.calibration import calibrate, safe_return
 from hjcp.ddpg import DDPGConfig, backup_target, train
@@ -184,7 +186,7 @@ def test_config_fields_and_schema_keys_agree():
     assert fields - set(RUNTIME_FIELDS) == schema_keys("train")
     DDPGConfig()  # the defaults pass the schema's bounds
     for bad in ({"gamma": 0.0}, {"batch_size": 0}, {"tau": 1.5}, {"eval_alpha": 1.0}, {"total_updates": 10.0},
-                {"twin_critics": "yes"}, {"lr_schedule": "linear"}):
+                {"twin_critics": "yes"}, {"lr_schedule": "linear"}, {"select_by": "best"}):
         key = next(iter(bad))
         with pytest.raises(ValueError, match=f"train.{key}: .*schema rule"):
             DDPGConfig(**bad)
@@ -233,23 +235,63 @@ def test_injected_validator_chooses_the_checkpoint_and_the_learner_stands_alone(
     assert last.selected_update == 400 and "val_success" not in last.history
 
 
-def test_validations_do_not_touch_training_so_eval_every_leaves_the_last_checkpoint_unchanged():
-    # config.yaml validates only at the last update; that is sound only if the earlier validations
-    # (calibration and trials on their own streams) leave the training streams and weights alone.
-    from hjcp.training import fit
+def _latest(metrics, update):
+    return (update,)
 
+
+@pytest.mark.parametrize("select_by", ["success", "curve"])
+def test_validations_do_not_touch_training_so_eval_every_leaves_the_last_checkpoint_unchanged(select_by):
+    # Validations (calibration and trials on their own streams) must leave the training streams and weights
+    # alone: config.yaml's choice of eval_every and select_after then changes only which checkpoint is kept.
+    from hjcp.training import SELECTORS
+
+    env = Highway()
     cfg = DDPGConfig(**{**TINY, "total_updates": 150, "eval_every": 50, "eval_calibration": 30, "eval_trials": 20,
-                        "select_after": 1.0})
-    often = fit(cfg, 3, log=lambda line: None)
-    once = fit(DDPGConfig(**{**dataclasses.asdict(cfg), "eval_every": cfg.total_updates}), 3, log=lambda line: None)
-    assert often.history.dropna(subset=["val_success"])["update"].tolist() == [50, 100, 150]
-    assert once.history.dropna(subset=["val_success"])["update"].tolist() == [150]
+                        "select_after": 0.0, "select_by": select_by})
+    once_cfg = DDPGConfig(**{**dataclasses.asdict(cfg), "eval_every": cfg.total_updates})
+    often = train(cfg, 3, env=env, log=lambda line: None, validate=SELECTORS[select_by](env, cfg, 3)[0], rank=_latest)
+    once = train(once_cfg, 3, env=env, log=lambda line: None, validate=SELECTORS[select_by](env, once_cfg, 3)[0],
+                 rank=_latest)
+    columns = list(SELECTORS[select_by](env, cfg, 3)[0].columns)
+    assert often.history.dropna(subset=columns[:1])["update"].tolist() == [50, 100, 150]
+    assert once.history.dropna(subset=columns[:1])["update"].tolist() == [150]
     for mod in ("actor", "critic"):
         a, b = getattr(often.member, mod).state_dict(), getattr(once.member, mod).state_dict()
         assert all(torch.equal(a[k], b[k]) for k in a)
-    last = often.history.iloc[-1]
-    assert once.history.iloc[-1][["val_q", "val_violation", "val_success"]].equals(
-        last[["val_q", "val_violation", "val_success"]])
+    assert once.history.iloc[-1][columns].equals(often.history.iloc[-1][columns])
+
+
+def test_validations_start_at_select_after():
+    class Count:
+        columns = ("val_success", "val_violation")
+
+        def __call__(self, member):
+            return {"val_success": 0.5, "val_violation": 0.0}
+
+    cfg = DDPGConfig(**{**TINY, "total_updates": 150, "eval_every": 40, "select_after": 0.5})
+    result = train(cfg, 3, log=lambda line: None, validate=Count())
+    assert result.history.dropna(subset=["val_success"])["update"].tolist() == [80, 120, 150]
+    assert result.selected_update == 150  # ties go to the later checkpoint
+
+
+def test_curve_selection_keeps_the_best_validated_quality():
+    from hjcp.config import SCHEMA
+    from hjcp.training import SELECTORS, fit
+
+    schema = yaml.safe_load(SCHEMA.read_text())
+    assert set(SELECTORS) == set(schema["properties"]["train"]["properties"]["select_by"]["enum"])
+    cfg = DDPGConfig(**{**TINY, "total_updates": 150, "eval_every": 50, "eval_calibration": 30, "eval_trials": 20,
+                        "select_by": "curve", "select_after": 0.0})
+    curve = fit(cfg, 3, log=lambda line: None)
+    rows = curve.history.dropna(subset=["val_quality"])
+    assert rows["update"].tolist() == [50, 100, 150]
+    best = max(rows.itertuples(), key=lambda r: (r.val_quality, -r.val_violation, r.update))
+    assert curve.selected_update == best.update
+    from hjcp.figures import training_curves
+
+    axes = training_curves(curve.history, curve.selected_update, 3).axes
+    assert axes[3].get_title() == "validation: quality on the alpha curve"
+    assert np.array_equal(axes[4].lines[0].get_ydata(), rows.val_alpha.to_numpy(), equal_nan=True)
 
 
 def test_actor_objective_counts_progress_only_above_the_gate():

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from conftest import ROOT, SMOKE_RESULTS, copy_workflow, snakemake
+from hjcp.io import cell_identity
 
 
 def planned(*args, cwd=ROOT) -> Counter:
@@ -27,7 +28,7 @@ def planned(*args, cwd=ROOT) -> Counter:
 
 def planned_outputs(*args, cwd=ROOT) -> list[str]:
     out = snakemake("-n", *args, cwd=cwd).stdout
-    return re.findall(r"^    output: (.+)$", out, flags=re.M)
+    return [path for line in re.findall(r"^    output: (.+)$", out, flags=re.M) for path in line.split(", ")]
 
 
 def test_lint_passes():
@@ -50,7 +51,7 @@ def test_default_dry_run_job_counts(fresh):
     assert counts["train"] == 5 and counts["calibrate"] == 5
     assert counts["quantile"] == n_seeds * n_alphas
     assert counts["ensemble_quantiles"] == (n_modes - 1) * n_alphas  # the full ensemble, per mode and alpha
-    assert counts["evaluate"] == n_alphas * (n_seeds + n_ensembles)  # one per alpha x controller cell
+    assert counts["evaluate"] == n_seeds + n_ensembles  # one job per controller, writing its cell at every alpha
     assert counts["evaluate_nominal"] == 1  # pi_nom does not depend on alpha
     assert counts["certify"] == 3 + n_seeds  # the 1-5 ensemble in each of three modes, and each member
     assert counts["joint_residuals"] == 1  # the joint mode's calibration set, of the full ensemble only
@@ -67,11 +68,15 @@ def test_single_table_target_plans_only_what_table1_needs(fresh):
     counts = planned("results/tables/table1.md", cwd=fresh)
     assert set(counts) == {"train", "calibrate", "quantile", "ensemble_quantiles", "joint_residuals", "evaluate",
                            "evaluate_nominal", "table1"}
-    assert counts["quantile"] == 5 and counts["ensemble_quantiles"] == 2  # bonferroni and joint, at 0.06 only
+    # A controller's evaluate job writes its cells at every alpha, so it needs every alpha's quantiles.
+    alphas = yaml.safe_load((ROOT / "config.yaml").read_text())["alphas"]
+    assert counts["quantile"] == 5 * len(alphas)
+    assert counts["ensemble_quantiles"] == 2 * len(alphas)  # bonferroni and joint
     assert counts["evaluate"] == 11  # five members, and the ensemble under both strategies in three modes
     outputs = planned_outputs("results/tables/table1.md", cwd=fresh)
-    cells = [o for o in outputs if "/eval/cells/" in o and "nominal" not in o]
-    assert cells and all(o.endswith("alpha0.06.csv") for o in cells)
+    cells = [cell_identity(o) for o in outputs if "/eval/cells/" in o and "nominal" not in o]
+    controllers = {c for c, _ in cells}
+    assert len(controllers) == 11 and sorted(cells) == sorted((c, float(a)) for c in controllers for a in alphas)
     assert not any("/figures/" in o for o in outputs)
 
 
@@ -196,15 +201,15 @@ def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     assert "train" not in counts and "calibrate" not in counts and "certify" not in counts
     assert counts["quantile"] == 5  # the new alpha only
     assert counts["ensemble_quantiles"] == 2  # bonferroni and joint, for the full ensemble, at the new alpha
-    assert counts["evaluate"] == 5 + 8 + 4  # one new cell per controller (the full ensemble in three modes)
-    assert "table1" not in counts and "table2" not in counts  # they use alpha 0.06 only
+    # Each controller's one job reruns to add the new alpha's cell (the full ensemble in three modes).
+    assert counts["evaluate"] == 5 + 8 + 4
 
     config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
     config["evaluation"]["subsets"] = ["1-2", "1-3", "1-4", "1-5", "2+4"]
     (smoke_run / "more_subsets.yaml").write_text(yaml.safe_dump(config))
     counts = planned("all", "--configfile", "more_subsets.yaml", cwd=smoke_run)
     assert set(counts) <= {"evaluate", "eval_summary", "table2", "all"}
-    assert counts["evaluate"] == 2 * 2  # the new subset, both strategies, at each alpha
+    assert counts["evaluate"] == 2  # the new subset under each strategy, one job each for every alpha
 
 
 def test_cli_jobs_reproduce_the_workflows_bytes(smoke_run, tmp_path):
@@ -238,7 +243,7 @@ def test_slurm_profile_dry_run_bundles_cells_and_keeps_trivial_rules_local(fresh
     assert "Job stats:" in out
     counts = planned("--profile", "profiles/slurm", "all", cwd=fresh)
     assert counts["train"] == 5
-    cells = counts["evaluate"] + counts["evaluate_selection"] + counts["evaluate_nominal"]
+    cells = counts["evaluate_selection"] + counts["evaluate_nominal"]  # single cells; an evaluate job goes alone
     assert out.count("Group job cells") == math.ceil(cells / 20)  # 20 cells to one cluster job
     lint = snakemake("--lint", cwd=fresh)
     assert "Congratulations" in lint.stdout + lint.stderr

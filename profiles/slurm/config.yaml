@@ -11,9 +11,9 @@ default-resources:
   runtime: 10
   mem_mb: 2000
   cpus_per_task: 1
-# Evaluation cells take seconds each: bundle them, 20 to one cluster job.
+# Single evaluation cells take seconds each: bundle them, 20 to one cluster job (an evaluate job runs one
+# controller at every alpha, about half a minute, and goes alone).
 groups:
-  evaluate: cells
   evaluate_selection: cells
   evaluate_nominal: cells
 group-components:
@@ -33,7 +33,7 @@ set-resources:
     runtime: 15
     mem_mb: 3000
   evaluate:
-    runtime: 10
+    runtime: 20
     mem_mb: 2000
   evaluate_selection:
     runtime: 10

@@ -80,12 +80,15 @@ class DDPGConfig:
     # If set, the progress term acts only where Q(x, pi_safe(x)) > progress_above: nearer the failure set,
     # pi_safe is the pure safety maximiser again. None: the term acts everywhere.
     progress_above: float | None = None
-    eval_every: int = 2_500  # updates between validations (and checkpoint candidates)
+    eval_every: int = 2_500  # updates between validations (checkpoint candidates), from select_after on
     eval_trials: int = 500  # held-out trials of each validation
     eval_threshold: float = 0.0  # switching threshold q of the validation filter (when eval_alpha is null)
     eval_alpha: float | None = PAPER_ALPHA  # if set, validate at the calibrated q_hat(eval_alpha) instead
     eval_calibration: int = 1_000  # calibration trajectories behind that q_hat
     select_after: float = 0.3  # fraction of training before a checkpoint can be chosen
+    # How a validation ranks checkpoints (hjcp.training.SELECTORS): "success" of Algorithm 1 at q_hat(eval_alpha),
+    # or "curve", the member's quality on its alpha curve (best success among alphas with violation <= 0.05).
+    select_by: str = "success"
     log_every: int = 500  # updates between CSV log rows (logging only: hjcp.provenance.LOGGING_ONLY)
     probe_states: int = 1_000  # fixed states whose mean V is logged and whose |V| the guard bounds
     threads: int = 1  # torch threads (runtime: set by the job, not the config)
@@ -385,8 +388,8 @@ def train(
 ) -> TrainResult:
     """Train one member with seed ``seed``; return the checkpoint that ``rank`` puts first.
 
-    Every ``eval_every`` updates (and at the last one) ``validate`` scores the
-    current networks; past ``select_after`` of the budget the checkpoint that
+    Every ``eval_every`` updates past ``select_after`` of the budget (and at the
+    last one) ``validate`` scores the current networks, and the checkpoint that
     ``rank(metrics, update)`` orders highest becomes the member. Without a
     validator the last checkpoint is kept. ``hjcp.training.fit`` injects the
     workflow's validator: Algorithm 1 at the member's own calibrated q_hat on
@@ -431,7 +434,9 @@ def train(
             loss_count += 1
             update += 1
 
-            validating = update % cfg.eval_every == 0 or update == cfg.total_updates
+            # A validation before select_after could choose nothing, so none is run there.
+            validating = (update % cfg.eval_every == 0 and update >= cfg.select_after * cfg.total_updates
+                          or update == cfg.total_updates)
             if update % cfg.log_every == 0 or validating:
                 guard.weights(update, learner.networks())
                 probe_v = member.value(probe_x)
@@ -451,7 +456,7 @@ def train(
                         metrics = validate(member)
                         row.update(metrics)
                         key = rank(metrics, update)
-                    if update >= cfg.select_after * cfg.total_updates and (best is None or key > best):
+                    if best is None or key > best:
                         best, best_update = key, update
                         best_state = learner.snapshot()
                 rows.append(row)

@@ -159,16 +159,21 @@ def initial_states(env, trials: int, stream_name: str, *keys: int, device: str =
 def load_controller(spec, member_paths, quantile_paths, env_options, device, alpha=None):
     """``quantile_paths``: seed -> its member's quantile file, or, for an ensemble in a mode other than the
     paper's, the one file of that ensemble and mode at ``alpha`` (``hjcp.ensemble_calibration.quantile_record``)."""
+    env, members = _load_members(member_paths, env_options, device)
+    return env, build_controller(spec, members, _read_quantiles(spec, quantile_paths, alpha), env)
+
+
+def _load_members(member_paths, env_options, device):
     from hjcp.member import load_member
     from hjcp.systems import make_env
 
-    env = make_env(env_options)
-    members = {int(s): load_member(p, device) for s, p in member_paths.items()}
+    return make_env(env_options), {int(s): load_member(p, device) for s, p in member_paths.items()}
+
+
+def _read_quantiles(spec, quantile_paths, alpha):
     if spec.mode == PAPER_MODE:
-        quantiles = {int(s): read_quantile(p, alpha) for s, p in quantile_paths.items()}
-    else:
-        quantiles = read_ensemble_quantiles(quantile_paths, alpha, spec.members, spec.mode)
-    return env, build_controller(spec, members, quantiles, env)
+        return {int(s): read_quantile(p, alpha) for s, p in quantile_paths.items()}
+    return read_ensemble_quantiles(quantile_paths, alpha, spec.members, spec.mode)
 
 
 def run_named(spec: ControllerSpec, simulate, *args):
@@ -195,12 +200,36 @@ def run_cell(
 ) -> pd.DataFrame:
     """Per-trial outcomes of one cell, on the initial states of ``stream_name`` (``"evaluation"``, or
     ``"selection"`` for the disjoint trials on which Table 2 chooses its best member)."""
+    (frame,) = run_cells(controller_name, member_paths, {alpha: quantile_paths}, trials=trials, seed=seed,
+                         env_options=env_options, device=device, stream_name=stream_name)
+    return frame
+
+
+def run_cells(
+    controller_name: str,
+    member_paths: Mapping[int, str | os.PathLike],
+    quantile_paths_by_alpha: Mapping[float | None, object],
+    *,
+    trials: int,
+    seed: int,
+    env_options: dict | None = None,
+    device: str = "cpu",
+    stream_name: str = "evaluation",
+) -> list[pd.DataFrame]:
+    """One controller's cells at several alphas (``alpha -> quantile_paths`` as ``run_cell`` takes them), in
+    that order: the members are loaded once and every alpha runs on the same trials, so each frame is the
+    one ``run_cell`` gives for its alpha, byte for byte. This is the workflow's evaluate job: one process per
+    controller rather than per cell spares a torch start-up (about 2 s) per cell."""
     from hjcp.rollout import simulate
 
     spec = parse_controller(controller_name)
-    env, controller = load_controller(spec, member_paths, quantile_paths, env_options, device, alpha)
-    out = run_named(spec, simulate, env, controller, initial_states(env, trials, stream_name, seed, device=device))
-    return outcome_frame(spec, out, alpha)
+    env, members = _load_members(member_paths, env_options, device)
+    x0 = initial_states(env, trials, stream_name, seed, device=device)
+    frames = []
+    for alpha, quantile_paths in quantile_paths_by_alpha.items():
+        controller = build_controller(spec, members, _read_quantiles(spec, quantile_paths, alpha), env)
+        frames.append(outcome_frame(spec, run_named(spec, simulate, env, controller, x0), alpha))
+    return frames
 
 
 def outcome_frame(spec: ControllerSpec, out, alpha: float | None) -> pd.DataFrame:

@@ -225,16 +225,22 @@ def training_curves(history: pd.DataFrame, selected_update: int, seed: int):
         ax.set_xlabel("update")
         ax.axvline(selected_update, color="k", ls=":", lw=1)
     val = history.dropna(subset=["val_violation"])
+    curve = "val_quality" in val  # train.select_by: curve (hjcp.training.SELECTORS); else success at q_hat
+    success, title = ((val.val_quality, "validation: quality on the alpha curve") if curve
+                      else (val.val_success, "held-out validation filter"))
     axes[3].plot(val["update"], val.val_violation, marker=".", color=VIOLATION, label="violation")
-    axes[3].plot(val["update"], val.val_success, marker=".", color=SUCCESS, label="success")
+    axes[3].plot(val["update"], success, marker=".", color=SUCCESS, label="success")
     axes[3].axvline(selected_update, color="k", ls=":", lw=1, label=f"chosen ({selected_update})")
-    axes[3].set_title("held-out validation filter", fontsize=9)
+    axes[3].set_title(title, fontsize=9)
     axes[3].set_xlabel("update")
     axes[3].set_ylim(0, 1)
     axes[3].legend(fontsize=7)
-    axes[4].plot(val["update"], val.val_q, marker=".", color="0.3")
+    axes[4].plot(val["update"], val.val_alpha if curve else val.val_q, marker=".", color="0.3")
     axes[4].axvline(selected_update, color="k", ls=":", lw=1)
-    axes[4].set_title("switching threshold q of the validation filter", fontsize=9)
+    axes[4].set_title("alpha of that success" if curve else "switching threshold q of the validation filter",
+                      fontsize=9)
+    if curve and (val.val_alpha > 0).any():  # NaN where no alpha kept violation within the bound
+        axes[4].set_yscale("log")
     axes[4].set_xlabel("update")
     fig.suptitle(f"Training of member {seed}", fontsize=10)
     fig.tight_layout()

@@ -121,6 +121,29 @@ def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
 
 
+def evaluate_controller_job(controller, members, quantiles, outs, *, alphas, trials, seed, env, device) -> None:
+    """One controller's cells at every alpha of ``alphas``, written to ``outs`` in that order; ``quantiles``
+    lists each alpha's quantile files in turn (``evaluate_job``'s per alpha, as many for each)."""
+    from hjcp.config import resolve_device
+    from hjcp.evaluation import run_cells
+
+    alphas, outs, quantiles = [float(a) for a in alphas], list(outs), list(quantiles)
+    if len(outs) != len(alphas) or not alphas or len(quantiles) % len(alphas):
+        raise ValueError(f"{controller}: {len(alphas)} alphas, {len(outs)} output cells and {len(quantiles)} "
+                         "quantile files do not pair up (one cell per alpha, as many quantile files for each)")
+    per_alpha = len(quantiles) // len(alphas)
+    sources = {a: _quantile_source(controller, quantiles[i * per_alpha:(i + 1) * per_alpha])
+               for i, a in enumerate(alphas)}
+    if len(sources) != len(alphas):
+        raise ValueError(f"{controller}: an alpha is listed twice in {alphas}")
+    frames = run_cells(controller, _seeded(controller, members), sources, trials=trials, seed=seed,
+                       env_options=env, device=resolve_device(device))
+    for alpha, out_csv, frame in zip(alphas, outs, frames):
+        write_csv(out_csv, frame)
+        print(f"{controller} alpha={alpha}: {int(frame.violated.sum())} violations, {int(frame.success.sum())} "
+              f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
+
+
 def summary_job(cells: Sequence[str], out_csv, *, trials: int | None = None) -> None:
     from hjcp.evaluation import summarize
 
@@ -435,7 +458,7 @@ def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json
     from hjcp.member import read_checkpoint
 
     selected = int(read_checkpoint(member_path)["selected_update"])
-    history = read_table(history_csv, ("update", "critic_loss", "val_success"), "train")
+    history = read_table(history_csv, ("update", "critic_loss", "val_violation"), "train")
     figures.save(figures.training_curves(history, selected, seed), training_stem)
     record = json.loads(Path(quantiles_json).read_text())
     qs = {a: float(v["q_hat"]) for a, v in record["quantiles"].items()}

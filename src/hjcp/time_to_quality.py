@@ -71,7 +71,7 @@ class Run:
 
 def run_hjcp(env: Env, cfg: DDPGConfig, seed: int, validator: CurveValidation, target: float) -> Run:
     """hjcp's learner until the first validation at ``target`` or the end of its budget."""
-    cfg = dataclasses.replace(cfg, select_after=1.0)
+    cfg = dataclasses.replace(cfg, select_after=0.0)  # validate every eval_every updates from the start
     watch = Stopwatch(validator, target)
     calls = []
 

@@ -11,7 +11,7 @@ import torch
 
 from hjcp import __version__
 from hjcp.config import resolve_device
-from hjcp.ddpg import DDPGConfig, TrainResult, train
+from hjcp.ddpg import DDPGConfig, TrainResult, best_success, train
 from hjcp.env import Highway
 from hjcp.systems import Env, make_env
 from hjcp.io import atomic_write
@@ -53,10 +53,29 @@ class ConformalValidation:
                 "val_success": out.success.float().mean().item()}
 
 
+def best_quality(metrics: dict[str, float], update: int) -> tuple:
+    """The curve ranking: highest quality on the alpha curve, then lower violation there, then later."""
+    return (metrics["val_quality"], -metrics["val_violation"], update)
+
+
+def _curve(env: Env, cfg: DDPGConfig, seed: int):
+    from hjcp.quality import CurveValidation
+
+    return CurveValidation(env, seed, n_cal=cfg.eval_calibration, trials=cfg.eval_trials, device=cfg.device), best_quality
+
+
+# ``train.select_by``: a validate step and its checkpoint ranking. A new rule is one entry here (and the schema's enum).
+SELECTORS = {
+    "success": lambda env, cfg, seed: (ConformalValidation(env, cfg, seed), best_success),
+    "curve": _curve,
+}
+
+
 def fit(cfg: DDPGConfig, seed: int, env: Env | None = None, log=print) -> TrainResult:
-    """``ddpg.train`` with the workflow's checkpoint choice (``ConformalValidation``, ranked by ``best_success``)."""
+    """``ddpg.train`` with the workflow's checkpoint choice: ``SELECTORS[cfg.select_by]``."""
     env = env or Highway()
-    return train(cfg, seed, env=env, log=log, validate=ConformalValidation(env, cfg, seed))
+    validate, rank = SELECTORS[cfg.select_by](env, cfg, seed)
+    return train(cfg, seed, env=env, log=log, validate=validate, rank=rank)
 
 
 def default_log_path(out: str | os.PathLike) -> Path:

@@ -119,16 +119,26 @@ def ensemble_quantile_file(subset, mode, alpha):
     return f"{R}/quantiles/ensemble{subset}_{mode}/alpha{alpha}.json"
 
 
-def policy_inputs(wildcards):
-    """Members and quantiles that a controller at one alpha reads: each member's quantile in the paper's
-    mode, else the one quantile file of the ensemble in its mode."""
-    spec = parse_controller(wildcards.controller)
-    seeds = list(spec.members)
+def _quantiles_at(spec, alpha):
+    """A controller's quantile files at one alpha: each member's in the paper's mode, else the ensemble's one
+    file in its mode."""
     if spec.quantiles_per_member:
-        quantiles = [quantile_file(s, wildcards.alpha) for s in seeds]
-    else:
-        quantiles = [ensemble_quantile_file(spec.members_label, spec.mode, wildcards.alpha)]
-    return {"members": [member_file(s) for s in seeds], "quantiles": quantiles}
+        return [quantile_file(s, alpha) for s in spec.members]
+    return [ensemble_quantile_file(spec.members_label, spec.mode, alpha)]
+
+
+def policy_inputs(wildcards):
+    """Members and quantiles that a controller at one alpha reads."""
+    spec = parse_controller(wildcards.controller)
+    return {"members": [member_file(s) for s in spec.members], "quantiles": _quantiles_at(spec, wildcards.alpha)}
+
+
+def controller_inputs(wildcards):
+    """Members and quantiles of a controller's evaluate job: the quantile files of each alpha in ``ALPHAS``'
+    order, as many for each."""
+    spec = parse_controller(wildcards.controller)
+    return {"members": [member_file(s) for s in spec.members],
+            "quantiles": [q for alpha in ALPHAS for q in _quantiles_at(spec, alpha)]}
 
 
 def ensemble_quantile_inputs(wildcards):

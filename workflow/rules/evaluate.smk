@@ -20,26 +20,30 @@ rule evaluate_nominal:
 
 
 rule evaluate:
-    """One cell: a member (Algorithm 1) or an ensemble (Algorithm 2) at one alpha, per-trial outcomes."""
+    """One controller, a member (Algorithm 1) or an ensemble (Algorithm 2), at every alpha: a cell of
+    per-trial outcomes for each. One job per controller, not per cell: a cell's rollouts take about 3 s,
+    and a job's start (torch's import) about 2 s more. Adding an alpha therefore reruns every controller's
+    job, and what reads its cells."""
     input:
-        unpack(policy_inputs),
+        unpack(controller_inputs),
     output:
-        f"{R}/eval/cells/{{controller}}/alpha{{alpha}}.csv",
+        [f"{R}/eval/cells/{{controller}}/alpha{alpha}.csv" for alpha in ALPHAS],
     params:
+        alphas=ALPHAS,
         trials=config["evaluation"]["trials"],
         seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:evaluate_job"),
+        code=library_code("hjcp.jobs:evaluate_controller_job"),
     log:
-        f"{R}/logs/eval/{{controller}}_alpha{{alpha}}.log",
+        f"{R}/logs/eval/{{controller}}.log",
     benchmark:
-        f"{R}/benchmarks/eval/{{controller}}_alpha{{alpha}}.tsv"
+        f"{R}/benchmarks/eval/{{controller}}.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"
     script:
-        "../scripts/evaluate.py"
+        "../scripts/evaluate_controller.py"
 
 
 rule evaluate_selection:

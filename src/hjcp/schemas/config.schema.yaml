@@ -85,6 +85,7 @@ properties:
       eval_alpha: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
       eval_calibration: {type: integer, minimum: 1}
       select_after: {type: number, minimum: 0, maximum: 1}
+      select_by: {description: "hjcp.training.SELECTORS", enum: [success, curve]}
       log_every: {description: "logging only, not a parameter; changing it reruns nothing", type: integer, minimum: 1}
       probe_states: {type: integer, minimum: 1}
   calibration:
