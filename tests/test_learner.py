@@ -249,10 +249,11 @@ def test_validations_do_not_touch_training_so_eval_every_leaves_the_last_checkpo
     cfg = DDPGConfig(**{**TINY, "total_updates": 150, "eval_every": 50, "eval_calibration": 30, "eval_trials": 20,
                         "select_after": 0.0, "select_by": select_by})
     once_cfg = DDPGConfig(**{**dataclasses.asdict(cfg), "eval_every": cfg.total_updates})
-    often = train(cfg, 3, env=env, log=lambda line: None, validate=SELECTORS[select_by](env, cfg, 3)[0], rank=_latest)
+    validate, _ = SELECTORS[select_by](env, cfg, 3)
+    often = train(cfg, 3, env=env, log=lambda line: None, validate=validate, rank=_latest)
     once = train(once_cfg, 3, env=env, log=lambda line: None, validate=SELECTORS[select_by](env, once_cfg, 3)[0],
                  rank=_latest)
-    columns = list(SELECTORS[select_by](env, cfg, 3)[0].columns)
+    columns = list(validate.columns)
     assert often.history.dropna(subset=columns[:1])["update"].tolist() == [50, 100, 150]
     assert once.history.dropna(subset=columns[:1])["update"].tolist() == [150]
     for mod in ("actor", "critic"):

@@ -392,8 +392,7 @@ def train(
     last one) ``validate`` scores the current networks, and the checkpoint that
     ``rank(metrics, update)`` orders highest becomes the member. Without a
     validator the last checkpoint is kept. ``hjcp.training.fit`` injects the
-    workflow's validator: Algorithm 1 at the member's own calibrated q_hat on
-    held-out trials.
+    workflow's validator and ranking, ``hjcp.training.SELECTORS[cfg.select_by]``.
     """
     env = env or Highway()
     device = torch.device(cfg.device)

@@ -116,6 +116,10 @@ def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed
     frame = run_cell(controller, _seeded(controller, members), _quantile_source(controller, quantiles),
                      trials=trials, seed=seed, alpha=alpha, env_options=env, device=resolve_device(device),
                      stream_name=stream_name)
+    _write_cell(out_csv, controller, alpha, frame)
+
+
+def _write_cell(out_csv, controller, alpha, frame) -> None:
     write_csv(out_csv, frame)
     print(f"{controller} alpha={alpha}: {int(frame.violated.sum())} violations, {int(frame.success.sum())} "
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
@@ -139,9 +143,7 @@ def evaluate_controller_job(controller, members, quantiles, outs, *, alphas, tri
     frames = run_cells(controller, _seeded(controller, members), sources, trials=trials, seed=seed,
                        env_options=env, device=resolve_device(device))
     for alpha, out_csv, frame in zip(alphas, outs, frames):
-        write_csv(out_csv, frame)
-        print(f"{controller} alpha={alpha}: {int(frame.violated.sum())} violations, {int(frame.success.sum())} "
-              f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
+        _write_cell(out_csv, controller, alpha, frame)
 
 
 def summary_job(cells: Sequence[str], out_csv, *, trials: int | None = None) -> None:
