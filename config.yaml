@@ -18,6 +18,7 @@ train:
   switching_threshold_max: 3.0  # switching envs draw q ~ U[0, 3] per episode (0 = the paper's rule)
   progress_weight: 0.1          # pi_safe breaks near-ties towards progress (README, "Training the members")
   hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (README, "Training the members")
+  fused_adamw: true             # torch's fused AdamW kernel: faster per update, and ten seeds held (README, "Training the members")
   # The checkpoint: of those every 5,000 updates from 30% of training on, the one of best quality on its alpha
   # curve (best success among alphas with violation <= 0.05), on 1,000 held-out validation trials at q_hat
   # from 1,000 held-out calibration trajectories. Ten seeds: worst 0.926 against the last checkpoint's 0.865

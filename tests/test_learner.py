@@ -341,3 +341,29 @@ def test_hard_reset_fraction_is_refused_with_the_wide_box_or_a_system_without_on
     with pytest.raises(ValueError, match="hard_reset_fraction needs a system with hard_reset"):
         train(DDPGConfig(**{**TINY, "progress_weight": 0.0}, hard_reset_fraction=0.25), 1,
               env=DoubleIntegrator(), log=lambda line: None)
+
+
+def test_fused_adamw_takes_the_same_step_as_the_default_kernel():
+    from hjcp.ddpg import _Learner
+
+    env = Highway()
+    x = env.sample_initial(256, generator=stream("test", 1))
+    u = torch.rand(256, env.action_dim, generator=stream("test", 2)) * 2 - 1
+    batch = (x, u, env.step(x, u))
+    learners = {}
+    for fused in (False, True):
+        cfg = DDPGConfig(**TINY, fused_adamw=fused)
+        learner = _Learner(cfg, env, stream("init", 3), torch.device("cpu"))
+        learner.fit_normalizer(x)
+        start = [p.detach().clone() for p in learner.online]
+        for update in range(3):
+            learner.step(batch, update)
+        learners[fused] = (learner, start)
+    plain, fused = learners[False][0], learners[True][0]
+    assert [o.defaults["fused"] for o in (fused.actor_opt, fused.critic_opt)] == [True, True]
+    assert [o.defaults["fused"] for o in (plain.actor_opt, plain.critic_opt)] == [None, None]
+    moved = max(float((p.detach() - s).abs().max()) for p, s in zip(plain.online, learners[False][1]))
+    # Adam's first steps move a weight by about the learning rate (3e-3 for the critic here); a kernel that
+    # dropped bias correction or the second moment would differ at that scale, rounding at 1e-7 of it.
+    assert moved > 1e-3
+    assert all(torch.allclose(p, q, rtol=0, atol=1e-6) for p, q in zip(plain.online, fused.online))

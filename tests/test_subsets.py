@@ -5,7 +5,7 @@ import pytest
 
 from hjcp.conformal import wilson_interval
 
-from hjcp.subsets import SUCCESS_SLACK, all_subsets, compare, summary_markdown
+from hjcp.subsets import SUCCESS_SLACK, all_subsets, compare, subset_jobs, subsets_of_job, summary_markdown
 
 
 def test_five_seeds_have_26_subsets_of_two_or_more():
@@ -13,6 +13,23 @@ def test_five_seeds_have_26_subsets_of_two_or_more():
     assert len(subsets) == 26 == 2**5 - 5 - 1
     assert subsets[0] == (1, 2) and subsets[-1] == (1, 2, 3, 4, 5)
     assert len(set(subsets)) == 26
+
+
+@pytest.mark.parametrize("seeds", [[5, 3, 1, 2, 4], [2, 9, 4], list(range(1, 11))])
+def test_subset_jobs_split_every_subset_exactly_once(seeds):
+    jobs = subset_jobs(seeds)
+    parts = [subsets_of_job(seeds, size, last) for size, last in jobs]
+    flat = [s for part in parts for s in part]
+    assert sorted(flat) == sorted(all_subsets(seeds)) and len(flat) == len(set(flat))
+    for (size, last), part in zip(jobs, parts):
+        assert all(len(s) == size and max(s) == last for s in part)
+    # The last job is the full ensemble alone.
+    assert jobs[-1] == (len(seeds), max(seeds)) and parts[-1] == [tuple(sorted(seeds))]
+
+
+def test_a_subset_job_that_holds_nothing_is_refused():
+    with pytest.raises(ValueError, match="no subset of 3 members .* ends with seed 2"):
+        subsets_of_job([1, 2, 3], 3, 2)
 
 
 def _cells(counts, trials=100, stream="evaluation"):

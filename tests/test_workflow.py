@@ -55,6 +55,8 @@ def test_default_dry_run_job_counts(fresh):
     assert counts["evaluate_nominal"] == 1  # pi_nom does not depend on alpha
     assert counts["certify"] == 3 + n_seeds  # the 1-5 ensemble in each of three modes, and each member
     assert counts["joint_residuals"] == 1  # the joint mode's calibration set, of the full ensemble only
+    # one subsets job per size k and highest seed, which can be any of the n - k + 1 highest seeds
+    assert counts["subset_cells"] == sum(n_seeds - k + 1 for k in range(2, n_seeds + 1))
 
 
 def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
@@ -247,6 +249,14 @@ def test_slurm_profile_dry_run_bundles_cells_and_keeps_trivial_rules_local(fresh
     assert out.count("Group job cells") == math.ceil(cells / 20)  # 20 cells to one cluster job
     lint = snakemake("--lint", cwd=fresh)
     assert "Congratulations" in lint.stdout + lint.stderr
+
+
+def test_every_rule_the_slurm_profile_names_exists(fresh):
+    profile = yaml.safe_load((ROOT / "profiles/slurm/config.yaml").read_text())
+    named = set(profile["groups"]) | set(profile["set-threads"]) | set(profile["set-resources"])
+    listing = snakemake("--list-rules", cwd=fresh).stdout.splitlines()
+    rules = {line.split()[0] for line in listing if line and not line[0].isspace()}  # "name (docstring)"
+    assert named - rules == set()
 
 
 @pytest.fixture(scope="module")

@@ -44,7 +44,7 @@ set-resources:
   fig4_env:
     runtime: 5
     mem_mb: 2000
-  coverage_joint:
+  joint_residuals:
     runtime: 20
     mem_mb: 4000
   coverage_audit:

@@ -55,6 +55,9 @@ class DDPGConfig:
     actor_lr: float = 1e-4  # AdamW learning rates at the start of the schedule
     critic_lr: float = 1e-3
     weight_decay: float = 0.0  # AdamW's decoupled weight decay, both networks
+    # torch's fused AdamW kernel, one step for all of a network's tensors: the same update up to rounding,
+    # about 0.6 ms less per update on one CPU thread (README, "Training the members")
+    fused_adamw: bool = False
     lr_schedule: str = "cosine"  # "constant" or "cosine" (decays to lr_final_fraction of the start)
     lr_final_fraction: float = 0.1  # cosine schedule's last learning rate, as a share of the first
     tau: float = 0.005  # soft target update: target <- (1 - tau) target + tau online, every update
@@ -319,8 +322,11 @@ class _Learner:
         self.actor_target, self.critic_targets = copy.deepcopy((self.actor, self.critics))
         self.actor_params = list(self.actor.net.parameters())
         self.critic_params = [p for c in self.critics for p in c.net.parameters()]
-        self.actor_opt = torch.optim.AdamW(self.actor_params, lr=cfg.actor_lr, weight_decay=cfg.weight_decay)
-        self.critic_opt = torch.optim.AdamW(self.critic_params, lr=cfg.critic_lr, weight_decay=cfg.weight_decay)
+        fused = cfg.fused_adamw or None  # None, not False: torch's own choice of kernel, as before the option
+        self.actor_opt = torch.optim.AdamW(self.actor_params, lr=cfg.actor_lr, weight_decay=cfg.weight_decay,
+                                           fused=fused)
+        self.critic_opt = torch.optim.AdamW(self.critic_params, lr=cfg.critic_lr, weight_decay=cfg.weight_decay,
+                                            fused=fused)
         self.online = self.actor_params + self.critic_params
         self.target = list(self.actor_target.net.parameters()) + [
             p for c in self.critic_targets for p in c.net.parameters()]

@@ -337,22 +337,23 @@ def risk_table_job(inputs: Sequence[str], out_stem) -> None:
 
 # -- every subset ----------------------------------------------------------------------------------
 
-def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, alpha: float,
-                     trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None, n_cal=None,
-                     env: dict, device: str) -> None:
-    """Algorithm 2 for every subset of ``size`` members, in every mode and strategy, on the evaluation trials."""
+def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, last: int,
+                     alpha: float, trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None,
+                     n_cal=None, env: dict, device: str) -> None:
+    """Algorithm 2 for every subset of ``size`` of the members ``seeds`` whose highest seed is ``last``
+    (``hjcp.subsets.subsets_of_job``), in every mode and strategy, on the evaluation trials."""
     from hjcp.config import resolve_device
     from hjcp.ensemble_calibration import MODES
     from hjcp.evaluation import initial_states
     from hjcp.member import load_member
-    from hjcp.subsets import all_subsets, evaluate_subsets
+    from hjcp.subsets import evaluate_subsets, subsets_of_job
     from hjcp.systems import make_env
 
     device = resolve_device(device)
     environment = make_env(env)
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
-    chosen = [s for s in all_subsets(seeds) if len(s) == int(size)]
+    chosen = subsets_of_job(seeds, size, last)
     x0 = initial_states(environment, trials, "evaluation", evaluation_seed, device=device)
     table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
                              modes=list(modes or MODES), n_joint=n_joint)
@@ -368,9 +369,13 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
                       figure_stem, *, max_violation: float, trials=None) -> None:
     """All subsets against their members (csv, md) and the figure."""
     from hjcp import figures
+    from hjcp.evaluation import parse_subset
     from hjcp.subsets import compare, summary_markdown
 
     ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells") for p in inputs], ignore_index=True)
+    # The jobs split the subsets by size and highest seed; the table lists them by size, then in order.
+    ensembles = ensembles.sort_values("subset", key=lambda labels: labels.map(
+        lambda label: (len(parse_subset(label)), parse_subset(label))), kind="stable", ignore_index=True)
     table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation)
     markdown = summary_markdown(table)
     write_csv_markdown(out_stem, table, markdown)

@@ -26,6 +26,23 @@ def all_subsets(seeds: Sequence[int], min_size: int = 2) -> list[tuple[int, ...]
     return [c for size in range(min_size, len(seeds) + 1) for c in combinations(seeds, size)]
 
 
+def subset_jobs(seeds: Sequence[int], min_size: int = 2) -> list[tuple[int, int]]:
+    """The (size, last) pairs that split ``all_subsets`` into jobs: one job per size and highest seed.
+
+    A job then waits only for the members up to its highest seed, so the subsets without the member that
+    trains last run while it trains."""
+    seeds = sorted(int(s) for s in seeds)
+    return [(size, last) for size in range(min_size, len(seeds) + 1) for last in seeds[size - 1:]]
+
+
+def subsets_of_job(seeds: Sequence[int], size: int, last: int) -> list[tuple[int, ...]]:
+    """The subsets of one job: ``size`` members of ``seeds`` whose highest seed is ``last``."""
+    chosen = [c for c in all_subsets(seeds) if len(c) == int(size) and c[-1] == int(last)]
+    if not chosen:
+        raise ValueError(f"no subset of {int(size)} members of seeds {sorted(seeds)} ends with seed {last}")
+    return chosen
+
+
 def _rates(prefix: str, k_violated: int, k_success: int, n: int) -> dict:
     (v_lo, v_hi), (s_lo, s_hi) = wilson_interval(k_violated, n), wilson_interval(k_success, n)
     return {f"{prefix}violation": k_violated / n, f"{prefix}violation_low": v_lo, f"{prefix}violation_high": v_hi,

@@ -11,6 +11,7 @@ from hjcp.ensemble_calibration import (MODES, PAPER_MODE, config_problems as mod
                                        ordered as in_mode_order, suffix_pattern)
 from hjcp.provenance import code_digest, tracked
 from hjcp.strategies import config_problems as strategy_problems, ordered as in_registry_order
+from hjcp.subsets import subset_jobs
 from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS, check_options
 
 R = config["results"].rstrip("/")
@@ -77,7 +78,8 @@ MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
 # subset in every mode is in the subsets stage (at tables.alpha), so Table 2 keeps the paper's mode.
 ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES] + [
     f"ensemble{FULL}_{configuration(st, m)}" for m in OTHER_MODES for st in STRATEGIES]
-SUBSET_SIZES = list(range(2, len(SEEDS) + 1)) if config["subsets"]["all"] else []
+# One subsets job per size and highest seed: each waits only for the members it uses.
+SUBSET_JOBS = subset_jobs(SEEDS) if config["subsets"]["all"] else []
 RISK_POLICIES = MEMBER_CONTROLLERS + [f"ensemble{FULL}_{configuration(st, m)}" for m in EVAL_MODES
                                       for st in TABLE_STRATEGIES]
 CERT_POLICIES = []
@@ -212,8 +214,17 @@ def all_outputs():
         + [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")]
         + [f"{R}/tables/risk.{ext}" for ext in ("csv", "md")]
         + ([f"{R}/tables/subsets.{ext}" for ext in ("csv", "md")] + [f"{R}/figures/subsets.{ext}" for ext in
-                                                                     ("pdf", "png")] if SUBSET_SIZES else [])
+                                                                     ("pdf", "png")] if SUBSET_JOBS else [])
     )
+
+
+def subset_job_file(size, last):
+    return f"{R}/subsets/size{size}_last{last}.csv"
+
+
+def subset_job_seeds(wildcards):
+    """The members a subsets job loads: every seed up to its highest."""
+    return [s for s in SEEDS if s <= int(wildcards.last)]
 
 
 def risk_inputs(wildcards):

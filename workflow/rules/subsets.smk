@@ -3,16 +3,17 @@
 
 
 rule subset_cells:
-    """Algorithm 2 for every subset of one size."""
+    """Algorithm 2 for every subset of one size whose highest seed is ``last``."""
     input:
-        members=[member_file(s) for s in SEEDS],
-        calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
+        members=lambda wc: [member_file(s) for s in subset_job_seeds(wc)],
+        calibrations=lambda wc: [f"{R}/calibration/seed{s}.csv" for s in subset_job_seeds(wc)],
     output:
-        f"{R}/subsets/size{{size}}.csv",
+        subset_job_file("{size}", "{last}"),
     wildcard_constraints:
         size=r"\d+",
+        last=r"\d+",
     params:
-        seeds=SEEDS,
+        seeds=subset_job_seeds,
         alpha=float(TABLE_ALPHA),
         trials=TRIALS,
         evaluation_seed=config["evaluation"]["seed"],
@@ -24,9 +25,9 @@ rule subset_cells:
         device=DEVICE,
         code=library_code("hjcp.jobs:subset_cells_job"),
     log:
-        f"{R}/logs/subsets/size{{size}}.log",
+        f"{R}/logs/subsets/size{{size}}_last{{last}}.log",
     benchmark:
-        f"{R}/benchmarks/subsets/size{{size}}.tsv"
+        f"{R}/benchmarks/subsets/size{{size}}_last{{last}}.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"
@@ -37,7 +38,7 @@ rule subset_cells:
 rule subsets_table:
     """Every subset's ensemble against its members: the table and its figure."""
     input:
-        cells=[f"{R}/subsets/size{n}.csv" for n in SUBSET_SIZES],
+        cells=[subset_job_file(n, last) for n, last in SUBSET_JOBS],
         members=[cell_file(f"member{s}", TABLE_ALPHA) for s in SEEDS],
         selection=[f"{R}/eval/selection/member{s}/alpha{TABLE_ALPHA}.csv" for s in SEEDS],
     output:

@@ -60,6 +60,7 @@ properties:
       actor_lr: {type: number, exclusiveMinimum: 0}
       critic_lr: {type: number, exclusiveMinimum: 0}
       weight_decay: {type: number, minimum: 0}
+      fused_adamw: {description: "torch's fused AdamW kernel (the same update up to rounding, faster)", type: boolean}
       lr_schedule: {type: string, enum: [constant, cosine]}
       lr_final_fraction: {type: number, minimum: 0, maximum: 1}
       tau: {type: number, minimum: 0, maximum: 1}
