@@ -218,6 +218,12 @@ def all_outputs():
     )
 
 
+def train_priority(wildcards):
+    """Above every other rule (calibrate has 1), and highest for the lowest seed."""
+    ordered = sorted(SEEDS)
+    return 2 + len(ordered) - 1 - ordered.index(int(wildcards.seed))
+
+
 def subset_job_file(size, last):
     return f"{R}/subsets/size{size}_last{last}.csv"
 

@@ -13,8 +13,9 @@ rule train:
     benchmark:
         f"{R}/benchmarks/train/seed{{seed}}.tsv"
     threads: 1
-    # Members gate every later stage, so a free core trains the next one before it does anything else.
-    priority: 2
+    # Members gate every later stage, so a free core trains the next one before it does anything else; they
+    # train in seed order, so that the subsets jobs without the highest seeds start while those train.
+    priority: train_priority
     conda:
         "../envs/hjcp.yaml"
     resources:
