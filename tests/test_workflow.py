@@ -59,6 +59,21 @@ def test_default_dry_run_job_counts(fresh):
     assert counts["subset_cells"] == sum(n_seeds - k + 1 for k in range(2, n_seeds + 1))
 
 
+def test_members_train_in_seed_order_before_anything_else(fresh):
+    out = snakemake("-n", "all", cwd=fresh).stdout
+    priority = {}
+    for rule, block in re.findall(r"^rule (\w+):\n((?:    .*\n)+)", out, flags=re.M):
+        found = re.search(r"^    priority: (\d+)$", block, flags=re.M)
+        if rule == "train":
+            priority[int(re.search(r"wildcards: seed=(\d+)", block).group(1))] = int(found.group(1))
+        elif found:
+            assert rule == "calibrate" and int(found.group(1)) == 1, block
+    seeds = sorted(priority)
+    assert seeds == [1, 2, 3, 4, 5]
+    assert [priority[s] for s in seeds] == sorted(priority.values(), reverse=True)  # seed 1 first
+    assert len(set(priority.values())) == 5 and min(priority.values()) > 1  # each above calibrate's 1
+
+
 def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
     counts = planned("all", "--configfile", "configs/double_integrator.yaml", cwd=fresh)
     assert counts["known_answer"] == 1 and counts["train"] == 3
