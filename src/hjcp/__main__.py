@@ -72,8 +72,10 @@ def _train(args) -> int:
     except ValueError as exc:
         raise ConfigError(f"--config {args.config}: {exc}") from None
     train_cfg["device"] = resolve_device(config["device"])
+    from hjcp.jobs import pin_torch
     from hjcp.training import train_member
 
+    pin_torch()
     try:
         train_member(args.seed, train_cfg, out, csv=csv, env_options=config["env"])
     except TrainingDivergedError as exc:
@@ -86,8 +88,9 @@ def _calibrate(args) -> int:
     out = writable_file("--out", args.out)
     (member,) = _existing("--member", [args.member])
     config = _config(args.config)
-    from hjcp.jobs import calibrate_job
+    from hjcp.jobs import calibrate_job, pin_torch
 
+    pin_torch()
     calibrate_job(member, out, seed=args.seed, n_cal=config["calibration"]["n_cal"],
                   horizon=config["calibration"]["horizon"], env=config["env"], device=config["device"])
     return 0
@@ -115,8 +118,9 @@ def _evaluate(args) -> int:
     out = writable_file("--out", args.out)
     members, quantiles = _policy(args)
     config = _config(args.config)
-    from hjcp.jobs import evaluate_job
+    from hjcp.jobs import evaluate_job, pin_torch
 
+    pin_torch()
     evaluate_job(args.controller, members, quantiles, out, alpha=args.alpha, trials=config["evaluation"]["trials"],
                  seed=config["evaluation"]["seed"], env=config["env"], device=config["device"])
     return 0
@@ -126,8 +130,9 @@ def _certify(args) -> int:
     out = writable_file("--out", args.out)
     members, quantiles = _policy(args)
     config = _config(args.config)
-    from hjcp.jobs import certify_job
+    from hjcp.jobs import certify_job, pin_torch
 
+    pin_torch()
     c = config["certify"]
     certify_job(args.controller, members, quantiles, out, alpha=args.alpha, n_cert=c["n_cert"], delta=c["delta"],
                 seed=c["seed"], env=config["env"], device=config["device"])

@@ -23,6 +23,19 @@ TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "evaluate_s
                "known_answer", "coverage_fresh", "joint_residuals", "coverage_audit", "risk", "subset_cells"}
 
 
+# Every workflow rule that runs torch has `threads: 1`; `hjcp train|calibrate|evaluate|certify` pin the same.
+JOB_THREADS = 1
+
+
+def pin_torch(threads: int = JOB_THREADS) -> None:
+    """The numerics every job runs under. A matmul's reduction order follows the thread count, and denormals
+    change results where they occur, so a job run by hand must pin both, as the workflow does, to give its bytes."""
+    import torch
+
+    torch.set_num_threads(threads)
+    torch.set_flush_denormal(True)
+
+
 @contextlib.contextmanager
 def job(snakemake):
     """Send the job's output to its log and pin torch to the rule's threads."""
@@ -30,10 +43,7 @@ def job(snakemake):
     log_path.parent.mkdir(parents=True, exist_ok=True)
     with open(log_path, "w") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
         if snakemake.rule in TORCH_RULES:
-            import torch
-
-            torch.set_num_threads(int(snakemake.threads))
-            torch.set_flush_denormal(True)
+            pin_torch(int(snakemake.threads))
         try:
             yield
         except BaseException:
