@@ -384,8 +384,12 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
 
     ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells") for p in inputs], ignore_index=True)
     # The jobs split the subsets by size and highest seed; the table lists them by size, then in order.
-    ensembles = ensembles.sort_values("subset", key=lambda labels: labels.map(
-        lambda label: (len(parse_subset(label)), parse_subset(label))), kind="stable", ignore_index=True)
+    def by_size_then_seeds(label):
+        seeds = parse_subset(label)
+        return len(seeds), seeds
+
+    ensembles = ensembles.sort_values("subset", key=lambda labels: labels.map(by_size_then_seeds), kind="stable",
+                                      ignore_index=True)
     table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation)
     markdown = summary_markdown(table)
     write_csv_markdown(out_stem, table, markdown)
