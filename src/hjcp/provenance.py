@@ -105,8 +105,25 @@ def _function_closure(module: str, functions: set[str]) -> list[ast.stmt]:
     return imports + [s for s in tree.body if id(s) in chosen]
 
 
-def _closure(entries: tuple[str, ...]) -> dict[str, list[ast.stmt]]:
+@functools.cache
+def _reached_part(name: str, functions: frozenset[str] | None) -> tuple[tuple[ast.stmt, ...], str, frozenset[str]]:
+    """One module's reached statements (all of them where ``functions`` is None), their dump, and what they import.
+
+    Cached because a Snakefile asks for some thirty digests whose closures share most modules: each module is
+    copied, stripped and dumped once per process instead of once per rule.
+    """
+    body = _module_tree(name)[1].body if functions is None else _function_closure(name, set(functions))
+    stmts = tuple(_strip_docstrings(ast.Module(body=copy.deepcopy(body), type_ignores=[])).body)
+    imported = frozenset().union(*(_imported_modules(stmt, name) for stmt in stmts))
+    return stmts, "\n".join(ast.dump(s) for s in stmts), imported
+
+
+def _closure(entries: tuple[str, ...]) -> dict[str, tuple[ast.stmt, ...]]:
     """Module name -> the statements of it that ``entries`` can reach (docstrings dropped)."""
+    return {name: part[0] for name, part in _reached_parts(entries).items()}
+
+
+def _reached_parts(entries: tuple[str, ...]) -> dict[str, tuple[tuple[ast.stmt, ...], str, frozenset[str]]]:
     functions: dict[str, set[str]] = {}
     whole = set()
     for entry in entries:
@@ -115,20 +132,15 @@ def _closure(entries: tuple[str, ...]) -> dict[str, list[ast.stmt]]:
             functions.setdefault(module, set()).add(function)
         else:
             whole.add(module)
-    reached: dict[str, list[ast.stmt]] = {}
+    reached = {}
     todo = [*functions, *whole, PACKAGE]
     while todo:
         name = todo.pop()
         if name in reached:
             continue
-        if name in functions and name not in whole:
-            body = _function_closure(name, functions[name])
-        else:
-            body = _module_tree(name)[1].body
-        tree = _strip_docstrings(ast.Module(body=copy.deepcopy(body), type_ignores=[]))
-        reached[name] = tree.body
-        for stmt in tree.body:
-            todo += sorted(_imported_modules(stmt, name) - set(reached))
+        partial = name in functions and name not in whole
+        reached[name] = _reached_part(name, frozenset(functions[name]) if partial else None)
+        todo += sorted(reached[name][2] - set(reached))
     return reached
 
 
@@ -143,8 +155,8 @@ def code_digest(*entries: str) -> str:
     checkpoints).
     """
     digest = hashlib.sha256()
-    for name, body in sorted(_closure(entries).items()):
-        digest.update(name.encode() + b"\0" + "\n".join(ast.dump(s) for s in body).encode() + b"\0")
+    for name, (_, dumped, _) in sorted(_reached_parts(entries).items()):
+        digest.update(name.encode() + b"\0" + dumped.encode() + b"\0")
     return digest.hexdigest()[:16]
 
 
