@@ -81,6 +81,32 @@ def test_single_follows_the_box_not_the_prose_on_release():
     assert f.decide(state_with([(-0.2, 0.3)])).source.tolist() == [-1]
 
 
+def test_committed_falls_back_on_the_member_that_released_nominal():
+    f = EnsembleFilter(members(3), [0.0, 0.0, 0.0], "committed")
+    f.reset(2)
+    # trial 0: member 1 vouches for nominal (the largest positive bound); trial 1: nobody does, member 2 acts
+    assert f.decide(state_with([(-3.0, 0.4, 0.1), (-3.0, -2.0, -0.5)])).source.tolist() == [-1, 2]
+    # now member 0's bound is the largest: trial 0 falls back on member 1, which released it; trial 1 keeps 2
+    d = f.decide(state_with([(-0.1, -2.0, -0.5), (-0.1, -2.0, -1.0)]))
+    assert d.source.tolist() == [1, 2]
+    assert d.action[0].tolist() == pytest.approx([-0.9, 0.2])
+    # a release by member 0 moves trial 0's commitment to it; single would have chosen member 2 afresh
+    assert f.decide(state_with([(0.3, -2.0, 0.2), (0.3, -2.0, 0.2)])).source.tolist() == [-1, -1]
+    assert f.decide(state_with([(-1.0, -2.0, -0.5), (-1.0, -2.0, -0.5)])).source.tolist() == [0, 0]
+    single = EnsembleFilter(members(3), [0.0, 0.0, 0.0], "single")
+    single.reset(1)
+    single.decide(state_with([(0.3, -2.0, 0.2)]))
+    assert single.decide(state_with([(-1.0, -2.0, -0.5)])).source.tolist() == [2]
+
+
+def test_committed_is_algorithm1_with_one_member():
+    x = state_with([(-1.0,), (0.4,), (-0.2,)])
+    f = EnsembleFilter(members(1), [0.0], "committed")
+    f.reset(3)
+    assert f.decide(x).source.tolist() == [0, -1, 0]
+    assert f.decide(x[[1, 0, 2]]).source.tolist() == [-1, 0, 0]
+
+
 def test_quantiles_shift_each_member_bound():
     # raw values 1.0 and 0.8, quantiles 1.5 and 0.2 -> bounds -0.5 and 0.6: nominal
     f = EnsembleFilter(members(2), [1.5, 0.2], "multiple")

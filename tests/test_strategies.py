@@ -108,3 +108,8 @@ def test_table1_gets_a_column_per_mode_with_the_papers_numbers_beside_its_own_mo
     assert "| ensemble 1-2 multiple, joint |" in table1_markdown(t)
     tex = table1_latex(t)
     assert r"\texttt{multiple, joint}" in tex and r"\multicolumn{3}{c}{Ensemble 1-2}" in tex
+
+
+def test_only_a_sticky_strategy_can_commit():
+    with pytest.raises(ValueError, match="'eager'.*only a sticky strategy"):
+        Strategy("eager", "commits without keeping a member", lambda bounds, best, active: best, False, commits=True)

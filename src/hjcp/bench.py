@@ -253,8 +253,8 @@ def bench_risk(args) -> None:
         return make
 
     policies = {f"member{s}": policy([s], "multiple") for s in args.seeds}
-    for strategy in STRATEGIES:
-        for mode in MODES:
+    for strategy in args.strategies:
+        for mode in args.modes:
             policies[f"ensemble{subset_label(args.seeds)}_{strategy} {mode}"] = policy(list(args.seeds), strategy, mode)
     rows = []
     for name, make in policies.items():
@@ -327,14 +327,13 @@ def bench_coverage(args) -> None:
 
 def bench_ensembles(args) -> None:
     """The workflow's subsets stage (hjcp.subsets) at any trial count: every subset of two or more members at one
-    alpha, both strategies, every calibration mode, against its mean member and its best member (Table 2's rule
-    on the selection stream, both rates on the evaluation stream). The streams are the workflow's, so its
-    1,000 trials are the first 1,000 here."""
+    alpha, every strategy, every calibration mode (or those of --subsets, --strategies and --modes), against its
+    mean member and its best member (Table 2's rule on the selection stream, both rates on the evaluation stream).
+    The streams are the workflow's, so its 1,000 trials are the first 1,000 here."""
     import pandas as pd
 
     from hjcp.conformal import conformal_quantile
-    from hjcp.ensemble_calibration import MODES
-    from hjcp.evaluation import initial_states, outcome_frame, parse_controller, subset_label
+    from hjcp.evaluation import initial_states, outcome_frame, parse_controller, parse_subset, subset_label
     from hjcp.subsets import all_subsets, compare, evaluate_subsets, summary_markdown
 
     env = Highway()
@@ -344,16 +343,21 @@ def bench_ensembles(args) -> None:
     cells = {name: pd.concat([outcome_frame(parse_controller(f"member{s}"), simulate(
         env, EnsembleFilter([members[s]], [conformal_quantile(scores[s], args.alpha)], env=env), x0), args.alpha)
         for s in seeds]) for name, x0 in streams.items()}
-    ensembles = evaluate_subsets(env, members, scores, all_subsets(seeds), args.alpha, streams["evaluation"],
-                                 strategies=list(STRATEGIES), modes=list(MODES), n_joint=args.n_joint)
+    subsets = [parse_subset(label) for label in args.subsets] if args.subsets else all_subsets(seeds)
+    outside = sorted({s for subset in subsets for s in subset} - set(seeds))
+    if outside:
+        raise SystemExit(f"--subsets name seeds {outside} that are not in --seeds {seeds}")
+    ensembles = evaluate_subsets(env, members, scores, subsets, args.alpha, streams["evaluation"],
+                                 strategies=args.strategies, modes=args.modes, n_joint=args.n_joint)
     table = compare(ensembles, cells["evaluation"], cells["selection"], args.max_violation)
     if args.save_table:
         table.to_csv(args.save_table, index=False)
     markdown = summary_markdown(table)
     print(markdown[: markdown.index("| subset |")])
     pd.set_option("display.width", 250)
-    full = table[table.subset == subset_label(seeds)]
-    print(f"the full ensemble {subset_label(seeds)} (best member {full.best_member.iloc[0]}):")
+    largest = subset_label(max(subsets, key=len))
+    full = table[table.subset == largest]
+    print(f"the largest ensemble {largest} (best member {full.best_member.iloc[0]}):")
     print(full.drop(columns=["size", "alpha"]).round(4).to_string(index=False))
 
 
@@ -399,6 +403,14 @@ def _member_flags(parser, n_cal: bool = False) -> None:
     if n_cal:
         parser.add_argument("--n-cal", type=int, default=10_000, help="calibration trajectories per member")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+
+
+def _configuration_flags(parser) -> None:
+    """The ensemble configurations a command measures: strategies and calibration modes, all by default."""
+    from hjcp.ensemble_calibration import MODES
+
+    parser.add_argument("--strategies", nargs="+", default=list(STRATEGIES), choices=list(STRATEGIES))
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
 
 
 def _calibrated_members(args, env) -> tuple[dict, dict]:
@@ -520,13 +532,15 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--trials", type=int, default=2000, help="deployment trials")
     c.add_argument("--save-table", default=None)
     c.set_defaults(run=bench_coverage)
-    e = sub.add_parser("ensembles", help="every subset's ensemble, both strategies, every mode, vs its best member")
+    e = sub.add_parser("ensembles", help="every subset's ensemble, every strategy and mode, vs its best member")
     _member_flags(e, n_cal=True)
     e.add_argument("--alpha", type=float, default=PAPER_ALPHA)
     e.add_argument("--max-violation", type=float, default=MAX_VIOLATION, help="the best-member rule's bound")
     e.add_argument("--trials", type=int, default=2000)
     e.add_argument("--n-joint", type=int, default=2000, help="states of each subset's joint calibration (the "
                    "workflow's subsets.n_joint)")
+    e.add_argument("--subsets", nargs="+", default=None, help="labels such as 1-5 or 1+3 (default: all 26)")
+    _configuration_flags(e)
     e.add_argument("--save-table", default=None)
     e.set_defaults(run=bench_ensembles)
     f = sub.add_parser("failures", help="the full ensemble's failures where every member alone passes, in counts")
@@ -561,6 +575,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--delta", type=float, default=0.05)
     r.add_argument("--trials", type=int, default=2000, help="selection trials")
     r.add_argument("--n-cert", type=int, default=2000, help="fresh certification trials")
+    _configuration_flags(r)
     r.set_defaults(run=bench_risk)
     return parser
 

@@ -22,7 +22,9 @@ class EnsembleFilter(Controller):
     * otherwise ``multiple`` lets ``argmax_j v_j`` act, re-chosen every step,
       and ``single`` keeps the member that became active at the first unsafe
       step until the next release, choosing ``argmax_j v_j`` only when none is
-      active.
+      active; ``committed`` (ours) is ``single`` except that a release makes the
+      member that vouched for pi_nom, ``argmax_j v_j``, the active one, so the
+      member that acts next is the one whose bound allowed the nominal step.
 
     This follows the algorithm box. The paper's prose describes ``single``'s
     release differently: there the active member ``j*`` is kept until *its
@@ -30,7 +32,7 @@ class EnsembleFilter(Controller):
     member's positive bound hands control back to pi_nom. The two differ only
     on steps where some other member, not ``j*``, judges the nominal step safe.
 
-    A sticky strategy (``single``) keeps its active member per trial; ``reset(n)`` clears it.
+    A sticky strategy (``single``, ``committed``) keeps its active member per trial; ``reset(n)`` clears it.
     Ties in the argmax go to the lowest member index. A quantile of ``+inf``
     (the conformal rank exceeded the calibration set) makes that member's
     bound ``-inf``: it never vouches for pi_nom.
@@ -39,7 +41,7 @@ class EnsembleFilter(Controller):
     ----------
     members: objects with ``value(x) -> (n,)`` and ``action(x) -> (n, 2)``.
     quantiles: one calibrated ``q_hat_j(alpha)`` per member.
-    strategy: a name in ``hjcp.strategies.STRATEGIES`` (``"single"``, ``"multiple"``).
+    strategy: a name in ``hjcp.strategies.STRATEGIES`` (``"multiple"``, ``"single"``, ``"committed"``).
     env: supplies pi_nom and the one-step prediction ``f`` (an ``hjcp.systems.Env``).
         Defaults to the first member's ``env`` attribute when it has one, else ``Highway()``.
     """
@@ -90,7 +92,8 @@ class EnsembleFilter(Controller):
         chosen = self._strategy.choose(bounds, best, self._active_rows(rows, x) if sticky else None)
         source = torch.where(needs_safe, chosen, torch.full_like(chosen, NOMINAL))
         if sticky:
-            self._store_active(rows, source)
+            released = best if self._strategy.commits else torch.full_like(best, NOMINAL)
+            self._store_active(rows, torch.where(needs_safe, chosen, released))
 
         u = u_nom.clone()
         for j, member in enumerate(self.members):

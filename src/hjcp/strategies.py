@@ -22,6 +22,13 @@ class Strategy:
     # (bounds (M, n), best (n,) = argmax_j bounds, active (n,) or None) -> (n,) the member that acts
     choose: Callable
     sticky: bool  # keeps a per-trial active member (``active``: a member index, or < 0 for none)
+    # On a step where pi_nom acts, a committing strategy makes the member whose bound released it (the argmax)
+    # the active one; otherwise a release clears the active member. Only a sticky strategy can commit.
+    commits: bool = False
+
+    def __post_init__(self):
+        if self.commits and not self.sticky:
+            raise ValueError(f"strategy {self.name!r}: only a sticky strategy can commit to a member")
 
 
 def _multiple(bounds, best, active):
@@ -36,6 +43,12 @@ def _single(bounds, best, active):
 STRATEGIES = {s.name: s for s in (
     Strategy("multiple", "the member with the largest calibrated bound acts, re-chosen every step", _multiple, False),
     Strategy("single", "the member chosen at the first unsafe step acts until pi_nom is released", _single, True),
+    # Why: the bound that releases pi_nom is about its own member's pi_safe from x_next, yet the paper's
+    # strategies then fall back on whichever member has the largest bound, so the certificate that allowed
+    # the step is not the policy that follows it. Here the fallback is the member that vouched: each stretch
+    # between releases is that member's own Algorithm 1.
+    Strategy("committed", "the member whose bound last released pi_nom acts until the next release",
+             _single, True, commits=True),
 )}
 
 
