@@ -378,7 +378,9 @@ def bench_failures(args) -> None:
         by_seed = ", ".join(f"member{seeds[j]} {d.releases.get(j, 0)}" for j in range(len(seeds)))
         print(f"{strategy}: {d.trials} of {args.trials} trials fail under the ensemble while every member alone "
               f"passes; in their last {d.window} steps pi_nom was released {d.released_steps} times, by {by_seed}; "
-              f"{d.switches} policy switches and {d.member_changes} changes of the active member over those trials")
+              f"{d.switches} policy switches and {d.member_changes} changes of the active member over those trials; "
+              f"{d.mismatched} of the {d.handoffs} safe steps right after a release were taken by a member other "
+              "than the releasing one")
 
 
 def bench_nominal(args) -> None:

@@ -6,7 +6,8 @@ count which member's bound released pi_nom (the argmax member at
 ``x_next``) on the nominal steps among the last ``window`` steps before the
 failure, how often control switched between policies, and how often the
 active safe member changed (consecutive safe steps of different members,
-with nominal steps between them skipped).
+with nominal steps between them skipped), and how often the member that
+acted right after a release was not the member whose bound released it.
 """
 
 from __future__ import annotations
@@ -42,6 +43,21 @@ def releases(filt: EnsembleFilter, states: torch.Tensor, sources: torch.Tensor, 
     return Counter(int(j) for j in bounds.argmax(0))
 
 
+def handoffs(filt: EnsembleFilter, states: torch.Tensor, sources: torch.Tensor, last: int) -> tuple[int, int]:
+    """In one trial's first ``last`` steps: the safe steps that follow a nominal one, and how many of them a
+    member other than the one whose bound released that nominal step acted on.
+
+    The second count is the certificate gap: the release at step ``t - 1`` said that ``states[t]`` is safe
+    under the releasing member's own pi_safe, and at step ``t`` another member's pi_safe acted instead.
+    """
+    steps = [t for t in range(1, last) if int(sources[t]) >= 0 and int(sources[t - 1]) == NOMINAL]
+    if not steps:
+        return 0, 0
+    index = torch.tensor(steps)
+    releaser = filt.lower_bounds(states[index]).argmax(0)
+    return len(steps), int((sources[index] != releaser).sum())
+
+
 @dataclass(frozen=True)
 class Diagnosis:
     trials: int  # trials the ensemble fails and every member passes
@@ -50,6 +66,8 @@ class Diagnosis:
     switches: int  # changes of the acting policy, over the diagnosed trials
     member_changes: int  # changes of the active safe member, over the diagnosed trials
     window: int
+    handoffs: int = 0  # safe steps right after a nominal one, over the diagnosed trials
+    mismatched: int = 0  # of those, the steps where a member other than the releasing one acted
 
 
 @torch.inference_mode()
@@ -61,12 +79,15 @@ def diagnose(env, ensemble: EnsembleFilter, members: Sequence[EnsembleFilter], x
     for m in members:
         alone_pass &= ~simulate(env, m, x0).violated
     picked = (out.violated & alone_pass).nonzero().squeeze(1)
-    total, released, member_changes = Counter(), 0, 0
+    total, released, member_changes, handed, mismatched = Counter(), 0, 0, 0, 0
     for i in picked.tolist():
         end = int(out.steps[i])  # the failure is the state after the last step
         counts = releases(ensemble, out.states[:, i], out.sources[:, i], end - window, end)
         total.update(counts)
         released += sum(counts.values())
         member_changes += active_member_changes(out.sources[:end, i])
+        h, m = handoffs(ensemble, out.states[:, i], out.sources[:, i], end)
+        handed, mismatched = handed + h, mismatched + m
     return Diagnosis(trials=int(picked.numel()), releases=total, released_steps=released,
-                     switches=int(out.switches[picked].sum()), member_changes=member_changes, window=window)
+                     switches=int(out.switches[picked].sum()), member_changes=member_changes, window=window,
+                     handoffs=handed, mismatched=mismatched)
