@@ -107,6 +107,29 @@ def test_committed_is_algorithm1_with_one_member():
     assert f.decide(x[[1, 0, 2]]).source.tolist() == [-1, 0, 0]
 
 
+def test_unanimous_releases_only_when_every_member_vouches():
+    x = state_with([(0.2, -0.1, 0.3), (0.2, 0.1, 0.3), (-0.5, -0.2, -0.4)])
+    paper, unanimous = (EnsembleFilter(members(3), [0.0, 0.0, 0.0], s) for s in ("multiple", "unanimous"))
+    assert paper.decide(x).source.tolist() == [-1, -1, 1]
+    assert unanimous.decide(x).source.tolist() == [2, -1, 1]  # one doubting member: the argmax's pi_safe acts
+
+
+def test_confident_chooses_by_each_members_bound_at_the_current_state():
+    from hjcp.env import V_F, Y_E
+
+    x = state_with([(0.0,)])
+    dy = (Highway().step(x, nominal_action(x))[0, Y_E] - x[0, Y_E]).item()  # y_e moves forward under pi_nom
+    assert dy > 0.01
+    moving = ColumnMember(Y_E, 0.1, offset=x[0, Y_E].item() + dy + 0.5)  # -0.5 at x_next, -0.5 - dy at x
+    steady = ColumnMember(V_F, 0.2)  # the same value at x and x_next, set between the two
+    x[0, V_F] = -0.5 - dy / 2
+    paper, confident = (EnsembleFilter([moving, steady], [0.0, 0.0], s) for s in ("multiple", "confident"))
+    assert paper.decide(x).source.tolist() == [0]
+    assert confident.decide(x).source.tolist() == [1]
+    x[0, V_F] = 0.1  # a vouching member releases pi_nom under either strategy
+    assert confident.decide(x).source.tolist() == [-1] == paper.decide(x).source.tolist()
+
+
 def test_quantiles_shift_each_member_bound():
     # raw values 1.0 and 0.8, quantiles 1.5 and 0.2 -> bounds -0.5 and 0.6: nominal
     f = EnsembleFilter(members(2), [1.5, 0.2], "multiple")

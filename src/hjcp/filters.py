@@ -24,7 +24,11 @@ class EnsembleFilter(Controller):
       step until the next release, choosing ``argmax_j v_j`` only when none is
       active; ``committed`` (ours) is ``single`` except that a release makes the
       member that vouched for pi_nom, ``argmax_j v_j``, the active one, so the
-      member that acts next is the one whose bound allowed the nominal step.
+      member that acts next is the one whose bound allowed the nominal step;
+      ``unanimous`` (ours) is ``multiple`` except that pi_nom acts only when
+      ``min_j v_j > 0``; ``confident`` (ours) is ``multiple`` except that the
+      member that acts is ``argmax_j V_j(x) - q_j``, the one whose bound on its
+      own pi_safe from the current state is largest.
 
     This follows the algorithm box. The paper's prose describes ``single``'s
     release differently: there the active member ``j*`` is kept until *its
@@ -87,9 +91,14 @@ class EnsembleFilter(Controller):
         u_nom = self.env.nominal_action(x)
         bounds = self.lower_bounds(self.env.step(x, u_nom))
         best_bound, best = bounds.max(dim=0)
-        needs_safe = ~(best_bound > 0)  # NaN bounds count as unsafe
+        release = self._strategy.release
+        needs_safe = ~((best_bound if release is None else release(bounds)) > 0)  # NaN bounds count as unsafe
         sticky = self._strategy.sticky
-        chosen = self._strategy.choose(bounds, best, self._active_rows(rows, x) if sticky else None)
+        if self._strategy.choose_here:  # each member's bound on its own pi_safe from x, not on pi_nom's x_next
+            here = self.lower_bounds(x)
+            chosen = self._strategy.choose(here, here.argmax(dim=0), self._active_rows(rows, x) if sticky else None)
+        else:
+            chosen = self._strategy.choose(bounds, best, self._active_rows(rows, x) if sticky else None)
         source = torch.where(needs_safe, chosen, torch.full_like(chosen, NOMINAL))
         if sticky:
             released = best if self._strategy.commits else torch.full_like(best, NOMINAL)

@@ -22,6 +22,12 @@ class Strategy:
     # (bounds (M, n), best (n,) = argmax_j bounds, active (n,) or None) -> (n,) the member that acts
     choose: Callable
     sticky: bool  # keeps a per-trial active member (``active``: a member index, or < 0 for none)
+    # (bounds (M, n)) -> (n,): pi_nom acts where this is > 0. The paper's rule is the largest bound (any member
+    # vouches); a stricter rule is a smaller aggregate.
+    release: Callable | None = None  # None: the largest bound
+    # Choose among the bounds at the current state x, V_j(x) - q_j (each member's own pi_safe from here),
+    # instead of at pi_nom's x_next.
+    choose_here: bool = False
     # On a step where pi_nom acts, a committing strategy makes the member whose bound released it (the argmax)
     # the active one; otherwise a release clears the active member. Only a sticky strategy can commit.
     commits: bool = False
@@ -39,6 +45,10 @@ def _single(bounds, best, active):
     return best.where(active < 0, active)  # keep the active member; choose the argmax only when none is
 
 
+def _every_member(bounds):
+    return bounds.min(dim=0).values
+
+
 # In the paper's order, which the tables and figures follow.
 STRATEGIES = {s.name: s for s in (
     Strategy("multiple", "the member with the largest calibrated bound acts, re-chosen every step", _multiple, False),
@@ -49,6 +59,15 @@ STRATEGIES = {s.name: s for s in (
     # between releases is that member's own Algorithm 1.
     Strategy("committed", "the member whose bound last released pi_nom acts until the next release",
              _single, True, commits=True),
+    # Why: the argmax release lets the member that overestimates most hand control to pi_nom, and each bound
+    # holds alone with probability 1 - alpha. Here every member must vouch, so pi_nom acts only where the
+    # bound of each member, and hence of at least one whose bound holds, says x_next is safe.
+    Strategy("unanimous", "pi_nom acts only when every member's bound vouches for it; otherwise as multiple",
+             _multiple, False, release=_every_member),
+    # Why: the paper's argmax ranks members by their bound on pi_nom's next state, which says nothing of how
+    # safe each member's own pi_safe is from here; V_j(x) = Q_j(x, pi_safe_j(x)) is that.
+    Strategy("confident", "the member whose bound on its own pi_safe from the current state is largest acts",
+             _multiple, False, choose_here=True),
 )}
 
 
