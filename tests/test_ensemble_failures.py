@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from conftest import ColumnMember
@@ -82,3 +83,21 @@ def test_a_committed_ensemble_never_hands_a_release_to_another_member():
         totals[strategy] = tuple(map(sum, zip(*counts)))
     assert totals["committed"][0] > 50 and totals["committed"][1] == 0
     assert totals["multiple"][1] > totals["multiple"][0] / 2  # the paper's strategy hands most of them over
+
+
+def test_split_filter_is_the_papers_ensemble_or_one_members_algorithm1_at_its_ends():
+    from hjcp.ensemble_failures import SplitFilter
+
+    env = Highway()
+    ensemble = [Moving(Y_E, -1.0, 3.0, 0.3), Moving(Y_E, 0.0, -0.01, -0.3), ColumnMember(X_F, 0.7, offset=0.5)]
+    x = env.sample_initial(400, generator=stream("test", 7))
+    paper = EnsembleFilter(ensemble, [0.1, 0.0, 0.2], "multiple", env=env).decide(x)
+    split = SplitFilter(ensemble, [0.1, 0.0, 0.2], env=env).decide(x)
+    assert torch.equal(paper.source, split.source) and torch.equal(paper.action, split.action)
+    assert 0 < int((paper.source == -1).sum()) < 400  # both kinds of step occur
+    for j, q in enumerate([0.1, 0.0, 0.2]):
+        alone = EnsembleFilter([ensemble[j]], [q], env=env).decide(x)
+        own = SplitFilter(ensemble, [0.1, 0.0, 0.2], release=j, fallback=j, env=env).decide(x)
+        assert torch.equal(alone.source == -1, own.source == -1) and torch.equal(alone.action, own.action)
+    with pytest.raises(ValueError, match="fallback = 3 names no member of 3"):
+        SplitFilter(ensemble, [0.0] * 3, fallback=3, env=env)

@@ -372,8 +372,21 @@ def bench_failures(args) -> None:
     members = [loaded[s] for s in seeds]
     qs = [conformal_quantile(scores[s], args.alpha) for s in seeds]
     x0 = env.sample_initial(args.trials, generator=stream("evaluation", 0))
+    if args.decompose:
+        from hjcp.conformal import wilson_interval
+        from hjcp.ensemble_failures import decompose
+
+        print(f"Algorithm 2's two choices apart, alpha {args.alpha:g}, {args.trials} trials (95% Wilson intervals); "
+              "'any' and 'argmax' are the paper's multiple")
+        for row in decompose(env, members, qs, x0):
+            name = lambda j, paper: paper if j is None else f"member{seeds[j]}"  # noqa: E731
+            lo, hi = wilson_interval(row["violated"], row["trials"])
+            print(f"release {name(row['release'], 'any'):>8}, fallback {name(row['fallback'], 'argmax'):>8}: "
+                  f"violation {row['violated'] / row['trials']:.4f} [{lo:.4f}, {hi:.4f}], success "
+                  f"{row['succeeded'] / row['trials']:.4f}, share of steps on pi_safe {row['safe_share']:.3f}", flush=True)
+        return
     alone = [EnsembleFilter([m], [q], env=env) for m, q in zip(members, qs)]
-    for strategy in STRATEGIES:
+    for strategy in args.strategies:
         d = diagnose(env, EnsembleFilter(members, qs, strategy, env=env), alone, x0, args.window)
         by_seed = ", ".join(f"member{seeds[j]} {d.releases.get(j, 0)}" for j in range(len(seeds)))
         print(f"{strategy}: {d.trials} of {args.trials} trials fail under the ensemble while every member alone "
@@ -550,6 +563,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--alpha", type=float, default=PAPER_ALPHA)
     f.add_argument("--window", type=int, default=10, help="steps before the failure whose releases are counted")
     f.add_argument("--trials", type=int, default=2000)
+    f.add_argument("--strategies", nargs="+", default=list(STRATEGIES), choices=list(STRATEGIES))
+    f.add_argument("--decompose", action="store_true", help="instead: which member's release and which member's "
+                   "pi_safe, apart (hjcp.ensemble_failures.decompose)")
     f.set_defaults(run=bench_failures)
     g = sub.add_parser("actor-gap", help="how far each pi_safe is from maximising its own critic, near V = 0")
     g.add_argument("--members", required=True, help="folder of seed{S}.pt")

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import torch
 
-from hjcp.controller import NOMINAL
+from hjcp.controller import NOMINAL, Decision
 from hjcp.filters import EnsembleFilter
 from hjcp.rollout import simulate
 
@@ -56,6 +56,44 @@ def handoffs(filt: EnsembleFilter, states: torch.Tensor, sources: torch.Tensor, 
     index = torch.tensor(steps)
     releaser = filt.lower_bounds(states[index]).argmax(0)
     return len(steps), int((sources[index] != releaser).sum())
+
+
+class SplitFilter(EnsembleFilter):
+    """Algorithm 2 with its two choices made separately, to measure which of them fails.
+
+    ``release``: the member whose bound alone decides whether pi_nom acts, or None for the paper's rule (any
+    member's bound, the argmax). ``fallback``: the member whose pi_safe acts otherwise, or None for the paper's
+    ``multiple`` (the argmax, re-chosen every step). ``SplitFilter(m, q)`` is the ``multiple`` ensemble, and
+    ``release = fallback = j`` is member j's Algorithm 1.
+    """
+
+    def __init__(self, members, quantiles, *, release: int | None = None, fallback: int | None = None, env=None):
+        super().__init__(members, quantiles, "multiple", env=env)
+        for name, j in (("release", release), ("fallback", fallback)):
+            if j is not None and not 0 <= j < len(self.members):
+                raise ValueError(f"{name} = {j} names no member of {len(self.members)}")
+        self.release, self.fallback = release, fallback
+
+    def decide(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> Decision:
+        u_nom = self.env.nominal_action(x)
+        bounds = self.lower_bounds(self.env.step(x, u_nom))
+        vouch = bounds.max(dim=0).values if self.release is None else bounds[self.release]
+        chosen = bounds.argmax(dim=0) if self.fallback is None else torch.full_like(vouch, self.fallback, dtype=torch.long)
+        source = torch.where(vouch > 0, torch.full_like(chosen, NOMINAL), chosen)
+        return Decision(self._actions(x, u_nom, source), source)
+
+
+def decompose(env, members: Sequence, quantiles: Sequence[float], x0: torch.Tensor) -> list[dict]:
+    """Violation and success of each split: any member's release with each member's pi_safe as the one
+    fallback, and each member's release with the paper's argmax fallback (common initial states)."""
+    rows = []
+    splits = [(None, j) for j in range(len(members))] + [(j, None) for j in range(len(members))]
+    for release, fallback in splits:
+        out = simulate(env, SplitFilter(members, quantiles, release=release, fallback=fallback, env=env), x0)
+        rows.append({"release": release, "fallback": fallback, "violated": int(out.violated.sum()),
+                     "succeeded": int(out.success.sum()), "trials": len(out),
+                     "safe_share": out.safe_steps.sum().item() / max(out.steps.sum().item(), 1)})
+    return rows
 
 
 @dataclass(frozen=True)

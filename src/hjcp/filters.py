@@ -104,12 +104,16 @@ class EnsembleFilter(Controller):
             released = best if self._strategy.commits else torch.full_like(best, NOMINAL)
             self._store_active(rows, torch.where(needs_safe, chosen, released))
 
+        return Decision(self._actions(x, u_nom, source), source)
+
+    def _actions(self, x: torch.Tensor, u_nom: torch.Tensor, source: torch.Tensor) -> torch.Tensor:
+        """pi_nom's action where ``source`` is NOMINAL, member j's pi_safe where it is j (only those rows run it)."""
         u = u_nom.clone()
         for j, member in enumerate(self.members):
             idx = (source == j).nonzero().squeeze(1)
             if idx.numel():
                 u[idx] = member.action(x[idx]).to(u.dtype)
-        return Decision(u, source)
+        return u
 
     def _active_rows(self, rows: torch.Tensor | None, x: torch.Tensor) -> torch.Tensor:
         if self._active is None:
