@@ -81,6 +81,18 @@ def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
     assert counts["table1"] == counts["table2"] == 1
 
 
+def test_a_registered_strategy_named_in_the_config_gets_its_controllers(fresh, tmp_path):
+    # committed is in the registry but not in the default config: naming it is all a user does
+    path = tmp_path / "committed.yaml"
+    path.write_text(yaml.safe_dump({"evaluation": {"strategies": ["multiple", "committed"]}}))
+    outputs = planned_outputs("all", "--configfile", str(path), cwd=fresh)
+    evaluated = {m.group(1) for p in outputs if (m := re.search(r"/eval/cells/(ensemble[^/]+)/", p))}
+    config = yaml.safe_load((ROOT / "config.yaml").read_text())
+    expected = {f"ensemble{sub}_{st}" for sub in config["evaluation"]["subsets"] for st in ("multiple", "committed")}
+    expected |= {f"ensemble1-5_{st}_{mode}" for st in ("multiple", "committed") for mode in ("bonferroni", "joint")}
+    assert evaluated == expected
+
+
 def test_single_table_target_plans_only_what_table1_needs(fresh):
     counts = planned("results/tables/table1.md", cwd=fresh)
     assert set(counts) == {"train", "calibrate", "quantile", "ensemble_quantiles", "joint_residuals", "evaluate",
