@@ -45,7 +45,7 @@ class EnsembleFilter(Controller):
     ----------
     members: objects with ``value(x) -> (n,)`` and ``action(x) -> (n, 2)``.
     quantiles: one calibrated ``q_hat_j(alpha)`` per member.
-    strategy: a name in ``hjcp.strategies.STRATEGIES`` (``"multiple"``, ``"single"``, ``"committed"``).
+    strategy: a name in ``hjcp.strategies.STRATEGIES``: the paper's ``"multiple"`` and ``"single"``, or ours.
     env: supplies pi_nom and the one-step prediction ``f`` (an ``hjcp.systems.Env``).
         Defaults to the first member's ``env`` attribute when it has one, else ``Highway()``.
     """
