@@ -378,12 +378,15 @@ def bench_failures(args) -> None:
 
         print(f"Algorithm 2's two choices apart, alpha {args.alpha:g}, {args.trials} trials (95% Wilson intervals); "
               "'any' and 'argmax' are the paper's multiple")
+        def name(j, paper):
+            return paper if j is None else f"member{seeds[j]}"
+
         for row in decompose(env, members, qs, x0):
-            name = lambda j, paper: paper if j is None else f"member{seeds[j]}"  # noqa: E731
             lo, hi = wilson_interval(row["violated"], row["trials"])
             print(f"release {name(row['release'], 'any'):>8}, fallback {name(row['fallback'], 'argmax'):>8}: "
                   f"violation {row['violated'] / row['trials']:.4f} [{lo:.4f}, {hi:.4f}], success "
-                  f"{row['succeeded'] / row['trials']:.4f}, share of steps on pi_safe {row['safe_share']:.3f}", flush=True)
+                  f"{row['succeeded'] / row['trials']:.4f}, share of steps on pi_safe {row['safe_share']:.3f}",
+                  flush=True)
         return
     alone = [EnsembleFilter([m], [q], env=env) for m, q in zip(members, qs)]
     for strategy in args.strategies:
@@ -420,12 +423,13 @@ def _member_flags(parser, n_cal: bool = False) -> None:
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
 
 
-def _configuration_flags(parser) -> None:
+def _configuration_flags(parser, modes: bool = True) -> None:
     """The ensemble configurations a command measures: strategies and calibration modes, all by default."""
     from hjcp.ensemble_calibration import MODES
 
     parser.add_argument("--strategies", nargs="+", default=list(STRATEGIES), choices=list(STRATEGIES))
-    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
+    if modes:
+        parser.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
 
 
 def _calibrated_members(args, env) -> tuple[dict, dict]:
@@ -563,7 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--alpha", type=float, default=PAPER_ALPHA)
     f.add_argument("--window", type=int, default=10, help="steps before the failure whose releases are counted")
     f.add_argument("--trials", type=int, default=2000)
-    f.add_argument("--strategies", nargs="+", default=list(STRATEGIES), choices=list(STRATEGIES))
+    _configuration_flags(f, modes=False)
     f.add_argument("--decompose", action="store_true", help="instead: which member's release and which member's "
                    "pi_safe, apart (hjcp.ensemble_failures.decompose)")
     f.set_defaults(run=bench_failures)

@@ -18,9 +18,10 @@ from dataclasses import dataclass
 
 import torch
 
-from hjcp.controller import NOMINAL, Decision
+from hjcp.controller import NOMINAL
 from hjcp.filters import EnsembleFilter
 from hjcp.rollout import simulate
+from hjcp.strategies import STRATEGIES, Strategy
 
 
 def active_member_changes(sources: torch.Tensor) -> int:
@@ -68,19 +69,15 @@ class SplitFilter(EnsembleFilter):
     """
 
     def __init__(self, members, quantiles, *, release: int | None = None, fallback: int | None = None, env=None):
-        super().__init__(members, quantiles, "multiple", env=env)
         for name, j in (("release", release), ("fallback", fallback)):
-            if j is not None and not 0 <= j < len(self.members):
-                raise ValueError(f"{name} = {j} names no member of {len(self.members)}")
+            if j is not None and not 0 <= j < len(members):
+                raise ValueError(f"{name} = {j} names no member of {len(members)}")
+        paper = STRATEGIES["multiple"]
+        choose = paper.choose if fallback is None else lambda bounds, best, active: torch.full_like(best, fallback)
+        split = Strategy(f"split(release={release}, fallback={fallback})", "Algorithm 2's two choices apart", choose,
+                         False, release=paper.release if release is None else lambda bounds: bounds[release])
+        super().__init__(members, quantiles, split, env=env)
         self.release, self.fallback = release, fallback
-
-    def decide(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> Decision:
-        u_nom = self.env.nominal_action(x)
-        bounds = self.lower_bounds(self.env.step(x, u_nom))
-        vouch = bounds.max(dim=0).values if self.release is None else bounds[self.release]
-        chosen = bounds.argmax(dim=0) if self.fallback is None else torch.full_like(vouch, self.fallback, dtype=torch.long)
-        source = torch.where(vouch > 0, torch.full_like(chosen, NOMINAL), chosen)
-        return Decision(self._actions(x, u_nom, source), source)
 
 
 def decompose(env, members: Sequence, quantiles: Sequence[float], x0: torch.Tensor) -> list[dict]:

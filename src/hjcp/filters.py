@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import torch
 
 from hjcp.controller import NOMINAL, Controller, Decision, Member
+from hjcp.strategies import Strategy
 from hjcp.strategies import strategy as lookup_strategy
 from hjcp.systems import Env
 
@@ -45,7 +46,8 @@ class EnsembleFilter(Controller):
     ----------
     members: objects with ``value(x) -> (n,)`` and ``action(x) -> (n, 2)``.
     quantiles: one calibrated ``q_hat_j(alpha)`` per member.
-    strategy: a name in ``hjcp.strategies.STRATEGIES``: the paper's ``"multiple"`` and ``"single"``, or ours.
+    strategy: a name in ``hjcp.strategies.STRATEGIES``: the paper's ``"multiple"`` and ``"single"``, or ours;
+        or a ``Strategy`` outside the registry (a diagnostic, such as ``hjcp.ensemble_failures.SplitFilter``'s).
     env: supplies pi_nom and the one-step prediction ``f`` (an ``hjcp.systems.Env``).
         Defaults to the first member's ``env`` attribute when it has one, else ``Highway()``.
     """
@@ -54,7 +56,7 @@ class EnsembleFilter(Controller):
         self,
         members: Sequence[Member],
         quantiles: Sequence[float],
-        strategy: str = "multiple",
+        strategy: str | Strategy = "multiple",
         *,
         env: Env | None = None,
     ):
@@ -66,13 +68,13 @@ class EnsembleFilter(Controller):
             raise ValueError(f"got {len(members)} members but {len(quantiles)} quantiles")
         if any(math.isnan(q) for q in quantiles):
             raise ValueError(f"quantiles must not be NaN, got {quantiles}")
-        self._strategy = lookup_strategy(strategy)
+        self._strategy = strategy if isinstance(strategy, Strategy) else lookup_strategy(strategy)
         for j, m in enumerate(members):
             if not isinstance(m, Member):
                 raise TypeError(f"member {j} ({type(m).__name__}) lacks value(x) and action(x)")
         self.members = members
         self.quantiles = quantiles
-        self.strategy = strategy
+        self.strategy = self._strategy.name
         if env is None:
             from hjcp.env import Highway
 
@@ -94,26 +96,23 @@ class EnsembleFilter(Controller):
         release = self._strategy.release
         needs_safe = ~((best_bound if release is None else release(bounds)) > 0)  # NaN bounds count as unsafe
         sticky = self._strategy.sticky
+        active = self._active_rows(rows, x) if sticky else None
         if self._strategy.choose_here:  # each member's bound on its own pi_safe from x, not on pi_nom's x_next
             here = self.lower_bounds(x)
-            chosen = self._strategy.choose(here, here.argmax(dim=0), self._active_rows(rows, x) if sticky else None)
+            chosen = self._strategy.choose(here, here.argmax(dim=0), active)
         else:
-            chosen = self._strategy.choose(bounds, best, self._active_rows(rows, x) if sticky else None)
+            chosen = self._strategy.choose(bounds, best, active)
         source = torch.where(needs_safe, chosen, torch.full_like(chosen, NOMINAL))
         if sticky:
             released = best if self._strategy.commits else torch.full_like(best, NOMINAL)
             self._store_active(rows, torch.where(needs_safe, chosen, released))
 
-        return Decision(self._actions(x, u_nom, source), source)
-
-    def _actions(self, x: torch.Tensor, u_nom: torch.Tensor, source: torch.Tensor) -> torch.Tensor:
-        """pi_nom's action where ``source`` is NOMINAL, member j's pi_safe where it is j (only those rows run it)."""
         u = u_nom.clone()
         for j, member in enumerate(self.members):
             idx = (source == j).nonzero().squeeze(1)
             if idx.numel():
                 u[idx] = member.action(x[idx]).to(u.dtype)
-        return u
+        return Decision(u, source)
 
     def _active_rows(self, rows: torch.Tensor | None, x: torch.Tensor) -> torch.Tensor:
         if self._active is None:
