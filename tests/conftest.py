@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 from hjcp.env import V_F, V_L, X_F, X_L
 
@@ -42,6 +43,13 @@ def state_with(values, dtype=torch.float64):
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "tests" / "smoke.yaml"
 SMOKE_RESULTS = "results/smoke"  # the smoke config's `results:` folder
+# The smoke run's shape, read from its config so that the tests follow it: the members, the full ensemble
+# (the one audited, certified and risk-controlled in every mode), and Table 2's prefix subsets.
+SMOKE_CONFIG = yaml.safe_load(SMOKE.read_text())
+SMOKE_SEEDS = list(SMOKE_CONFIG["seeds"])
+SMOKE_FULL = f"{SMOKE_SEEDS[0]}-{SMOKE_SEEDS[-1]}"
+SMOKE_SUBSETS = list(SMOKE_CONFIG["evaluation"]["subsets"])
+SMOKE_ALPHAS = list(SMOKE_CONFIG["alphas"])
 
 
 def snakemake(*args, cwd=ROOT, check=True):
@@ -83,3 +91,17 @@ def smoke_run(tmp_path_factory):
         (work / relative).write_bytes(content)
     snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work)
     return work
+
+
+def outcome_cells(rates: dict[str, int], trials: int = 20, alpha: float = 0.06):
+    """Evaluation cells in which controller c violates its first ``rates[c]`` trials and succeeds in the rest."""
+    import pandas as pd
+
+    rows = []
+    for c, violations in rates.items():
+        kind = "ensemble" if c.startswith("ensemble") else "nominal" if c == "nominal" else "member"
+        for t in range(trials):
+            rows.append({"controller": c, "kind": kind, "members": "", "strategy": c.rpartition("_")[2],
+                         "alpha": alpha, "trial": t, "violated": t < violations, "success": t >= violations,
+                         "timed_out": False, "safe_fraction": 0.5})
+    return pd.DataFrame(rows)

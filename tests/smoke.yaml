@@ -1,9 +1,11 @@
 # The whole DAG in a few minutes on 2 cores: tiny members, small calibration sets, few trials.
-# Same shape as the paper (five members, subsets 1-2 to 1-5) so the tables have the paper's rows.
+# Three members, not the paper's five: each job costs about 4 s, most of it importing torch, so the
+# member count sets the DAG's time (74 jobs against 107 with five). Every stage and rule still runs,
+# subsets of every size included; tests/test_tables.py checks the five-member tables' paper columns.
 # Writes under results/smoke, so it never touches a full run's results/.
 results: results/smoke
 device: cpu
-seeds: [1, 2, 3, 4, 5]
+seeds: [1, 2, 3]
 train:
   hidden_sizes: [32, 32]
   n_envs: 16
@@ -21,9 +23,9 @@ calibration:
 alphas: [0.06, 0.2]
 evaluation:
   trials: 40
-  subsets: ["1-2", "1-3", "1-4", "1-5"]
+  subsets: ["1-2", "1-3"]
 certify:
-  policies: ["ensemble1-5_multiple", "ensemble1-5_multiple_joint", "members"]
+  policies: ["ensemble1-3_multiple", "ensemble1-3_multiple_joint", "members"]
   n_cert: [20, 50]
 coverage:
   n_fresh: 100

@@ -23,7 +23,7 @@ import pytest
 import torch
 import yaml
 
-from conftest import ROOT, SMOKE_RESULTS, copy_workflow, snakemake
+from conftest import ROOT, SMOKE_ALPHAS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS, copy_workflow, snakemake
 from hjcp import io
 from hjcp.ddpg import DDPGConfig, DivergenceGuard, TrainingDivergedError, train
 from hjcp.env import Highway
@@ -76,8 +76,8 @@ def _half(path: Path):
 
 CALIBRATION = ("calibration/seed1.csv", lambda p: io.read_scores(p, n_cal=200), "calibrate")
 QUANTILE = ("quantiles/seed1/alpha0.06.json", lambda p: io.read_quantile(p, 0.06), "quantile")
-ENSEMBLE_QUANTILE = ("quantiles/ensemble1-5_joint/alpha0.06.json",
-                     lambda p: io.read_ensemble_quantiles(p, 0.06, range(1, 6), "joint"), "ensemble_quantiles")
+ENSEMBLE_QUANTILE = (f"quantiles/ensemble{SMOKE_FULL}_joint/alpha0.06.json",
+                     lambda p: io.read_ensemble_quantiles(p, 0.06, SMOKE_SEEDS, "joint"), "ensemble_quantiles")
 CELL = ("eval/cells/member1/alpha0.06.csv", lambda p: io.read_cell(p, trials=40), "evaluate")
 NOMINAL_CELL = ("eval/cells/nominal.csv", lambda p: io.read_cell(p, trials=40), "evaluate_nominal")
 CERTIFICATE = ("certify/member1_alpha0.06.csv", lambda p: io.read_certificate(p, [20, 50]), "certify")
@@ -86,9 +86,9 @@ SUMMARY = ("eval/summary.csv", lambda p: io.read_summary(p, controllers=_smoke_c
 
 
 def _smoke_controllers():
-    members = [f"member{s}" for s in range(1, 6)]
-    ensembles = [f"ensemble{sub}_{st}" for sub in ("1-2", "1-3", "1-4", "1-5") for st in ("single", "multiple")]
-    modes = [f"ensemble1-5_{st}_{mode}" for st in ("single", "multiple") for mode in ("bonferroni", "joint")]
+    members = [f"member{s}" for s in SMOKE_SEEDS]
+    ensembles = [f"ensemble{sub}_{st}" for sub in SMOKE_SUBSETS for st in ("single", "multiple")]
+    modes = [f"ensemble{SMOKE_FULL}_{st}_{mode}" for st in ("single", "multiple") for mode in ("bonferroni", "joint")]
     return ["nominal", *members, *ensembles, *modes]
 
 
@@ -119,7 +119,7 @@ FILE_FAULTS = {
     # an ensemble's quantiles in another calibration mode, read by its evaluation cells and certificates
     "ensemble quantile: negative q_hat": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].update({"3": -1.0})),
                                           "q_hat of seed 3 = -1.0 is impossible"),
-    "ensemble quantile: a member missing": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].pop("5")),
+    "ensemble quantile: a member missing": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].pop(str(SMOKE_SEEDS[-1]))),
                                             "one quantile per seed"),
     "ensemble quantile: another mode's file": (ENSEMBLE_QUANTILE, _json(lambda r: r.update(mode="bonferroni")),
                                                "mode 'bonferroni'"),
@@ -414,11 +414,12 @@ def test_truncated_cell_stops_the_table_naming_the_file(smoke_run, tmp_path):
 def test_kill_during_evaluation_then_unlock_and_rerun_gives_the_same_bytes(smoke_run, tmp_path):
     work = _copy_run(smoke_run, tmp_path / "run")
     before = _digests(work)
-    # The members' cells (ten) and the summary are deleted, so the run redoes those cells and all that reads
-    # them; the ensembles' cells stay, which keeps the rerun short without weakening what it checks. (Without
-    # the summary, Snakemake would leave the missing cells alone: everything they feed is up to date.)
+    # The members' cells (one per member and alpha) and the summary are deleted, so the run redoes those cells
+    # and all that reads them; the ensembles' cells stay, which keeps the rerun short without weakening what it
+    # checks. (Without the summary, Snakemake would leave the missing cells alone: everything they feed is up to
+    # date.)
     member_cells = sorted((work / SMOKE_RESULTS / "eval/cells").glob("member*/alpha*.csv"))
-    assert len(member_cells) == 10
+    assert len(member_cells) == len(SMOKE_SEEDS) * len(SMOKE_ALPHAS)
     for cell in member_cells + [work / SMOKE_RESULTS / "eval/summary.csv"]:
         cell.unlink()
     cmd = [sys.executable, "-m", "snakemake", "-c2", "all", "--configfile", "smoke.yaml"]
@@ -489,4 +490,5 @@ def test_rerun_triggers_plan_exactly_the_stages_whose_code_or_parameters_changed
             (trigger_run / edit[0]).write_text(original)
     assert set(planned) == set(expected), planned
     if "train" in expected:
-        assert planned["train"] == 5 and planned["evaluate"] == 17
+        n = len(SMOKE_SEEDS)
+        assert planned["train"] == n and planned["evaluate"] == n + 2 * len(SMOKE_SUBSETS) + 2 * 2

@@ -1,9 +1,9 @@
 """The strategy registry: a new strategy is one entry, and names, config checks, filters and tables follow."""
 
-import pandas as pd
 import pytest
 import torch
 
+from conftest import outcome_cells
 from hjcp.evaluation import parse_controller
 from hjcp.filters import EnsembleFilter
 from hjcp.strategies import STRATEGIES, Strategy, config_problems, ordered
@@ -72,14 +72,7 @@ def test_the_builtin_strategies_by_hand():
 
 
 def _cells(controllers, rate):
-    rows = []
-    for c in controllers:
-        kind = "ensemble" if c.startswith("ensemble") else "member"
-        for t in range(20):
-            rows.append({"controller": c, "kind": kind, "members": "", "strategy": c.rpartition("_")[2],
-                         "alpha": 0.06, "trial": t, "violated": t < rate[c], "success": t >= rate[c],
-                         "timed_out": False, "safe_fraction": 0.5})
-    return pd.DataFrame(rows)
+    return outcome_cells({c: rate[c] for c in controllers})
 
 
 def test_tables_grow_a_column_per_strategy(lowest):

@@ -9,7 +9,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from conftest import ROOT, SMOKE_RESULTS, copy_workflow, snakemake
+from conftest import (ROOT, SMOKE_ALPHAS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS, copy_workflow,
+                      snakemake)
 from hjcp.io import cell_identity
 
 
@@ -145,35 +146,36 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
             assert (r / "tables" / f"{table}.{ext}").stat().st_size > 0
     figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves",
                "coverage_validity", "subsets"]
-    figures += [f"member{s}_{k}" for s in range(1, 6) for k in ("training", "scores")]
+    figures += [f"member{s}_{k}" for s in SMOKE_SEEDS for k in ("training", "scores")]
     for fig in figures:
         for ext in ("pdf", "png"):
             assert (r / "figures" / f"{fig}.{ext}").stat().st_size > 1000
     audit = pd.read_csv(r / "coverage/summary.csv")
     # Every member, and the full ensemble in each mode and strategy, at every alpha of the smoke config.
-    assert len(audit) == 2 * (5 + 3 * 2) and set(audit["mode"]) == {"per_member", "bonferroni", "joint"}
+    n = len(SMOKE_SEEDS)
+    assert len(audit) == len(SMOKE_ALPHAS) * (n + 3 * 2) and set(audit["mode"]) == {"per_member", "bonferroni", "joint"}
     subsets = pd.read_csv(r / "tables/subsets.csv")
-    assert len(subsets) == 26 * 3 * 2 and subsets.subset.nunique() == 26  # every subset, mode and strategy
+    n_subsets = 2 ** n - n - 1  # every subset of two or more members
+    assert len(subsets) == n_subsets * 3 * 2 and subsets.subset.nunique() == n_subsets  # every mode and strategy
     risk = pd.read_csv(r / "tables/risk.csv")
-    assert len(risk) == 5 + 2 * 3
+    assert len(risk) == n + 2 * 3
     assert not list(r.rglob("*.tmp"))  # nothing half-written left behind
 
 
 def test_smoke_tables_have_the_papers_rows_and_columns(smoke_run):
     t1 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table1.csv")
-    modes = ["ensemble1-5_multiple", "ensemble1-5_single"] + [
-        f"ensemble1-5_{st}_{mode}" for mode in ("bonferroni", "joint") for st in ("multiple", "single")]
-    assert t1.controller.tolist() == [f"member{s}" for s in range(1, 6)] + modes + ["nominal"]
-    # the paper's numbers sit beside its own (per-member) mode only
-    assert t1.paper_violation.tolist()[:7] + t1.paper_violation.tolist()[-1:] == [0.08, 0.22, 0.02, 0.04, 0.06,
-                                                                                   0.04, 0.06, 0.46]
-    assert t1.paper_violation.iloc[7:11].isna().all()
+    full = SMOKE_FULL
+    modes = [f"ensemble{full}_multiple", f"ensemble{full}_single"] + [
+        f"ensemble{full}_{st}_{mode}" for mode in ("bonferroni", "joint") for st in ("multiple", "single")]
+    assert t1.controller.tolist() == [f"member{s}" for s in SMOKE_SEEDS] + modes + ["nominal"]
+    # The paper's numbers belong to its five members (tests/test_tables.py); beside these, pi_nom's only.
+    assert t1.paper_violation.iloc[:-1].isna().all() and t1.paper_violation.iloc[-1] == 0.46
     tex = (smoke_run / SMOKE_RESULTS / "tables/table1.tex").read_text()
     for row in ("Violation", "Success", r"$\hat{q}(\alpha=0.06)$", r"\toprule", r"\bottomrule",
-                r"\texttt{single, joint}", r"\multicolumn{6}{c}{Ensemble 1-5}"):
+                r"\texttt{single, joint}", rf"\multicolumn{{6}}{{c}}{{Ensemble {full}}}"):
         assert row in tex
     t2 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table2.csv")
-    assert t2.subset.tolist() == ["1-2", "1-3", "1-4", "1-5"]
+    assert t2.subset.tolist() == SMOKE_SUBSETS
     for metric in ("violation", "success"):
         for col in ("mean", "std", "best", "multiple", "single"):
             assert f"{metric}_{col}" in t2
@@ -217,7 +219,8 @@ def test_smoke_rates_match_per_trial_outcomes(smoke_run):
     for _, row in t1.iterrows():
         assert math.isclose(row.violation_rate, s06.loc[row.controller, "violation_rate"])
     cert = pd.read_csv(r / "certify/summary.csv")
-    assert set(cert.policy) == {"ensemble1-5_multiple", "ensemble1-5_multiple_joint"} | {f"member{s}" for s in range(1, 6)}
+    assert set(cert.policy) == ({f"ensemble{SMOKE_FULL}_multiple", f"ensemble{SMOKE_FULL}_multiple_joint"}
+                                | {f"member{s}" for s in SMOKE_SEEDS})
     assert ((cert.beta_a == cert.n_cert - cert.k) & (cert.beta_b == cert.k + 1)).all()
     assert (cert.lower_bound <= cert["mean"]).all()
 
@@ -228,13 +231,13 @@ def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     (smoke_run / "more_alphas.yaml").write_text(yaml.safe_dump(config))
     counts = planned("all", "--configfile", "more_alphas.yaml", cwd=smoke_run)
     assert "train" not in counts and "calibrate" not in counts and "certify" not in counts
-    assert counts["quantile"] == 5  # the new alpha only
+    assert counts["quantile"] == len(SMOKE_SEEDS)  # the new alpha only
     assert counts["ensemble_quantiles"] == 2  # bonferroni and joint, for the full ensemble, at the new alpha
     # Each controller's one job reruns to add the new alpha's cell (the full ensemble in three modes).
-    assert counts["evaluate"] == 5 + 8 + 4
+    assert counts["evaluate"] == len(SMOKE_SEEDS) + 2 * len(SMOKE_SUBSETS) + 2 * 2
 
     config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
-    config["evaluation"]["subsets"] = ["1-2", "1-3", "1-4", "1-5", "2+4"]
+    config["evaluation"]["subsets"] = SMOKE_SUBSETS + ["2+3"]
     (smoke_run / "more_subsets.yaml").write_text(yaml.safe_dump(config))
     counts = planned("all", "--configfile", "more_subsets.yaml", cwd=smoke_run)
     assert set(counts) <= {"evaluate", "eval_summary", "table2", "all"}
@@ -298,7 +301,7 @@ def test_report_registers_every_figure_once_and_every_table(smoke_report):
     registered = re.findall(r'"name": "([^"]+)", "filename": "[^"]+"', text)
     figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves",
                "coverage_validity", "subsets"]
-    figures += [f"member{s}_{k}" for s in range(1, 6) for k in ("training", "scores")]
+    figures += [f"member{s}_{k}" for s in SMOKE_SEEDS for k in ("training", "scores")]
     assert sorted(n for n in registered if n.endswith((".png", ".pdf"))) == sorted(f"{f}.png" for f in figures)
     for table in ("table1", "table2"):
         assert {f"{table}.{ext}" for ext in ("csv", "md", "tex")} <= set(registered)
@@ -330,24 +333,26 @@ def test_an_ensemble_in_another_mode_reads_its_own_quantiles_and_the_cli_agrees(
     from hjcp.ensemble_calibration import joint_calibration
 
     r = smoke_run / SMOKE_RESULTS
-    residuals = pd.read_csv(r / "calibration/ensemble1-5_joint.csv")
-    calibration = residuals[residuals.split == "calibration"][[f"r{s}" for s in range(1, 6)]].to_numpy()
-    stored = json.loads((r / "quantiles/ensemble1-5_joint/alpha0.06.json").read_text())
+    full, seeds = SMOKE_FULL, SMOKE_SEEDS
+    residuals = pd.read_csv(r / f"calibration/ensemble{full}_joint.csv")
+    calibration = residuals[residuals.split == "calibration"][[f"r{s}" for s in seeds]].to_numpy()
+    stored = json.loads((r / f"quantiles/ensemble{full}_joint/alpha0.06.json").read_text())
     expected = joint_calibration(calibration).quantiles(0.06)
-    assert [stored["q_hat"][str(s)] for s in range(1, 6)] == pytest.approx(expected, rel=1e-12)
-    cell = pd.read_csv(r / "eval/cells/ensemble1-5_multiple_joint/alpha0.06.csv")
-    assert set(cell.controller) == {"ensemble1-5_multiple_joint"} and set(cell.strategy) == {"multiple"}
+    assert [stored["q_hat"][str(s)] for s in seeds] == pytest.approx(expected, rel=1e-12)
+    cell_path = r / f"eval/cells/ensemble{full}_multiple_joint/alpha0.06.csv"
+    cell = pd.read_csv(cell_path)
+    assert set(cell.controller) == {f"ensemble{full}_multiple_joint"} and set(cell.strategy) == {"multiple"}
 
-    members = [str(r / f"members/seed{s}.pt") for s in range(1, 6)]
-    args = [sys.executable, "-m", "hjcp", "evaluate", "--controller", "ensemble1-5_multiple_joint", "--members",
-            *members, "--quantiles", str(r / "quantiles/ensemble1-5_joint/alpha0.06.json"), "--alpha", "0.06",
+    members = [str(r / f"members/seed{s}.pt") for s in seeds]
+    args = [sys.executable, "-m", "hjcp", "evaluate", "--controller", f"ensemble{full}_multiple_joint", "--members",
+            *members, "--quantiles", str(r / f"quantiles/ensemble{full}_joint/alpha0.06.json"), "--alpha", "0.06",
             "--config", str(smoke_run / "smoke.yaml"), "--out", str(tmp_path / "cell.csv")]
     proc = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert (tmp_path / "cell.csv").read_bytes() == (r / "eval/cells/ensemble1-5_multiple_joint/alpha0.06.csv").read_bytes()
+    assert (tmp_path / "cell.csv").read_bytes() == cell_path.read_bytes()
     # The member quantile files in its place are refused, naming the count it needs.
-    args[args.index("--quantiles") + 1] = str(r / "quantiles/seed1/alpha0.06.json")
+    args[args.index("--quantiles") + 1] = str(r / f"quantiles/seed{seeds[0]}/alpha0.06.json")
     args[args.index("--quantiles") + 1:args.index("--quantiles") + 1] = [str(r / f"quantiles/seed{s}/alpha0.06.json")
-                                                                           for s in range(2, 6)]
+                                                                           for s in seeds[1:]]
     proc = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode != 0 and "1 quantile file(s)" in proc.stderr
