@@ -474,6 +474,10 @@ TRIGGERS = {
     "the table code": (("src/hjcp/tables.py", 'INTERVAL = "95% Wilson"', 'INTERVAL = "95 % Wilson"'),
                        {"table1", "table2", "risk_table", "all"}),
     "the figure code": (("src/hjcp/figures.py", "def save(fig", "_UNUSED = 1\n\n\ndef save(fig"), FIGURES),
+    # The workflow builds a system through a registry string (hjcp.systems.SYSTEMS), not an import: the string
+    # is the dependency, so any system's code reruns what builds one (before, this planned nothing).
+    "another system's dynamics": (("src/hjcp/double_integrator.py", "INITIAL_HIGH = (1.0, 1.5)",
+                                   "INITIAL_HIGH = (1.0, 1.25)"), DOWNSTREAM_OF_TRAIN | {"evaluate_nominal"}),
     "train.log_every": (("smoke.yaml", "log_every: 50", "log_every: 25"), {}),
     "train.tau in the config": (("smoke.yaml", "log_every: 50", "log_every: 50\n  tau: 0.006"), DOWNSTREAM_OF_TRAIN),
 }

@@ -55,6 +55,16 @@ def test_registry_tables_agree_with_the_classes_and_the_schema():
     assert schema_options <= {k for keys in SYSTEM_OPTIONS.values() for k in keys}
 
 
+def test_every_stage_that_builds_a_system_depends_on_every_systems_code():
+    """The registry reaches each system by a string, at run time; the code digests must follow that string,
+    or a change to a system's dynamics would leave its members and results in place, stale."""
+    from hjcp.provenance import reached_modules
+
+    modules = {SYSTEMS[name].partition(":")[0] for name in SYSTEMS}
+    for entry in ("hjcp.training", "hjcp.jobs:calibrate_job", "hjcp.jobs:evaluate_job"):
+        assert modules <= set(reached_modules(entry)), entry
+
+
 def test_bad_env_options_name_the_problem():
     with pytest.raises(ValueError, match="unknown system 'pendulum'"):
         make_env({"system": "pendulum"})

@@ -55,11 +55,28 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
     return tree
 
 
+def _named_module(text: str) -> str | None:
+    """The module of a registry string such as ``"hjcp.env:Highway"``, where that module exists."""
+    module, colon, name = text.partition(":")
+    if not (colon and name.isidentifier() and module.startswith(PACKAGE + ".")
+            and all(part.isidentifier() for part in module.split("."))):
+        return None
+    return module if importlib.util.find_spec(module) else None
+
+
 def _imported_modules(node: ast.AST, current: str) -> set[str]:
-    """The ``hjcp`` modules that the imports anywhere inside ``node`` name."""
+    """The ``hjcp`` modules that the imports anywhere inside ``node`` name, and those its strings name.
+
+    A registry that maps names to ``"hjcp.module:Class"`` strings (``hjcp.systems.SYSTEMS``) reaches that code
+    through ``importlib`` at run time, which no import statement shows; the string is the dependency.
+    """
     found = set()
     for sub in ast.walk(node):
-        if isinstance(sub, ast.Import):
+        if isinstance(sub, ast.Constant) and isinstance(sub.value, str):
+            named = _named_module(sub.value)
+            if named:
+                found.add(named)
+        elif isinstance(sub, ast.Import):
             found |= {a.name for a in sub.names}
         elif isinstance(sub, ast.ImportFrom):
             base = sub.module or ""
