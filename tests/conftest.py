@@ -8,6 +8,7 @@ import torch
 import yaml
 
 from hjcp.env import V_F, V_L, X_F, X_L
+from hjcp.evaluation import subset_label
 
 # Coordinates that one environment step leaves unchanged: a member that reads
 # its value from one of them has a lower bound the test sets directly.
@@ -47,9 +48,16 @@ SMOKE_RESULTS = "results/smoke"  # the smoke config's `results:` folder
 # (the one audited, certified and risk-controlled in every mode), and Table 2's prefix subsets.
 SMOKE_CONFIG = yaml.safe_load(SMOKE.read_text())
 SMOKE_SEEDS = list(SMOKE_CONFIG["seeds"])
-SMOKE_FULL = f"{SMOKE_SEEDS[0]}-{SMOKE_SEEDS[-1]}"
+SMOKE_FULL = subset_label(SMOKE_SEEDS)
 SMOKE_SUBSETS = list(SMOKE_CONFIG["evaluation"]["subsets"])
 SMOKE_ALPHAS = list(SMOKE_CONFIG["alphas"])
+# Every controller the smoke run evaluates: pi_nom, each member, each subset under both strategies, and the full
+# ensemble in the two other calibration modes. All but pi_nom (a rule of its own) get one evaluate job each.
+SMOKE_CONTROLLERS = ["nominal", *(f"member{s}" for s in SMOKE_SEEDS),
+                     *(f"ensemble{sub}_{st}" for sub in SMOKE_SUBSETS for st in ("single", "multiple")),
+                     *(f"ensemble{SMOKE_FULL}_{st}_{mode}" for st in ("single", "multiple")
+                       for mode in ("bonferroni", "joint"))]
+SMOKE_EVALUATE_JOBS = len(SMOKE_CONTROLLERS) - 1
 
 
 def snakemake(*args, cwd=ROOT, check=True):

@@ -23,7 +23,8 @@ import pytest
 import torch
 import yaml
 
-from conftest import ROOT, SMOKE_ALPHAS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS, copy_workflow, snakemake
+from conftest import (ROOT, SMOKE_ALPHAS, SMOKE_CONTROLLERS, SMOKE_EVALUATE_JOBS, SMOKE_FULL, SMOKE_RESULTS,
+                      SMOKE_SEEDS, copy_workflow, snakemake)
 from hjcp import io
 from hjcp.ddpg import DDPGConfig, DivergenceGuard, TrainingDivergedError, train
 from hjcp.env import Highway
@@ -81,15 +82,8 @@ ENSEMBLE_QUANTILE = (f"quantiles/ensemble{SMOKE_FULL}_joint/alpha0.06.json",
 CELL = ("eval/cells/member1/alpha0.06.csv", lambda p: io.read_cell(p, trials=40), "evaluate")
 NOMINAL_CELL = ("eval/cells/nominal.csv", lambda p: io.read_cell(p, trials=40), "evaluate_nominal")
 CERTIFICATE = ("certify/member1_alpha0.06.csv", lambda p: io.read_certificate(p, [20, 50]), "certify")
-SUMMARY = ("eval/summary.csv", lambda p: io.read_summary(p, controllers=_smoke_controllers(), trials=40),
+SUMMARY = ("eval/summary.csv", lambda p: io.read_summary(p, controllers=SMOKE_CONTROLLERS, trials=40),
            "eval_summary")
-
-
-def _smoke_controllers():
-    members = [f"member{s}" for s in SMOKE_SEEDS]
-    ensembles = [f"ensemble{sub}_{st}" for sub in SMOKE_SUBSETS for st in ("single", "multiple")]
-    modes = [f"ensemble{SMOKE_FULL}_{st}_{mode}" for st in ("single", "multiple") for mode in ("bonferroni", "joint")]
-    return ["nominal", *members, *ensembles, *modes]
 
 
 FILE_FAULTS = {
@@ -494,5 +488,4 @@ def test_rerun_triggers_plan_exactly_the_stages_whose_code_or_parameters_changed
             (trigger_run / edit[0]).write_text(original)
     assert set(planned) == set(expected), planned
     if "train" in expected:
-        n = len(SMOKE_SEEDS)
-        assert planned["train"] == n and planned["evaluate"] == n + 2 * len(SMOKE_SUBSETS) + 2 * 2
+        assert planned["train"] == len(SMOKE_SEEDS) and planned["evaluate"] == SMOKE_EVALUATE_JOBS

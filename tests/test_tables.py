@@ -9,6 +9,7 @@ import math
 import pytest
 
 from conftest import outcome_cells
+from hjcp.evaluation import parse_subset
 from hjcp.tables import table1, table1_latex, table1_markdown, table2, table2_latex, table2_markdown
 
 # Tables 1 and 2 of paper.tex (tab:member_ensemble_comparison, tab:ensemble_comparison).
@@ -67,7 +68,7 @@ def test_table2_of_the_papers_subsets_has_its_columns_and_none_for_another_mode(
     seeds, subsets = [1, 2, 3, 4, 5], ["1-2", "1-3", "1-4", "1-5"]
     cells = _members_cells(seeds, subsets)
     t = table2(cells, outcome_cells({f"member{s}": 6 - s for s in seeds}),
-               [tuple(range(1, int(sub[-1]) + 1)) for sub in subsets], 0.06, configurations=CONFIGURATIONS)
+               [parse_subset(sub) for sub in subsets], 0.06, configurations=CONFIGURATIONS)
     assert t.subset.tolist() == subsets
     for row in t.itertuples():
         for metric, paper in (("violation", PAPER_TABLE2_VIOLATION), ("success", PAPER_TABLE2_SUCCESS)):

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from conftest import (ROOT, SMOKE_ALPHAS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS, copy_workflow,
-                      snakemake)
+from conftest import (ROOT, SMOKE_ALPHAS, SMOKE_EVALUATE_JOBS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS,
+                      copy_workflow, snakemake)
 from hjcp.io import cell_identity
 
 
@@ -234,7 +234,7 @@ def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     assert counts["quantile"] == len(SMOKE_SEEDS)  # the new alpha only
     assert counts["ensemble_quantiles"] == 2  # bonferroni and joint, for the full ensemble, at the new alpha
     # Each controller's one job reruns to add the new alpha's cell (the full ensemble in three modes).
-    assert counts["evaluate"] == len(SMOKE_SEEDS) + 2 * len(SMOKE_SUBSETS) + 2 * 2
+    assert counts["evaluate"] == SMOKE_EVALUATE_JOBS
 
     config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
     config["evaluation"]["subsets"] = SMOKE_SUBSETS + ["2+3"]

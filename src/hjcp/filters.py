@@ -8,8 +8,7 @@ from collections.abc import Sequence
 import torch
 
 from hjcp.controller import NOMINAL, Controller, Decision, Member
-from hjcp.strategies import Strategy
-from hjcp.strategies import strategy as lookup_strategy
+from hjcp.strategies import Strategy, strategy as lookup_strategy
 from hjcp.systems import Env
 
 
