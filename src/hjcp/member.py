@@ -47,10 +47,10 @@ class DDPGMember:
     def value(self, x: torch.Tensor) -> torch.Tensor:
         # The input features are computed once for both networks when they share them.
         features = self.actor.normalizer(x)
-        u = torch.tanh(self.actor.net(features))
+        u = self.actor.from_features(features)
         if self.critic.normalizer is not self.actor.normalizer:
             features = self.critic.normalizer(x)
-        return self.critic.net(torch.cat((features, u), dim=-1)).squeeze(-1)
+        return self.critic.from_features(features, u)
 
     @torch.inference_mode()
     def action(self, x: torch.Tensor) -> torch.Tensor:

@@ -55,7 +55,12 @@ class Actor(nn.Module):
         self.net = mlp([normalizer.dim, *hidden, action_dim], generator)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.net(self.normalizer(x)))
+        return self.from_features(self.normalizer(x))
+
+    def from_features(self, features: torch.Tensor) -> torch.Tensor:
+        """pi_safe on states already passed through ``normalizer``: a caller that feeds one batch to several
+        networks sharing the map computes it once."""
+        return torch.tanh(self.net(features))
 
 
 class Critic(nn.Module):
@@ -67,4 +72,8 @@ class Critic(nn.Module):
         self.net = mlp([normalizer.dim + action_dim, *hidden, 1], generator)
 
     def forward(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat((self.normalizer(x), u), dim=-1)).squeeze(-1)
+        return self.from_features(self.normalizer(x), u)
+
+    def from_features(self, features: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """Q on states already passed through ``normalizer`` (see ``Actor.from_features``)."""
+        return self.net(torch.cat((features, u), dim=-1)).squeeze(-1)
