@@ -16,6 +16,10 @@ def test_every_public_name_resolves():
     # what workflow/rules/common.smk imports: every job's process parses the Snakefile, so torch there would
     # cost every job its import time
     "hjcp.evaluation, hjcp.provenance, hjcp.strategies, hjcp.systems, hjcp.ensemble_calibration",
+    # what the jobs outside hjcp.jobs.TORCH_RULES import (quantiles, summaries, tables, figures): a torch import
+    # is 2 to 3 s of each such job, a fifth of the smoke run's jobs
+    "hjcp.jobs, hjcp.conformal, hjcp.quality, hjcp.risk, hjcp.subsets, hjcp.tables, hjcp.figures, hjcp.coverage, "
+    "hjcp.controller, hjcp.io",
 ])
 def test_import_stays_free_of_torch(modules):
     code = f"import sys, {modules}; print('torch' in sys.modules)"

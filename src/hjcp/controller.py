@@ -9,9 +9,10 @@ up while the rollout skips trials that have ended.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, NamedTuple, Protocol, runtime_checkable
 
-import torch
+if TYPE_CHECKING:  # annotations only: the figure jobs read NOMINAL without paying for torch
+    import torch
 
 # Source code of a step on which pi_nom acted; member j (0-based) acts as j.
 NOMINAL = -1

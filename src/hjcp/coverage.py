@@ -17,16 +17,19 @@ the deployed q_hat. This module measures both:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
-from hjcp.calibration import safe_return
 from hjcp.conformal import conformal_quantile, wilson_interval
-from hjcp.controller import NOMINAL
 from hjcp.evaluation import subset_label
-from hjcp.filters import EnsembleFilter
-from hjcp.rollout import simulate
+
+# The audit's rollouts import torch inside the functions: the coverage summary and figure jobs read
+# AUDIT_COLUMNS and audit_markdown only, and a job that imports torch pays 2 to 3 s for it.
+if TYPE_CHECKING:
+    import torch
+
+    from hjcp.filters import EnsembleFilter
 
 
 AUDIT_COLUMNS = ("policy", "kind", "mode", "strategy", "alpha", "target", "q_hat", "fresh", "fresh_low",
@@ -53,11 +56,22 @@ def fresh_coverage(scores, q_hat: float) -> Coverage:
     return Coverage(int((s <= q_hat).sum()), int(s.size))
 
 
-@torch.inference_mode()
 def deployment_states(env, filt: EnsembleFilter, x0: torch.Tensor, generator: torch.Generator):
     """(b)'s states: per trial with a nominal step, one such step drawn uniformly; its ``x_next`` and the member
     whose bound released pi_nom there. Returns ``(x_next, member, trial, step)``: ``x_next`` is the state after
     step ``step`` of trial ``trial``."""
+    import torch
+
+    with torch.inference_mode():
+        return _deployment_states(env, filt, x0, generator)
+
+
+def _deployment_states(env, filt, x0, generator):
+    import torch
+
+    from hjcp.controller import NOMINAL
+    from hjcp.rollout import simulate
+
     out = simulate(env, filt, x0, record=True)
     nominal = (out.sources == NOMINAL)  # (horizon, n); ENDED steps are not NOMINAL
     counts = nominal.sum(0)
@@ -71,18 +85,22 @@ def deployment_states(env, filt: EnsembleFilter, x0: torch.Tensor, generator: to
     return x_next, member, trials, t
 
 
-@torch.inference_mode()
 def deployment_coverage(env, filt: EnsembleFilter, x0: torch.Tensor, generator: torch.Generator,
                         horizon: int | None = None) -> Coverage:
     """(b): the share of deployed ``x_next`` states whose releasing bound ``V_j - q_j <= V*_j`` held."""
-    x_next, member, _, _ = deployment_states(env, filt, x0, generator)
-    covered = 0
-    for j, (m, q) in enumerate(zip(filt.members, filt.quantiles)):
-        rows = (member == j).nonzero().squeeze(1)
-        if rows.numel():
-            x = x_next[rows]
-            v_star = safe_return(env, m, x, m.gamma, horizon)
-            covered += int((m.value(x) - q <= v_star).sum())
+    import torch
+
+    from hjcp.calibration import safe_return
+
+    with torch.inference_mode():
+        x_next, member, _, _ = _deployment_states(env, filt, x0, generator)
+        covered = 0
+        for j, (m, q) in enumerate(zip(filt.members, filt.quantiles)):
+            rows = (member == j).nonzero().squeeze(1)
+            if rows.numel():
+                x = x_next[rows]
+                v_star = safe_return(env, m, x, m.gamma, horizon)
+                covered += int((m.value(x) - q <= v_star).sum())
     return Coverage(covered, int(x_next.shape[0]))
 
 
@@ -106,6 +124,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, x0
     ensemble's (a). Modes whose inputs are missing are left out. Every deployment starts from ``x0``.
     """
     from hjcp.ensemble_calibration import MODES
+    from hjcp.filters import EnsembleFilter
     from hjcp.seeding import stream
 
     seeds = list(members)

@@ -17,7 +17,6 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from hjcp.controller import NOMINAL  # noqa: E402
-from hjcp.env import X_E, X_F, X_L, Y_E, Y_F, Y_L  # noqa: E402
 from hjcp.io import atomic_write  # noqa: E402
 
 VIOLATION, SUCCESS = "tab:blue", "tab:orange"
@@ -180,6 +179,9 @@ def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray,
 
     ``runs`` maps a title to ``(states (T+1, 10), sources (T,), steps)``.
     """
+    # Here, not at the top: hjcp.env imports torch, which the other figures' jobs do not need.
+    from hjcp.env import X_E, X_F, X_L, Y_E, Y_F, Y_L
+
     fig, axes = plt.subplots(1, len(runs), figsize=(3.6 * len(runs), 8.2), sharey=True)
     axes = np.atleast_1d(axes)
     for ax, (title, (states, sources, steps)) in zip(axes, runs.items()):
