@@ -367,3 +367,27 @@ def test_fused_adamw_takes_the_same_step_as_the_default_kernel():
     # dropped bias correction or the second moment would differ at that scale, rounding at 1e-7 of it.
     assert moved > 1e-3
     assert all(torch.allclose(p, q, rtol=0, atol=1e-6) for p, q in zip(plain.online, fused.online))
+
+
+def test_policy_delay_steps_the_actor_on_every_kth_update_only():
+    from hjcp.ddpg import _Learner
+
+    env = Highway()
+    x = env.sample_initial(256, generator=stream("test", 1))
+    u = torch.rand(256, env.action_dim, generator=stream("test", 2)) * 2 - 1
+    batch = (x, u, env.step(x, u))
+    for delay in (1, 3):
+        learner = _Learner(DDPGConfig(**TINY, policy_delay=delay), env, stream("init", 3), torch.device("cpu"))
+        learner.fit_normalizer(x)
+        actor_moved, critic_moved, losses = [], [], []
+        for update in range(6):
+            actor, critic = ([p.detach().clone() for p in ps] for ps in (learner.actor_params, learner.critic_params))
+            losses.append(float(learner.step(batch, update)[1].detach()))
+            actor_moved.append(any(not torch.equal(p, q) for p, q in zip(learner.actor_params, actor)))
+            critic_moved.append(any(not torch.equal(p, q) for p, q in zip(learner.critic_params, critic)))
+        assert critic_moved == [True] * 6
+        assert actor_moved == [update % delay == 0 for update in range(6)]
+        if delay == 3:  # a skipped update reports the actor's last loss again
+            assert losses[1] == losses[2] == losses[0] and losses[4] == losses[5] == losses[3] != losses[0]
+    with pytest.raises(ValueError, match="policy_delay"):
+        DDPGConfig(policy_delay=0)

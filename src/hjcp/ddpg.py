@@ -71,6 +71,10 @@ class DDPGConfig:
     # box); exclusive with wide_reset_fraction, so that a run draws from one training box.
     hard_reset_fraction: float = 0.0
     updates_per_step: int = 4  # gradient updates per batched environment step
+    # The actor (pi_safe) steps on every policy_delay-th update only, as in TD3; the critic and the soft target
+    # updates run on every update. 1 is plain DDPG; 2 drops half the actor steps, about 15% of a member's
+    # training time on a 2-core EPYC (README, "Training the members").
+    policy_delay: int = 1
     total_updates: int = 45_000  # gradient updates of the whole run (the budget)
     warmup_steps: int = 250  # batched steps of nominal/random data before the first update
     exploration_noise: float = 0.1  # std of the Gaussian noise on pi_safe in the exploring envs
@@ -346,7 +350,8 @@ class _Learner:
             module.normalizer.load_state_dict(self.actor.normalizer.state_dict())
 
     def step(self, batch: tuple[torch.Tensor, ...], update: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """One critic and one actor update on ``batch``; returns the two losses."""
+        """One critic update on ``batch`` and, every ``policy_delay`` updates, one actor update; returns the
+        critic's loss and the actor's latest."""
         cfg = self.cfg
         set_learning_rates(cfg, update, self.actor_opt, self.critic_opt)
         x, u, x_next = batch
@@ -360,13 +365,15 @@ class _Learner:
             y = backup_target(self.env.margin(x), self.env.margin(x_next), v_next, _gamma(cfg, update))
         critic_loss = sum(nn.functional.mse_loss(c.from_features(f_x, u), y) for c in self.critics)
         _descend(self.critic_opt, self.critic_params, critic_loss, cfg.grad_clip)
-        # Gradients for the actor only: the critic's weight gradients would be thrown away.
-        u_safe = self.actor.from_features(f_x)
-        actor_loss = actor_objective(self.env, cfg, x, u_safe, self.critic.from_features(f_x, u_safe))
-        _descend(self.actor_opt, self.actor_params, actor_loss, cfg.grad_clip)
+        if update % cfg.policy_delay == 0:
+            # Gradients for the actor only: the critic's weight gradients would be thrown away.
+            u_safe = self.actor.from_features(f_x)
+            self.actor_loss = actor_objective(self.env, cfg, x, u_safe, self.critic.from_features(f_x, u_safe))
+            _descend(self.actor_opt, self.actor_params, self.actor_loss, cfg.grad_clip)
         with torch.no_grad():
             torch._foreach_lerp_(self.target, self.online, cfg.tau)
-        return critic_loss, actor_loss
+        # On an update without an actor step, the actor's last loss is reported (and guarded) again.
+        return critic_loss, self.actor_loss
 
     def snapshot(self):
         return copy.deepcopy((self.actor.net.state_dict(), self.critic.net.state_dict()))

@@ -72,6 +72,7 @@ properties:
       wide_reset_fraction: {type: number, minimum: 0, maximum: 1}
       hard_reset_fraction: {description: "share of training resets from the system's hard_reset box (exclusive with wide_reset_fraction)", type: number, minimum: 0, maximum: 1}
       updates_per_step: {type: integer, minimum: 1}
+      policy_delay: {description: "the actor steps on every policy_delay-th update (TD3); 1 is plain DDPG", type: integer, minimum: 1}
       total_updates: {type: integer, minimum: 1}
       warmup_steps: {type: integer, minimum: 0}
       exploration_noise: {type: number, minimum: 0}
