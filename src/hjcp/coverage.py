@@ -62,26 +62,20 @@ def deployment_states(env, filt: EnsembleFilter, x0: torch.Tensor, generator: to
     step ``step`` of trial ``trial``."""
     import torch
 
-    with torch.inference_mode():
-        return _deployment_states(env, filt, x0, generator)
-
-
-def _deployment_states(env, filt, x0, generator):
-    import torch
-
     from hjcp.controller import NOMINAL
     from hjcp.rollout import simulate
 
-    out = simulate(env, filt, x0, record=True)
-    nominal = (out.sources == NOMINAL)  # (horizon, n); ENDED steps are not NOMINAL
-    counts = nominal.sum(0)
-    trials = (counts > 0).nonzero().squeeze(1)
-    u = torch.rand(trials.numel(), generator=generator, device=generator.device, dtype=torch.float64)
-    pick = (u * counts[trials].double().to(u.device)).long().to(x0.device)  # the pick-th nominal step
-    rank = nominal[:, trials].long().cumsum(0) - 1
-    t = ((rank == pick[None]) & nominal[:, trials]).float().argmax(0)
-    x_next = out.states[t + 1, trials]
-    member = filt.lower_bounds(x_next).argmax(0)
+    with torch.inference_mode():
+        out = simulate(env, filt, x0, record=True)
+        nominal = (out.sources == NOMINAL)  # (horizon, n); ENDED steps are not NOMINAL
+        counts = nominal.sum(0)
+        trials = (counts > 0).nonzero().squeeze(1)
+        u = torch.rand(trials.numel(), generator=generator, device=generator.device, dtype=torch.float64)
+        pick = (u * counts[trials].double().to(u.device)).long().to(x0.device)  # the pick-th nominal step
+        rank = nominal[:, trials].long().cumsum(0) - 1
+        t = ((rank == pick[None]) & nominal[:, trials]).float().argmax(0)
+        x_next = out.states[t + 1, trials]
+        member = filt.lower_bounds(x_next).argmax(0)
     return x_next, member, trials, t
 
 
@@ -93,7 +87,7 @@ def deployment_coverage(env, filt: EnsembleFilter, x0: torch.Tensor, generator: 
     from hjcp.calibration import safe_return
 
     with torch.inference_mode():
-        x_next, member, _, _ = _deployment_states(env, filt, x0, generator)
+        x_next, member, _, _ = deployment_states(env, filt, x0, generator)
         covered = 0
         for j, (m, q) in enumerate(zip(filt.members, filt.quantiles)):
             rows = (member == j).nonzero().squeeze(1)
