@@ -46,14 +46,17 @@ def test_hjcp_run_that_never_reaches_reports_its_whole_budget():
     assert run.updates == TINY["total_updates"]
 
 
-def test_sb3_update_equals_hjcps_update_from_the_same_weights_and_batch():
-    """One SB3 train step and one hjcp learner step, from equal weights on one batch, give equal weights."""
+@pytest.mark.parametrize("policy_delay", [1, 2])
+def test_sb3_updates_equal_hjcps_updates_from_the_same_weights_and_batches(policy_delay):
+    """Two SB3 train steps and two hjcp learner steps, from equal weights on the same batches, give equal
+    weights; with policy_delay 2 the second step moves neither actor, and both sides must agree on that."""
     pytest.importorskip("stable_baselines3")
     from hjcp.gym_env import HighwayEnv
     from hjcp.sb3_hj import make_sb3
 
     env = Highway()
-    cfg = DDPGConfig(**{**TINY, "grad_clip": 0.5})  # a low clip, so that clipping acts and is compared
+    # a low clip, so that clipping acts and is compared
+    cfg = DDPGConfig(**{**TINY, "grad_clip": 0.5, "policy_delay": policy_delay})
     model = make_sb3(HighwayEnv(), env, cfg, seed=0)
     learner = _Learner(cfg, env, stream("init", 0), torch.device("cpu"))
     learner.fit_normalizer(env.sample_initial(64, generator=stream("t", 1)))
@@ -67,23 +70,30 @@ def test_sb3_update_equals_hjcps_update_from_the_same_weights_and_batch():
         module.normalizer.load_state_dict(learner.actor.normalizer.state_dict())
 
     g = stream("t", 2)
-    x = env.sample_initial(cfg.batch_size, generator=g)
-    u = torch.rand(cfg.batch_size, 2, generator=g) * 2 - 1
-    batch = (x, u, env.step(x, u))
+    batches = []
+    for _ in range(2):
+        x = env.sample_initial(cfg.batch_size, generator=g)
+        u = torch.rand(cfg.batch_size, 2, generator=g) * 2 - 1
+        batches.append((x, u, env.step(x, u)))
 
-    class Data:
-        observations, actions, next_observations = batch
+    def data(batch):
+        return type("Data", (), dict(zip(("observations", "actions", "next_observations"), batch)))
 
-    model.replay_buffer.sample = lambda *args, **kwargs: Data
-    model.train(gradient_steps=1, batch_size=cfg.batch_size)
-    learner.step(batch, update=0)
+    actor_after = []
+    for update, batch in enumerate(batches):
+        model.replay_buffer.sample = lambda *args, batch=batch, **kwargs: data(batch)
+        model.train(gradient_steps=1, batch_size=cfg.batch_size)
+        learner.step(batch, update=update)
+        actor_after.append(theirs.actor.net[0].weight.detach().clone())
 
     for mine, sb3 in ((learner.actor.net, theirs.actor.net), (learner.critic.net, theirs.critic.net),
                       (learner.actor_target.net, model.actor_target.mu[:-1])):
         for (name, a), b in zip(mine.state_dict().items(), sb3.state_dict().values()):
             torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6, msg=name)
     moved = (theirs.critic.net[0].weight - model.critic_target.q_networks[0][0].weight).abs().max()
-    assert moved > 0  # the step changed the weights, so equality is not that of two untouched copies
+    assert moved > 0  # the steps changed the weights, so equality is not that of two untouched copies
+    # the second update steps the actor exactly when 1 % policy_delay == 0
+    assert torch.equal(actor_after[0], actor_after[1]) == (policy_delay == 2)
 
 
 def test_race_refuses_twin_critics_before_any_training(monkeypatch):

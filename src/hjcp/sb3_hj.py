@@ -11,9 +11,11 @@ comparison must hold equal to hjcp's learner:
 - the same networks: the system's features under a fixed affine map
   (``FixedFeatures``, fitted once on hjcp's warm-up distribution), then ReLU
   MLPs with a tanh actor;
-- the same optimiser (AdamW), learning-rate and discount schedules (by update
-  count), gradient step (``ddpg._descend``, with its clipping) and actor
-  objective (``ddpg.actor_objective``) as ``DDPGConfig``.
+- the same optimiser (AdamW, with torch's fused kernel where
+  ``fused_adamw`` asks for it), learning-rate and discount schedules (by
+  update count), gradient step (``ddpg._descend``, with its clipping), actor
+  objective (``ddpg.actor_objective``) and actor delay (``policy_delay``) as
+  ``DDPGConfig``.
 
 Needs the bench extra: ``pip install -e '.[bench]'``.
 """
@@ -77,9 +79,10 @@ class HJDDPG(DDPG):
                 y = backup_target(env.margin(x), env.margin(x_next), v_next, _gamma(cfg, update))
             critic_loss = nn.functional.mse_loss(self.critic.q1_forward(x, u).squeeze(-1), y)
             _descend(self.critic.optimizer, list(self.critic.parameters()), critic_loss, cfg.grad_clip)
-            u_safe = self.actor(x)
-            actor_loss = actor_objective(env, cfg, x, u_safe, self.critic.q1_forward(x, u_safe).squeeze(-1))
-            _descend(self.actor.optimizer, list(self.actor.parameters()), actor_loss, cfg.grad_clip)
+            if update % cfg.policy_delay == 0:  # hjcp's delayed actor; the soft targets move on every update
+                u_safe = self.actor(x)
+                actor_loss = actor_objective(env, cfg, x, u_safe, self.critic.q1_forward(x, u_safe).squeeze(-1))
+                _descend(self.actor.optimizer, list(self.actor.parameters()), actor_loss, cfg.grad_clip)
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
             polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
 
@@ -114,7 +117,7 @@ def make_sb3(gym_env, env: Env, cfg: DDPGConfig, seed: int) -> HJDDPG:
         tau=cfg.tau, gamma=cfg.gamma, train_freq=1, gradient_steps=1,
         action_noise=NormalActionNoise(np.zeros(env.action_dim), cfg.exploration_noise * np.ones(env.action_dim)),
         policy_kwargs={"net_arch": list(cfg.hidden_sizes), "optimizer_class": torch.optim.AdamW,
-                       "optimizer_kwargs": {"weight_decay": cfg.weight_decay},
+                       "optimizer_kwargs": {"weight_decay": cfg.weight_decay, "fused": cfg.fused_adamw or None},
                        "features_extractor_class": FixedFeatures,
                        "features_extractor_kwargs": {"normalizer": normalizer}},
         seed=seed, device="cpu", verbose=0)
