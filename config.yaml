@@ -1,5 +1,5 @@
 # Paper-reproduction defaults for `snakemake -c2 all`. Every key is described, typed and
-# bounded in workflow/schemas/config.schema.yaml; a key the schema does not know stops the run.
+# bounded in src/hjcp/schemas/config.schema.yaml; a key the schema does not know stops the run.
 device: auto            # auto | cpu | cuda
 seeds: [1, 2, 3, 4, 5]  # the paper's members 1-5
 
