@@ -11,18 +11,21 @@ env:
 train:
   hidden_sizes: [256, 256]
   gamma: 0.99                   # 0.95 is too myopic here: see README, "Training the members"
-  total_updates: 45000          # about 7.5 min per member with two members training at once
+  total_updates: 55000          # about 7 min per member on a 2-core EPYC with two members training at once
   n_envs: 64
   updates_per_step: 4
   batch_size: 256
+  actor_lr: 0.0002              # twice DDPGConfig's, because the actor steps on every second update only
+  policy_delay: 2               # TD3's delayed actor; critic and soft targets step on every update
   switching_threshold_max: 3.0  # switching envs draw q ~ U[0, 3] per episode (0 = the paper's rule)
-  progress_weight: 0.1          # pi_safe breaks near-ties towards progress (README, "Training the members")
+  progress_weight: 0.15         # pi_safe breaks near-ties towards progress (README, "Training the members")
   hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (README, "Training the members")
-  fused_adamw: true             # torch's fused AdamW kernel: faster per update, and ten seeds held (README, "Training the members")
+  fused_adamw: true             # torch's fused AdamW kernel: faster per update (README, "Training the members")
+  # The delayed actor at twice the rate, progress 0.15 and 55,000 updates: the recipe that held on ten EPYC seeds
+  # (README, "Training the members").
   # The checkpoint: of those every 5,000 updates from 30% of training on, the one of best quality on its alpha
   # curve (best success among alphas with violation <= 0.05), on 1,000 held-out validation trials at q_hat
-  # from 1,000 held-out calibration trajectories. Ten seeds: worst 0.926 against the last checkpoint's 0.865
-  # (README, "Training the members"); the seven validations cost about 45 s a member.
+  # from 1,000 held-out calibration trajectories; the eight validations cost about 90 s a member on the EPYC.
   select_by: curve
   select_after: 0.3
   eval_every: 5000
