@@ -298,6 +298,16 @@ def _descend(opt: torch.optim.Optimizer, params: list, loss: torch.Tensor, clip:
     opt.step()
 
 
+def actor_steps(cfg: DDPGConfig, update: int) -> bool:
+    """Whether the actor (and its objective) steps at the ``update``-th update: every ``policy_delay``-th."""
+    return update % cfg.policy_delay == 0
+
+
+def adamw_fused(cfg: DDPGConfig) -> bool | None:
+    """AdamW's ``fused`` argument: None, not False, leaves torch its own choice of kernel, as before the option."""
+    return cfg.fused_adamw or None
+
+
 def _gamma(cfg: DDPGConfig, update: int) -> float:
     if cfg.gamma_start is None:
         return cfg.gamma
@@ -327,7 +337,7 @@ class _Learner:
         self.actor_target, self.critic_targets = copy.deepcopy((self.actor, self.critics))
         self.actor_params = list(self.actor.net.parameters())
         self.critic_params = [p for c in self.critics for p in c.net.parameters()]
-        fused = cfg.fused_adamw or None  # None, not False: torch's own choice of kernel, as before the option
+        fused = adamw_fused(cfg)
         self.actor_opt = torch.optim.AdamW(self.actor_params, lr=cfg.actor_lr, weight_decay=cfg.weight_decay,
                                            fused=fused)
         self.critic_opt = torch.optim.AdamW(self.critic_params, lr=cfg.critic_lr, weight_decay=cfg.weight_decay,
@@ -365,7 +375,7 @@ class _Learner:
             y = backup_target(self.env.margin(x), self.env.margin(x_next), v_next, _gamma(cfg, update))
         critic_loss = sum(nn.functional.mse_loss(c.from_features(f_x, u), y) for c in self.critics)
         _descend(self.critic_opt, self.critic_params, critic_loss, cfg.grad_clip)
-        if update % cfg.policy_delay == 0:
+        if actor_steps(cfg, update):
             # Gradients for the actor only: the critic's weight gradients would be thrown away.
             u_safe = self.actor.from_features(f_x)
             self.actor_loss = actor_objective(self.env, cfg, x, u_safe, self.critic.from_features(f_x, u_safe))

@@ -30,7 +30,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
 
-from hjcp.ddpg import DDPGConfig, _Collector, _descend, _gamma, actor_objective, backup_target, set_learning_rates
+from hjcp.ddpg import (DDPGConfig, _Collector, _descend, _gamma, actor_objective, actor_steps, adamw_fused,
+                       backup_target, set_learning_rates)
 from hjcp.member import DDPGMember, build_networks
 from hjcp.networks import Normalizer
 from hjcp.seeding import stream
@@ -79,7 +80,7 @@ class HJDDPG(DDPG):
                 y = backup_target(env.margin(x), env.margin(x_next), v_next, _gamma(cfg, update))
             critic_loss = nn.functional.mse_loss(self.critic.q1_forward(x, u).squeeze(-1), y)
             _descend(self.critic.optimizer, list(self.critic.parameters()), critic_loss, cfg.grad_clip)
-            if update % cfg.policy_delay == 0:  # hjcp's delayed actor; the soft targets move on every update
+            if actor_steps(cfg, update):  # hjcp's delayed actor; the soft targets move on every update
                 u_safe = self.actor(x)
                 actor_loss = actor_objective(env, cfg, x, u_safe, self.critic.q1_forward(x, u_safe).squeeze(-1))
                 _descend(self.actor.optimizer, list(self.actor.parameters()), actor_loss, cfg.grad_clip)
@@ -117,7 +118,7 @@ def make_sb3(gym_env, env: Env, cfg: DDPGConfig, seed: int) -> HJDDPG:
         tau=cfg.tau, gamma=cfg.gamma, train_freq=1, gradient_steps=1,
         action_noise=NormalActionNoise(np.zeros(env.action_dim), cfg.exploration_noise * np.ones(env.action_dim)),
         policy_kwargs={"net_arch": list(cfg.hidden_sizes), "optimizer_class": torch.optim.AdamW,
-                       "optimizer_kwargs": {"weight_decay": cfg.weight_decay, "fused": cfg.fused_adamw or None},
+                       "optimizer_kwargs": {"weight_decay": cfg.weight_decay, "fused": adamw_fused(cfg)},
                        "features_extractor_class": FixedFeatures,
                        "features_extractor_kwargs": {"normalizer": normalizer}},
         seed=seed, device="cpu", verbose=0)
