@@ -29,9 +29,7 @@ certify:
   n_cert: [20, 50]
 coverage:
   n_fresh: 100
-  trials: 40
 risk:
-  selection_trials: 40
   n_cert: 40
 subsets:
   n_joint: 40

@@ -1,8 +1,13 @@
+import numpy as np
+import pandas as pd
 import torch
 
 from conftest import ColumnMember
 from hjcp.calibration import safe_return
-from hjcp.coverage import deployment_coverage, deployment_states, fresh_coverage
+from hjcp.conformal import conformal_quantile
+from hjcp.coverage import (audit, audit_policies, deployment_coverage, deployment_from_frame, deployment_states,
+                           fresh_coverage, pick_deployment_states)
+from hjcp.io import write_csv
 from hjcp.env import X_F, X_L, Highway
 from hjcp.filters import EnsembleFilter
 from hjcp.nominal import nominal_action
@@ -60,3 +65,55 @@ def test_deployment_coverage_counts_the_releasing_members_bound():
     # a huge quantile never releases pi_nom: nothing to audit
     silent = EnsembleFilter(members(), [50.0, 50.0], "multiple", env=env)
     assert deployment_coverage(env, silent, x0, stream("test-pick", 6)).n == 0
+
+
+def test_deployment_states_survive_their_csv_file_exactly(tmp_path):
+    env = Highway()
+    filt = EnsembleFilter(members(), [0.9, 0.8], "multiple", env=env)
+    x0 = env.sample_initial(200, generator=stream("test", 7))
+    out = simulate(env, filt, x0, record=True)
+    states = pick_deployment_states(filt, out, stream("test-pick", 7))
+    write_csv(tmp_path / "states.csv", states.to_frame([4, 9]))
+    frame = pd.read_csv(tmp_path / "states.csv")
+    x, seeds = deployment_from_frame(frame, env.state_dim)
+    assert len(states) > 20 and torch.equal(x, states.x_next)
+    assert seeds == [(4, 9)[j] for j in states.member.tolist()]
+    assert frame.trial.tolist() == states.trial.tolist() and frame.step.tolist() == states.step.tolist()
+    # the rollout must have been recorded
+    unrecorded = simulate(env, filt, x0)
+    try:
+        pick_deployment_states(filt, unrecorded, stream("test-pick", 7))
+    except ValueError as exc:
+        assert "record=True" in str(exc)
+    else:
+        raise AssertionError("an unrecorded rollout gave deployment states")
+
+
+def test_audit_reads_each_controllers_states_by_name_and_checks_the_releasing_bound():
+    env = Highway()
+    seeds = (1, 2)
+    ms = dict(zip(seeds, members()))
+    scores = {1: np.linspace(0.0, 1.8, 199), 2: np.linspace(0.0, 1.6, 199)}
+    alpha = 0.5
+    x0 = env.sample_initial(300, generator=stream("test", 8))
+    asked, expected = [], {}
+
+    def deployed(name):
+        asked.append(name)
+        if name.startswith("member"):
+            s = int(name[len("member"):])
+            filt = EnsembleFilter([ms[s]], [conformal_quantile(scores[s], alpha)], env=env)
+        else:  # the paper's per-member quantiles for both modes asked: the check is of the bookkeeping
+            filt = EnsembleFilter(list(ms.values()), [conformal_quantile(scores[s], alpha) for s in seeds],
+                                  name.split("_")[1], env=env)
+        x, member, _, _ = deployment_states(env, filt, x0, stream("test-pick", 8))
+        expected[name] = deployment_coverage(env, filt, x0, stream("test-pick", 8))
+        return x, [seeds[j] if len(filt.members) > 1 else int(name[len("member"):]) for j in member.tolist()]
+
+    rows = audit(env, ms, scores, {1: scores[1], 2: scores[2]}, alpha, deployed, strategies=("multiple", "single"),
+                 modes=["per_member"])
+    assert asked == audit_policies(seeds, ("multiple", "single"), ["per_member"]) == [
+        "member1", "member2", "ensemble1-2_multiple", "ensemble1-2_single"]
+    for row, name in zip(rows, asked):
+        c = expected[name]  # the filter deployed from x0 and audited in one go
+        assert (row["deployed_n"], round(row["deployed"] * row["deployed_n"])) == (c.n, c.covered) and c.n > 0

@@ -26,6 +26,7 @@ import yaml
 from conftest import (ROOT, SMOKE_ALPHAS, SMOKE_CONTROLLERS, SMOKE_EVALUATE_JOBS, SMOKE_FULL, SMOKE_RESULTS,
                       SMOKE_SEEDS, copy_workflow, snakemake)
 from hjcp import io
+from hjcp.coverage import PICK_STREAM, deployment_from_frame, deployment_states
 from hjcp.ddpg import DDPGConfig, DivergenceGuard, TrainingDivergedError, train
 from hjcp.env import Highway
 from hjcp.filters import SwitchingFilter
@@ -271,17 +272,35 @@ def test_a_controllers_evaluate_job_equals_its_cells_run_one_by_one_and_refuses_
     members = [r / f"members/seed{s}.pt" for s in (1, 2)]
     quantiles = [r / f"quantiles/seed{s}/alpha{a}.json" for a in ("0.06", "0.2") for s in (1, 2)]
     outs = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    deployed = [tmp_path / "a_states.csv", tmp_path / "b_states.csv"]
     options = {"trials": 30, "seed": 0, "env": None, "device": "cpu"}
-    evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, alphas=[0.06, 0.2], **options)
-    for out, alpha, pair in zip(outs, (0.06, 0.2), (quantiles[:2], quantiles[2:])):
+    evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, alphas=[0.06, 0.2],
+                            deployed_outs=deployed, **options)
+    for out, states, alpha, pair in zip(outs, deployed, (0.06, 0.2), (quantiles[:2], quantiles[2:])):
+        # recording the rollout for the coverage audit changes none of the cell's bytes
         alone = evaluation.run_cell("ensemble1-2_single", dict(zip((1, 2), members)), dict(zip((1, 2), pair)),
                                     trials=30, seed=0, alpha=alpha)
         io.write_csv(tmp_path / "alone.csv", alone)
         assert out.read_bytes() == (tmp_path / "alone.csv").read_bytes()
-    with pytest.raises(ValueError, match="2 alphas, 2 output cells and 3 quantile files do not pair up"):
+        # and its (b) states are those that the coverage module draws on the same trials, exactly
+        spec = evaluation.parse_controller("ensemble1-2_single")
+        env, filt = evaluation.load_controller(spec, dict(zip((1, 2), members)), dict(zip((1, 2), pair)), None,
+                                               "cpu", alpha)
+        x0 = evaluation.initial_states(env, 30, "evaluation", 0)
+        x_next, member, trial, step = deployment_states(env, filt, x0, stream(PICK_STREAM, 0))
+        frame = pd.read_csv(states)
+        read_x, seeds = deployment_from_frame(frame, env.state_dim)
+        # (the smoke members' filters may never release pi_nom; tests/test_coverage.py has states to read)
+        assert len(frame) == x_next.shape[0]
+        assert torch.equal(read_x, x_next) and seeds == [(1, 2)[j] for j in member.tolist()]
+        assert frame.trial.tolist() == trial.tolist() and frame.step.tolist() == step.tolist()
+    with pytest.raises(ValueError, match="3 quantile files do not split evenly over the 2 alphas"):
         evaluate_controller_job("ensemble1-2_single", members, quantiles[:3], outs, alphas=[0.06, 0.2], **options)
     with pytest.raises(ValueError, match="listed twice"):
         evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, alphas=[0.06, 0.06], **options)
+    with pytest.raises(ValueError, match="2 alphas but 2 output cells and 1 deployment-state files"):
+        evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, alphas=[0.06, 0.2],
+                                deployed_outs=deployed[:1], **options)
 
 
 # -- the CLI ------------------------------------------------------------------------------------

@@ -2,7 +2,12 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from hjcp.risk import binomial_p_value, learn_then_test
+from conftest import ColumnMember
+from hjcp.env import X_L, Highway
+from hjcp.filters import SwitchingFilter
+from hjcp.quality import controller_curve
+from hjcp.risk import binomial_p_value, learn_then_test, risk_controlled, risk_from_curve
+from hjcp.seeding import stream
 
 
 def test_p_value_is_the_binomial_lower_tail_by_hand():
@@ -52,3 +57,25 @@ def test_it_has_power_where_risk_is_well_below_epsilon():
     alphas, risks = [0.01, 0.05, 0.1], np.array([0.01, 0.015, 0.2])
     picks = [learn_then_test(alphas, rng.binomial(1000, risks), 1000, 0.05, 0.05).alpha for _ in range(200)]
     assert picks.count(0.05) > 190
+
+
+def test_risk_from_a_curve_is_risk_control_on_the_trials_that_gave_the_curve():
+    env = Highway()
+    member = ColumnMember(X_L, 0.3, offset=1.0)
+
+    def make(alpha):  # a larger alpha, a smaller q: pi_nom acts more often
+        q = 1.0 - 4 * alpha
+        return SwitchingFilter(member, q, env=env), q
+
+    alphas = [0.02, 0.05, 0.1, 0.2]
+    selection = env.sample_initial(300, generator=stream("test-risk-selection", 0))
+    fresh = env.sample_initial(200, generator=stream("test-risk-fresh", 0))
+    curve = controller_curve(env, make, alphas, selection)
+    epsilon = min(float(curve.violation.max()) + 0.05, 0.99)  # an alpha is chosen: the comparison is not vacuous
+    row = risk_from_curve(env, make, curve, fresh, epsilon, 0.05)
+    assert row == risk_controlled(env, make, alphas, selection, fresh, epsilon, 0.05)
+    assert row["alpha"] == learn_then_test(alphas, curve.violations, 300, epsilon, 0.05).alpha is not None
+    fresh_curve = controller_curve(env, make, [row["alpha"]], fresh).iloc[0]
+    assert (row["fresh_violation"], row["fresh_success"]) == (fresh_curve.violation, fresh_curve.success)
+    with pytest.raises(ValueError, match="mixes trial counts"):
+        risk_from_curve(env, make, curve.assign(trials=[300, 300, 299, 300]), fresh, epsilon, 0.05)

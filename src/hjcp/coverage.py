@@ -11,7 +11,9 @@ the deployed q_hat. This module measures both:
   uniformly; its next state is ``x_next`` (pi_nom acted, so it is the state the
   trial visited next), and the bound checked is that of the member whose bound
   released pi_nom (the argmax member for an ensemble), against that member's
-  own V* from its pi_safe.
+  own V* from its pi_safe. In the workflow these are the evaluation trials:
+  the evaluate stage records each cell's rollout and writes its (b) states
+  (``DeploymentStates.to_frame``), so the audit reruns no filter.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from hjcp.evaluation import subset_label
 # The audit's rollouts import torch inside the functions: the coverage summary and figure jobs read
 # AUDIT_COLUMNS and audit_markdown only, and a job that imports torch pays 2 to 3 s for it.
 if TYPE_CHECKING:
+    import pandas as pd
     import torch
 
     from hjcp.filters import EnsembleFilter
@@ -56,46 +59,114 @@ def fresh_coverage(scores, q_hat: float) -> Coverage:
     return Coverage(int((s <= q_hat).sum()), int(s.size))
 
 
-def deployment_states(env, filt: EnsembleFilter, x0: torch.Tensor, generator: torch.Generator):
-    """(b)'s states: per trial with a nominal step, one such step drawn uniformly; its ``x_next`` and the member
-    whose bound released pi_nom there. Returns ``(x_next, member, trial, step)``: ``x_next`` is the state after
-    step ``step`` of trial ``trial``."""
+# The stream of (b)'s uniform draw of one nominal step per trial; a fresh generator for each cell.
+PICK_STREAM = "coverage-deployment-pick"
+
+
+@dataclass(frozen=True)
+class DeploymentStates:
+    """(b)'s states of one deployed filter: per trial with a nominal step, one such step drawn uniformly.
+
+    ``x_next`` is the state after step ``step`` of trial ``trial`` (pi_nom acted there, so it is the next state
+    the trial visited) and ``member`` the index, in the filter's members, of the member whose bound released
+    pi_nom there (the argmax of the bounds)."""
+
+    x_next: torch.Tensor
+    member: torch.Tensor
+    trial: torch.Tensor
+    step: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.x_next.shape[0])
+
+    def to_frame(self, seeds) -> pd.DataFrame:
+        """One row per state: its trial, step, the releasing member's seed and the state's coordinates."""
+        import pandas as pd
+
+        x = self.x_next.double().cpu().numpy()
+        seeds = np.asarray([int(s) for s in seeds])
+        frame = pd.DataFrame({"trial": self.trial.cpu().numpy(), "step": self.step.cpu().numpy(),
+                              "member": seeds[self.member.cpu().numpy()] if len(self) else seeds[:0]})
+        for i in range(x.shape[1]):
+            frame[f"x{i}"] = x[:, i]
+        return frame
+
+
+DEPLOYMENT_COLUMNS = ("trial", "step", "member")
+
+
+def deployment_from_frame(frame, state_dim: int, device="cpu", dtype=None):
+    """``(x_next, seeds)`` of a frame that ``DeploymentStates.to_frame`` wrote: the states (in ``dtype``,
+    default float32, the workflow's: its CSV text holds them exactly) and the seed of the member whose bound
+    released pi_nom at each."""
+    import torch
+
+    columns = [f"x{i}" for i in range(int(state_dim))]
+    missing = [c for c in (*DEPLOYMENT_COLUMNS, *columns) if c not in frame.columns]
+    if missing:
+        raise ValueError(f"deployment states lack columns {missing}")
+    x = torch.as_tensor(frame[columns].to_numpy(dtype=float), dtype=dtype or torch.float32, device=device)
+    return x.reshape(len(frame), int(state_dim)), [int(s) for s in frame.member]
+
+
+def pick_deployment_states(filt: EnsembleFilter, out, generator: torch.Generator) -> DeploymentStates:
+    """(b)'s states from a rollout of ``filt`` recorded with ``simulate(..., record=True)``."""
     import torch
 
     from hjcp.controller import NOMINAL
-    from hjcp.rollout import simulate
 
+    if out.states is None or out.sources is None:
+        raise ValueError("the coverage audit needs a rollout recorded with simulate(..., record=True)")
     with torch.inference_mode():
-        out = simulate(env, filt, x0, record=True)
         nominal = (out.sources == NOMINAL)  # (horizon, n); ENDED steps are not NOMINAL
         counts = nominal.sum(0)
         trials = (counts > 0).nonzero().squeeze(1)
         u = torch.rand(trials.numel(), generator=generator, device=generator.device, dtype=torch.float64)
-        pick = (u * counts[trials].double().to(u.device)).long().to(x0.device)  # the pick-th nominal step
+        pick = (u * counts[trials].double().to(u.device)).long().to(out.states.device)  # the pick-th nominal step
         rank = nominal[:, trials].long().cumsum(0) - 1
         t = ((rank == pick[None]) & nominal[:, trials]).float().argmax(0)
         x_next = out.states[t + 1, trials]
         member = filt.lower_bounds(x_next).argmax(0)
-    return x_next, member, trials, t
+    return DeploymentStates(x_next, member, trials, t)
 
 
-def deployment_coverage(env, filt: EnsembleFilter, x0: torch.Tensor, generator: torch.Generator,
-                        horizon: int | None = None) -> Coverage:
-    """(b): the share of deployed ``x_next`` states whose releasing bound ``V_j - q_j <= V*_j`` held."""
+def deployment_states(env, filt: EnsembleFilter, x0: torch.Tensor, generator: torch.Generator):
+    """(b)'s states of ``filt`` deployed from ``x0``: ``(x_next, member, trial, step)`` of
+    ``pick_deployment_states``."""
+    import torch
+
+    from hjcp.rollout import simulate
+
+    with torch.inference_mode():
+        out = simulate(env, filt, x0, record=True)
+    s = pick_deployment_states(filt, out, generator)
+    return s.x_next, s.member, s.trial, s.step
+
+
+def states_coverage(env, members, quantiles, x_next: torch.Tensor, member: torch.Tensor,
+                    horizon: int | None = None) -> Coverage:
+    """(b) on given states: the share whose releasing bound ``V_j - q_j <= V*_j`` held, ``j = member`` of each
+    state (an index into ``members`` and ``quantiles``), with ``V*_j`` from member j's own pi_safe."""
     import torch
 
     from hjcp.calibration import safe_return
 
+    covered = 0
     with torch.inference_mode():
-        x_next, member, _, _ = deployment_states(env, filt, x0, generator)
-        covered = 0
-        for j, (m, q) in enumerate(zip(filt.members, filt.quantiles)):
+        for j, (m, q) in enumerate(zip(members, quantiles)):
             rows = (member == j).nonzero().squeeze(1)
             if rows.numel():
                 x = x_next[rows]
                 v_star = safe_return(env, m, x, m.gamma, horizon)
                 covered += int((m.value(x) - q <= v_star).sum())
     return Coverage(covered, int(x_next.shape[0]))
+
+
+def deployment_coverage(env, filt: EnsembleFilter, x0: torch.Tensor, generator: torch.Generator,
+                        horizon: int | None = None) -> Coverage:
+    """(b): the share of deployed ``x_next`` states whose releasing bound ``V_j - q_j <= V*_j`` held."""
+    x_next, member, _, _ = deployment_states(env, filt, x0, generator)
+    return states_coverage(env, filt.members, filt.quantiles, x_next, member, horizon)
 
 
 def ensemble_fresh_coverage(fresh_residuals, quantiles) -> Coverage:
@@ -106,29 +177,38 @@ def ensemble_fresh_coverage(fresh_residuals, quantiles) -> Coverage:
     return Coverage(int(held.sum()), int(held.size))
 
 
-def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, x0: torch.Tensor, *,
-          joint=None, fresh_residuals=None, strategies=("multiple",), modes=None,
-          pick_seed: int = 0) -> list[dict]:
+def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, deployed, *,
+          joint=None, fresh_residuals=None, strategies=("multiple",), modes=None) -> list[dict]:
     """Coverage at one alpha, (a) and (b), for every member (Algorithm 1) and the ensemble of all of
     ``members`` under every calibration mode of ``modes`` (default: all of ``hjcp.ensemble_calibration.MODES``)
     and strategy.
 
     ``scores`` are each member's calibration scores, ``fresh_scores`` its scores on fresh calibration-like
     states; ``joint`` and ``fresh_residuals`` (the ensemble's own fresh states) serve the joint mode and the
-    ensemble's (a). Modes whose inputs are missing are left out. Every deployment starts from ``x0``.
+    ensemble's (a). Modes whose inputs are missing are left out. ``deployed(name)`` gives the (b) states of the
+    controller of that workflow name (``member3``, ``ensemble1-5_multiple_joint``) as ``(x_next, seed)``: each
+    state and the seed of the member whose bound released pi_nom there, as the evaluate stage writes them.
     """
+    import torch
+
     from hjcp.ensemble_calibration import MODES
-    from hjcp.filters import EnsembleFilter
-    from hjcp.seeding import stream
+    from hjcp.evaluation import ControllerSpec
 
     seeds = list(members)
-    device = x0.device
     rows = []
 
-    def row(policy, kind, mode, strategy, quantiles, fresh: Coverage | None, filt):
-        b = deployment_coverage(env, filt, x0, stream("coverage-deployment-pick", pick_seed, device=device))
-        out = {"policy": policy, "kind": kind, "mode": mode, "strategy": strategy, "alpha": float(alpha),
-               "target": 1 - float(alpha), "q_hat": quantiles[0] if len(quantiles) == 1 else float("nan")}
+    def row(spec, quantiles, fresh: Coverage | None):
+        x_next, releasing = deployed(spec.name)
+        index = {int(s): j for j, s in enumerate(spec.members)}
+        unknown = sorted(set(int(s) for s in releasing) - set(index))
+        if unknown:
+            raise ValueError(f"{spec.name}: its deployment states name members {unknown} outside {list(spec.members)}")
+        member = torch.as_tensor([index[int(s)] for s in releasing], dtype=torch.long, device=x_next.device)
+        b = states_coverage(env, [members[s] for s in spec.members], quantiles, x_next, member)
+        policy = spec.name if spec.kind == "member" else f"ensemble{subset_label(spec.members)}_{spec.strategy}"
+        out = {"policy": policy, "kind": spec.kind, "mode": spec.mode, "strategy": spec.strategy,
+               "alpha": float(alpha), "target": 1 - float(alpha),
+               "q_hat": quantiles[0] if len(quantiles) == 1 else float("nan")}
         for name, c in (("fresh", fresh), ("deployed", b)):
             low, high = c.interval if c is not None else (float("nan"), float("nan"))
             out.update({name: c.rate if c is not None else float("nan"), f"{name}_low": low, f"{name}_high": high,
@@ -137,20 +217,28 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, x0
 
     for s in seeds:
         q = conformal_quantile(scores[s], alpha)
-        row(f"member{s}", "member", "per_member", "", [q], fresh_coverage(fresh_scores[s], q),
-            EnsembleFilter([members[s]], [q], env=env))
+        row(ControllerSpec("member", (s,)), [q], fresh_coverage(fresh_scores[s], q))
     if len(seeds) > 1:
-        label = "ensemble" + subset_label(seeds)
         for mode in modes or MODES:
             if MODES[mode].needs_joint and joint is None:
                 continue
             qs = MODES[mode]([scores[s] for s in seeds], joint, alpha)
             fresh = ensemble_fresh_coverage(fresh_residuals, qs) if fresh_residuals is not None else None
             for strategy in strategies:
-                row(f"{label}_{strategy}", "ensemble", mode, strategy, qs, fresh,
-                    EnsembleFilter([members[s] for s in seeds], qs, strategy, env=env))
+                row(ControllerSpec("ensemble", tuple(seeds), strategy, mode), qs, fresh)
     return rows
 
+
+def audit_policies(seeds, strategies, modes) -> list[str]:
+    """The workflow names of the controllers that ``audit`` reads (b) states of, in its order."""
+    from hjcp.ensemble_calibration import MODES
+    from hjcp.evaluation import ControllerSpec
+
+    names = [ControllerSpec("member", (int(s),)).name for s in seeds]
+    if len(seeds) > 1:
+        names += [ControllerSpec("ensemble", tuple(int(s) for s in seeds), st, m).name
+                  for m in (modes or MODES) for st in strategies]
+    return names
 
 
 def audit_markdown(table, alpha: float) -> str:

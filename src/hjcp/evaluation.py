@@ -176,12 +176,12 @@ def _read_quantiles(spec, quantile_paths, alpha):
     return read_ensemble_quantiles(quantile_paths, alpha, spec.members, spec.mode)
 
 
-def run_named(spec: ControllerSpec, simulate, *args):
-    """``simulate(*args)``, with the controller's workflow name in a non-finite-state error."""
+def run_named(spec: ControllerSpec, simulate, *args, **kwargs):
+    """``simulate(*args, **kwargs)``, with the controller's workflow name in a non-finite-state error."""
     from hjcp.rollout import NonFiniteStateError
 
     try:
-        return simulate(*args)
+        return simulate(*args, **kwargs)
     except NonFiniteStateError as exc:
         raise NonFiniteStateError(f"controller {spec.name}: {exc}") from None
 
@@ -215,21 +215,36 @@ def run_cells(
     env_options: dict | None = None,
     device: str = "cpu",
     stream_name: str = "evaluation",
-) -> list[pd.DataFrame]:
+    deployed: bool = False,
+) -> list:
     """One controller's cells at several alphas (``alpha -> quantile_paths`` as ``run_cell`` takes them), in
     that order: the members are loaded once and every alpha runs on the same trials, so each frame is the
     one ``run_cell`` gives for its alpha, byte for byte. This is the workflow's evaluate job: one process per
-    controller rather than per cell spares a torch start-up (about 2 s) per cell."""
+    controller rather than per cell spares a torch start-up (about 2 s) per cell.
+
+    With ``deployed=True`` each item is ``(frame, states)`` instead, ``states`` being the cell's coverage (b)
+    states (``hjcp.coverage.pick_deployment_states``, one fresh pick stream per cell) as a frame; recording
+    the rollout changes none of its outcomes."""
+    from hjcp.coverage import PICK_STREAM, pick_deployment_states
     from hjcp.rollout import simulate
+    from hjcp.seeding import stream
 
     spec = parse_controller(controller_name)
+    if deployed and spec.kind == "nominal":
+        raise ValueError("pi_nom alone releases no bound: it has no coverage (b) states")
     env, members = _load_members(member_paths, env_options, device)
     x0 = initial_states(env, trials, stream_name, seed, device=device)
-    frames = []
+    items = []
     for alpha, quantile_paths in quantile_paths_by_alpha.items():
         controller = build_controller(spec, members, _read_quantiles(spec, quantile_paths, alpha), env)
-        frames.append(outcome_frame(spec, run_named(spec, simulate, env, controller, x0), alpha))
-    return frames
+        out = run_named(spec, simulate, env, controller, x0, record=deployed)
+        frame = outcome_frame(spec, out, alpha)
+        if deployed:
+            states = pick_deployment_states(controller, out, stream(PICK_STREAM, seed, device=device))
+            items.append((frame, states.to_frame(spec.members)))
+        else:
+            items.append(frame)
+    return items
 
 
 def outcome_frame(spec: ControllerSpec, out, alpha: float | None) -> pd.DataFrame:

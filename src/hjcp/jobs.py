@@ -135,24 +135,42 @@ def _write_cell(out_csv, controller, alpha, frame) -> None:
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
 
 
-def evaluate_controller_job(controller, members, quantiles, outs, *, alphas, trials, seed, env, device) -> None:
-    """One controller's cells at every alpha of ``alphas``, written to ``outs`` in that order; ``quantiles``
-    lists each alpha's quantile files in turn (``evaluate_job``'s per alpha, as many for each)."""
-    from hjcp.config import resolve_device
-    from hjcp.evaluation import run_cells
-
-    alphas, outs, quantiles = [float(a) for a in alphas], list(outs), list(quantiles)
-    if len(outs) != len(alphas) or not alphas or len(quantiles) % len(alphas):
-        raise ValueError(f"{controller}: {len(alphas)} alphas, {len(outs)} output cells and {len(quantiles)} "
-                         "quantile files do not pair up (one cell per alpha, as many quantile files for each)")
+def _quantile_sources(controller: str, quantiles: Sequence[str], alphas: Sequence[float]) -> dict:
+    """``alpha -> quantile source`` from a list holding each alpha's quantile files in turn, as many for each."""
+    quantiles = list(quantiles)
+    if not alphas or len(quantiles) % len(alphas):
+        raise ValueError(f"{controller}: {len(quantiles)} quantile files do not split evenly over the "
+                         f"{len(alphas)} alphas {list(alphas)}")
     per_alpha = len(quantiles) // len(alphas)
     sources = {a: _quantile_source(controller, quantiles[i * per_alpha:(i + 1) * per_alpha])
                for i, a in enumerate(alphas)}
     if len(sources) != len(alphas):
-        raise ValueError(f"{controller}: an alpha is listed twice in {alphas}")
-    frames = run_cells(controller, _seeded(controller, members), sources, trials=trials, seed=seed,
-                       env_options=env, device=resolve_device(device))
-    for alpha, out_csv, frame in zip(alphas, outs, frames):
+        raise ValueError(f"{controller}: an alpha is listed twice in {list(alphas)}")
+    return sources
+
+
+def evaluate_controller_job(controller, members, quantiles, outs, *, alphas, trials, seed, env, device,
+                            deployed_outs: Sequence[str] | None = None) -> None:
+    """One controller's cells at every alpha of ``alphas``, written to ``outs`` in that order; ``quantiles``
+    lists each alpha's quantile files in turn (``evaluate_job``'s per alpha, as many for each). With
+    ``deployed_outs``, each cell's coverage (b) states go there (``hjcp.evaluation.run_cells``)."""
+    from hjcp.config import resolve_device
+    from hjcp.evaluation import run_cells
+
+    alphas, outs = [float(a) for a in alphas], list(outs)
+    if len(outs) != len(alphas) or (deployed_outs is not None and len(deployed_outs) != len(alphas)):
+        raise ValueError(f"{controller}: {len(alphas)} alphas but {len(outs)} output cells"
+                         + ("" if deployed_outs is None else f" and {len(deployed_outs)} deployment-state files")
+                         + " (one of each per alpha)")
+    sources = _quantile_sources(controller, quantiles, alphas)
+    items = run_cells(controller, _seeded(controller, members), sources, trials=trials, seed=seed,
+                      env_options=env, device=resolve_device(device), deployed=deployed_outs is not None)
+    for i, (alpha, out_csv) in enumerate(zip(alphas, outs)):
+        if deployed_outs is None:
+            frame = items[i]
+        else:
+            frame, states = items[i]
+            write_csv(deployed_outs[i], states)
         _write_cell(out_csv, controller, alpha, frame)
 
 
@@ -254,26 +272,40 @@ def _joint_calibration_for(mode: str, joint_csv, seeds):
 
 
 def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
-                       out_csv, *, seeds, alpha: float, trials: int, strategies, modes=None, n_cal=None,
+                       deployed: Sequence[str], out_csv, *, seeds, alpha: float, strategies, modes=None, n_cal=None,
                        env: dict, device: str) -> None:
-    """The coverage audit at one alpha (``hjcp.coverage.audit``): members, and the full ensemble in every mode."""
+    """The coverage audit at one alpha (``hjcp.coverage.audit``): members, and the full ensemble in every mode.
+    ``deployed`` holds the (b) states that the evaluate stage wrote, one file per controller of
+    ``hjcp.coverage.audit_policies`` in its order."""
     from hjcp.config import resolve_device
-    from hjcp.coverage import audit
+    from hjcp.coverage import DEPLOYMENT_COLUMNS, audit, audit_policies, deployment_from_frame
     from hjcp.ensemble_calibration import joint_calibration
     from hjcp.member import load_member
-    from hjcp.seeding import stream
     from hjcp.systems import make_env
 
     device = resolve_device(device)
     environment = make_env(env)
+    policies = audit_policies(seeds, strategies, modes)
+    if len(deployed) != len(policies):
+        raise ValueError(f"the audit at alpha {alpha} reads {len(policies)} deployment-state files "
+                         f"({', '.join(policies)}), got {len(deployed)}")
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
     fresh_scores = {int(s): read_scores(p, rule="coverage_fresh") for s, p in zip(seeds, fresh)}
     parts = _joint_residuals(joint_csv, seeds)
     joint = joint_calibration(parts["calibration"])
-    x0 = environment.sample_initial(int(trials), generator=stream("coverage-deployment", 0, device=device))
-    rows = audit(environment, loaded, scores, fresh_scores, alpha, x0, joint=joint, fresh_residuals=parts["fresh"],
-                 strategies=strategies, modes=modes)
+    paths = dict(zip(policies, deployed))
+
+    def states_of(name):
+        columns = [*DEPLOYMENT_COLUMNS, *(f"x{i}" for i in range(environment.state_dim))]
+        try:
+            return deployment_from_frame(read_table(paths[name], columns, "evaluate"), environment.state_dim,
+                                         device)
+        except ValueError as exc:
+            raise artifact_error(paths[name], str(exc), "evaluate") from exc
+
+    rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
+                 fresh_residuals=parts["fresh"], strategies=strategies, modes=modes)
     write_csv(out_csv, pd.DataFrame(rows))
     print(pd.DataFrame(rows).round(4).to_string(index=False))
 
@@ -297,37 +329,38 @@ def validity_figure_job(summary_csv, out_stem) -> None:
 
 # -- risk-controlled alpha -----------------------------------------------------------------------
 
-def risk_job(controller: str, members: Sequence[str], calibrations: Sequence[str], joint_csv, out_csv,
-             *, alphas, epsilon, delta, selection_trials, n_cert, n_cal=None, env: dict, device: str) -> None:
-    """Learn then Test for one policy (a member, or an ensemble in the calibration mode its name carries), then
-    Phase 2 on a fresh stream (``hjcp.risk.risk_controlled``)."""
+def risk_job(controller: str, members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], out_csv,
+             *, alphas, epsilon, delta, n_cert, trials=None, env: dict, device: str) -> None:
+    """Learn then Test for one policy on its evaluation cells (``cells``, one per alpha of ``alphas``), then
+    Phase 2 at the chosen alpha on a fresh stream (``hjcp.risk.risk_from_curve``). ``quantiles`` lists each
+    alpha's quantile files in turn, as the evaluate job takes them."""
     from hjcp.config import resolve_device
-    from hjcp.ensemble_calibration import MODES
-    from hjcp.evaluation import build_controller, parse_controller
-    from hjcp.member import load_member
-    from hjcp.risk import risk_controlled
+    from hjcp.evaluation import load_controller, parse_controller, summarize
+    from hjcp.risk import risk_from_curve
     from hjcp.seeding import stream
     from hjcp.systems import make_env
 
     spec = parse_controller(controller)
-    mode = spec.mode
+    alphas = [float(a) for a in alphas]
+    if len(cells) != len(alphas):
+        raise ValueError(f"{controller}: {len(alphas)} alphas but {len(cells)} evaluation cells")
+    curve = summarize(read_cells(cells, trials))
+    curve = curve.assign(violations=curve.violations.astype(int), violation=curve.violation_rate)
+    if curve.controller.nunique() != 1 or curve.controller.iloc[0] != spec.name:
+        raise ValueError(f"{controller}: its risk control read cells of {sorted(set(curve.controller))}")
+    if sorted(curve.alpha) != sorted(alphas):
+        raise ValueError(f"{controller}: the cells hold alphas {sorted(curve.alpha)}, expected {sorted(alphas)}")
+    sources = _quantile_sources(controller, quantiles, alphas)
     device = resolve_device(device)
     environment = make_env(env)
-    seeds = list(spec.members)
-    loaded = {s: load_member(p, device) for s, p in zip(seeds, members)}
-    scores = [read_scores(p, n_cal) for p in calibrations]
-    joint = _joint_calibration_for(mode, joint_csv, seeds)
 
-    def make(alpha):
-        qs = MODES[mode](scores, joint, alpha)
-        ctrl = build_controller(spec, loaded, dict(zip(seeds, qs)), environment)
-        return ctrl, qs[0] if len(qs) == 1 else float("nan")
+    def make(alpha):  # called once, at the chosen alpha
+        _, ctrl = load_controller(spec, _seeded(controller, members), sources[alpha], env, device, alpha)
+        return ctrl, ctrl.quantiles[0] if spec.kind == "member" else float("nan")
 
-    selection = environment.sample_initial(int(selection_trials), generator=stream("risk-selection", 0,
-                                                                                   device=device))
     fresh = environment.sample_initial(int(n_cert), generator=stream("risk-certification", 0, device=device))
-    row = {"policy": spec.name, "kind": spec.kind, "mode": mode,
-           **risk_controlled(environment, make, sorted(alphas), selection, fresh, epsilon, delta)}
+    row = {"policy": spec.name, "kind": spec.kind, "mode": spec.mode,
+           **risk_from_curve(environment, make, curve, fresh, epsilon, delta)}
     write_csv(out_csv, pd.DataFrame([row]))
     print(row)
 

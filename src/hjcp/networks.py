@@ -7,7 +7,6 @@ from collections.abc import Callable, Sequence
 
 import torch
 from torch import nn
-from torch.nn.utils import skip_init
 
 
 class Normalizer(nn.Module):
@@ -30,12 +29,20 @@ class Normalizer(nn.Module):
         return (self.features(x) - self.loc) / self.scale
 
 
+def _uninitialised_linear(fan_in: int, fan_out: int) -> nn.Linear:
+    """An ``nn.Linear`` whose weights are left unset: torch's own init would draw from the global RNG, and
+    ``torch.nn.utils.skip_init`` costs a job about 0.3 s on its first call (it imports sympy)."""
+    linear = nn.Linear(fan_in, fan_out, device="meta")
+    linear.weight = nn.Parameter(torch.empty(fan_out, fan_in))
+    linear.bias = nn.Parameter(torch.empty(fan_out))
+    return linear
+
+
 def mlp(sizes: Sequence[int], generator: torch.Generator | None) -> nn.Sequential:
     """ReLU MLP; weights and biases drawn from ``generator`` with torch's default Linear init law."""
     layers: list[nn.Module] = []
     for i, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
-        # skip_init leaves torch's global RNG untouched; the draws below come from `generator`.
-        linear = skip_init(nn.Linear, fan_in, fan_out)
+        linear = _uninitialised_linear(fan_in, fan_out)
         bound = 1.0 / math.sqrt(fan_in)
         with torch.no_grad():
             linear.weight.uniform_(-bound, bound, generator=generator)

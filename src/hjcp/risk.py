@@ -68,19 +68,34 @@ def learn_then_test(alphas: Sequence[float], violations: Sequence[int], n: int, 
 
 def risk_controlled(env, make_controller, alphas: Sequence[float], selection_x0, fresh_x0, epsilon: float,
                     delta: float) -> dict:
-    """Learn then Test on the selection trials, then Phase 2 at the chosen alpha on fresh trials.
+    """Learn then Test on the selection trials ``selection_x0``, then Phase 2 at the chosen alpha on fresh
+    trials: ``risk_from_curve`` on the curve of ``make_controller`` over ``alphas`` on the selection trials.
 
-    ``make_controller(alpha) -> (controller, q_hat)`` as in ``hjcp.quality.controller_curve``. Returns the
-    chosen alpha (NaN when even the smallest alpha is not rejected: no alpha of the grid is certified), its
-    selection-stream violation, and on the fresh stream its violation, success, timeouts and Theorem 1's
-    ``(1 - delta)`` lower bound on the probability that a trial is safe.
+    ``make_controller(alpha) -> (controller, q_hat)`` as in ``hjcp.quality.controller_curve``."""
+    from hjcp.quality import controller_curve
+
+    return risk_from_curve(env, make_controller, controller_curve(env, make_controller, alphas, selection_x0),
+                           fresh_x0, epsilon, delta)
+
+
+def risk_from_curve(env, make_controller, curve, fresh_x0, epsilon: float, delta: float) -> dict:
+    """Learn then Test on a selection curve, then Phase 2 at the chosen alpha on fresh trials.
+
+    ``curve`` has one row per alpha with its ``trials`` and ``violations`` on trials independent of the
+    calibration and of ``fresh_x0`` (the workflow's: the evaluation cells). Returns the chosen alpha (NaN when
+    even the smallest alpha is not rejected: no alpha of the grid is certified), its selection violation, and
+    on the fresh stream its violation, success, timeouts and Theorem 1's ``(1 - delta)`` lower bound on the
+    probability that a trial is safe.
     """
     from hjcp.conformal import certify
     from hjcp.quality import controller_curve
 
-    curve = controller_curve(env, make_controller, alphas, selection_x0)
-    ltt = learn_then_test(curve.alpha, curve.violations, int(curve.trials.iloc[0]), epsilon, delta)
-    row = {"epsilon": float(epsilon), "delta": float(delta), "selection_trials": int(curve.trials.iloc[0]),
+    trials = {int(n) for n in curve.trials}
+    if len(trials) != 1:
+        raise ValueError(f"the selection curve mixes trial counts {sorted(trials)}; Learn then Test needs one")
+    (n,) = trials
+    ltt = learn_then_test(list(curve.alpha), list(curve.violations), n, epsilon, delta)
+    row = {"epsilon": float(epsilon), "delta": float(delta), "selection_trials": n,
            "alpha": np.nan, "selection_violation": np.nan, "fresh_trials": int(fresh_x0.shape[0]),
            "fresh_violation": np.nan, "fresh_success": np.nan, "fresh_timeouts": np.nan,
            "certified_safe": np.nan}
@@ -89,7 +104,7 @@ def risk_controlled(env, make_controller, alphas: Sequence[float], selection_x0,
     chosen = curve[curve.alpha == ltt.alpha].iloc[0]
     fresh = controller_curve(env, make_controller, [ltt.alpha], fresh_x0).iloc[0]
     cert = certify(int(fresh.trials), int(fresh.violations), delta)
-    row.update(alpha=ltt.alpha, selection_violation=float(chosen.violation), fresh_violation=float(fresh.violation),
-               fresh_success=float(fresh.success), fresh_timeouts=float(fresh.timeouts),
-               certified_safe=float(cert.lower))
+    row.update(alpha=ltt.alpha, selection_violation=int(chosen.violations) / n,
+               fresh_violation=float(fresh.violation), fresh_success=float(fresh.success),
+               fresh_timeouts=float(fresh.timeouts), certified_safe=float(cert.lower))
     return row

@@ -7,6 +7,7 @@ sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
 from hjcp.evaluation import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
                              parse_subset, subset_label)
+from hjcp.coverage import audit_policies
 from hjcp.ensemble_calibration import (MODES, PAPER_MODE, config_problems as mode_problems,
                                        ordered as in_mode_order, suffix_pattern)
 from hjcp.provenance import code_digest, tracked
@@ -82,6 +83,7 @@ ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRAT
 SUBSET_JOBS = subset_jobs(SEEDS) if config["subsets"]["all"] else []
 RISK_POLICIES = MEMBER_CONTROLLERS + [f"ensemble{FULL}_{configuration(st, m)}" for m in EVAL_MODES
                                       for st in TABLE_STRATEGIES]
+COVERAGE_POLICIES = audit_policies(SEEDS, TABLE_STRATEGIES, EVAL_MODES)
 CERT_POLICIES = []
 for _policy in config["certify"]["policies"]:
     for _name in MEMBER_CONTROLLERS if _policy == "members" else [parse_controller(_policy).name]:
@@ -107,6 +109,11 @@ def cell_file(controller, alpha):
     if controller == "nominal":
         return f"{R}/eval/cells/nominal.csv"
     return f"{R}/eval/cells/{controller}/alpha{alpha}.csv"
+
+
+def deployed_file(controller, alpha):
+    """A cell's coverage (b) states, which the evaluate job writes beside the cell."""
+    return f"{R}/eval/deployed/{controller}/alpha{alpha}.csv"
 
 
 def controller_seeds(controller):
@@ -234,9 +241,10 @@ def subset_job_seeds(wildcards):
 
 
 def risk_inputs(wildcards):
-    seeds = controller_seeds(wildcards.controller)
-    return {
-        "members": [member_file(s) for s in seeds],
-        "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds],
-        "joint": [joint_residuals_file(FULL)] if MODES[parse_controller(wildcards.controller).mode].needs_joint else [],
-    }
+    """The evaluate job's inputs, and its cells: Learn then Test selects on the evaluation cells."""
+    return {**controller_inputs(wildcards), "cells": [cell_file(wildcards.controller, a) for a in ALPHAS]}
+
+
+def coverage_deployed_inputs(wildcards):
+    """The (b) states of every audited controller at one alpha, in ``hjcp.coverage.audit_policies``' order."""
+    return [deployed_file(c, wildcards.alpha) for c in COVERAGE_POLICIES]

@@ -52,17 +52,18 @@ rule joint_residuals:
 
 
 rule coverage_audit:
-    """Coverage (a) and (b) at one alpha, for every member and the full ensemble in every mode and strategy."""
+    """Coverage (a) and (b) at one alpha, for every member and the full ensemble in every mode and strategy; (b)
+    on the states that the evaluate jobs drew from the evaluation trials."""
     input:
         members=[member_file(s) for s in SEEDS],
         calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
         fresh=[f"{R}/coverage/fresh/seed{s}.csv" for s in SEEDS],
         joint=joint_residuals_file(FULL),
+        deployed=coverage_deployed_inputs,
     output:
         f"{R}/coverage/alpha{{alpha}}.csv",
     params:
         seeds=SEEDS,
-        trials=config["coverage"]["trials"],
         strategies=TABLE_STRATEGIES,
         modes=EVAL_MODES,
         n_cal=config["calibration"]["n_cal"],

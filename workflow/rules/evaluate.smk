@@ -21,13 +21,15 @@ rule evaluate_nominal:
 
 rule evaluate:
     """One controller, a member (Algorithm 1) or an ensemble (Algorithm 2), at every alpha: a cell of
-    per-trial outcomes for each. One job per controller, not per cell: a cell's rollouts take about 3 s,
-    and a job's start (torch's import) about 2 s more. Adding an alpha therefore reruns every controller's
-    job, and what reads its cells."""
+    per-trial outcomes for each, and the coverage audit's (b) states of each (one nominal step per trial,
+    drawn uniformly, with the member whose bound released pi_nom), so that the audit reruns no filter. One job
+    per controller, not per cell: a cell's rollouts take about 3 s, and a job's start (torch's import) about
+    2 s more. Adding an alpha therefore reruns every controller's job, and what reads its cells."""
     input:
         unpack(controller_inputs),
     output:
-        [f"{R}/eval/cells/{{controller}}/alpha{alpha}.csv" for alpha in ALPHAS],
+        cells=[cell_file("{controller}", alpha) for alpha in ALPHAS],
+        deployed=[deployed_file("{controller}", alpha) for alpha in ALPHAS],
     params:
         alphas=ALPHAS,
         trials=config["evaluation"]["trials"],

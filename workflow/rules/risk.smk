@@ -1,6 +1,7 @@
-# Risk-controlled alpha (hjcp.risk): Learn then Test picks alpha for a trial-level violation target on a
-# selection stream, and Phase 2 certifies that filter on a fresh stream; for every member, and the full
-# ensemble under every configured strategy and calibration mode.
+# Risk-controlled alpha (hjcp.risk): Learn then Test picks alpha for a trial-level violation target on the
+# evaluation cells (trials independent of the calibration and of the certificate's), and Phase 2 certifies that
+# filter on a fresh stream; for every member, and the full ensemble under every configured strategy and
+# calibration mode.
 
 
 rule risk:
@@ -13,9 +14,8 @@ rule risk:
         alphas=[float(a) for a in ALPHAS],
         epsilon=config["risk"]["epsilon"],
         delta=config["risk"]["delta"],
-        selection_trials=config["risk"]["selection_trials"],
         n_cert=config["risk"]["n_cert"],
-        n_cal=config["calibration"]["n_cal"],
+        trials=TRIALS,
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.jobs:risk_job"),

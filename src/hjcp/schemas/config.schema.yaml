@@ -135,22 +135,20 @@ properties:
         uniqueItems: true
         default: [per_member, bonferroni, joint]
   coverage:
-    description: the coverage audit (hjcp.coverage)
+    description: the coverage audit (hjcp.coverage); its (b) states come from the evaluation trials (evaluation.trials)
     type: object
     additionalProperties: false
     default: {}
     properties:
       n_fresh: {description: fresh calibration-like states per member and for the ensemble, type: integer, minimum: 1, default: 2000}
-      trials: {description: deployed trials per policy and alpha, each giving at most one x_next, type: integer, minimum: 1, default: 1000}
   risk:
-    description: risk-controlled alpha (hjcp.risk) for a trial-level violation target
+    description: risk-controlled alpha (hjcp.risk) for a trial-level violation target, selected on the evaluation cells
     type: object
     additionalProperties: false
     default: {}
     properties:
       epsilon: {description: target trial violation rate, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
       delta: {description: the guarantee fails with probability at most delta, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
-      selection_trials: {description: trials per alpha of the selection stream, type: integer, minimum: 1, default: 1000}
       n_cert: {description: fresh trials of the certificate at the chosen alpha, type: integer, minimum: 1, default: 1000}
   subsets:
     description: every ensemble of two or more members at tables.alpha, in every mode and strategy (hjcp.subsets)
