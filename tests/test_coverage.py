@@ -1,5 +1,6 @@
 import numpy as np
 import pandas as pd
+import pytest
 import torch
 
 from conftest import ColumnMember
@@ -80,13 +81,8 @@ def test_deployment_states_survive_their_csv_file_exactly(tmp_path):
     assert seeds == [(4, 9)[j] for j in states.member.tolist()]
     assert frame.trial.tolist() == states.trial.tolist() and frame.step.tolist() == states.step.tolist()
     # the rollout must have been recorded
-    unrecorded = simulate(env, filt, x0)
-    try:
-        pick_deployment_states(filt, unrecorded, stream("test-pick", 7))
-    except ValueError as exc:
-        assert "record=True" in str(exc)
-    else:
-        raise AssertionError("an unrecorded rollout gave deployment states")
+    with pytest.raises(ValueError, match="record=True"):
+        pick_deployment_states(filt, simulate(env, filt, x0), stream("test-pick", 7))
 
 
 def test_audit_reads_each_controllers_states_by_name_and_checks_the_releasing_bound():

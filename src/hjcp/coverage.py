@@ -18,13 +18,12 @@ the deployed q_hat. This module measures both:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hjcp.conformal import conformal_quantile, wilson_interval
-from hjcp.evaluation import subset_label
 
 # The audit's rollouts import torch inside the functions: the coverage summary and figure jobs read
 # AUDIT_COLUMNS and audit_markdown only, and a job that imports torch pays 2 to 3 s for it.
@@ -86,7 +85,7 @@ class DeploymentStates:
         x = self.x_next.double().cpu().numpy()
         seeds = np.asarray([int(s) for s in seeds])
         frame = pd.DataFrame({"trial": self.trial.cpu().numpy(), "step": self.step.cpu().numpy(),
-                              "member": seeds[self.member.cpu().numpy()] if len(self) else seeds[:0]})
+                              "member": seeds[self.member.cpu().numpy()]})
         for i in range(x.shape[1]):
             frame[f"x{i}"] = x[:, i]
         return frame
@@ -95,18 +94,24 @@ class DeploymentStates:
 DEPLOYMENT_COLUMNS = ("trial", "step", "member")
 
 
+def deployment_columns(state_dim: int) -> list[str]:
+    """Every column of a deployment-state file: ``DEPLOYMENT_COLUMNS``, then the state's coordinates."""
+    return [*DEPLOYMENT_COLUMNS, *(f"x{i}" for i in range(int(state_dim)))]
+
+
 def deployment_from_frame(frame, state_dim: int, device="cpu", dtype=None):
     """``(x_next, seeds)`` of a frame that ``DeploymentStates.to_frame`` wrote: the states (in ``dtype``,
     default float32, the workflow's: its CSV text holds them exactly) and the seed of the member whose bound
     released pi_nom at each."""
     import torch
 
-    columns = [f"x{i}" for i in range(int(state_dim))]
-    missing = [c for c in (*DEPLOYMENT_COLUMNS, *columns) if c not in frame.columns]
+    columns = deployment_columns(state_dim)
+    missing = [c for c in columns if c not in frame.columns]
     if missing:
         raise ValueError(f"deployment states lack columns {missing}")
-    x = torch.as_tensor(frame[columns].to_numpy(dtype=float), dtype=dtype or torch.float32, device=device)
-    return x.reshape(len(frame), int(state_dim)), [int(s) for s in frame.member]
+    x = torch.as_tensor(frame[columns[len(DEPLOYMENT_COLUMNS):]].to_numpy(dtype=float), dtype=dtype or torch.float32,
+                        device=device)
+    return x, [int(s) for s in frame.member]
 
 
 def pick_deployment_states(filt: EnsembleFilter, out, generator: torch.Generator) -> DeploymentStates:
@@ -191,7 +196,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
     """
     import torch
 
-    from hjcp.ensemble_calibration import MODES
+    from hjcp.ensemble_calibration import MODES, PAPER_MODE
     from hjcp.evaluation import ControllerSpec
 
     seeds = list(members)
@@ -205,7 +210,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
             raise ValueError(f"{spec.name}: its deployment states name members {unknown} outside {list(spec.members)}")
         member = torch.as_tensor([index[int(s)] for s in releasing], dtype=torch.long, device=x_next.device)
         b = states_coverage(env, [members[s] for s in spec.members], quantiles, x_next, member)
-        policy = spec.name if spec.kind == "member" else f"ensemble{subset_label(spec.members)}_{spec.strategy}"
+        policy = replace(spec, mode=PAPER_MODE).name  # the mode has a column of its own
         out = {"policy": policy, "kind": spec.kind, "mode": spec.mode, "strategy": spec.strategy,
                "alpha": float(alpha), "target": 1 - float(alpha),
                "q_hat": quantiles[0] if len(quantiles) == 1 else float("nan")}

@@ -278,7 +278,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     ``deployed`` holds the (b) states that the evaluate stage wrote, one file per controller of
     ``hjcp.coverage.audit_policies`` in its order."""
     from hjcp.config import resolve_device
-    from hjcp.coverage import DEPLOYMENT_COLUMNS, audit, audit_policies, deployment_from_frame
+    from hjcp.coverage import audit, audit_policies, deployment_columns, deployment_from_frame
     from hjcp.ensemble_calibration import joint_calibration
     from hjcp.member import load_member
     from hjcp.systems import make_env
@@ -297,11 +297,10 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     paths = dict(zip(policies, deployed))
 
     def states_of(name):
-        columns = [*DEPLOYMENT_COLUMNS, *(f"x{i}" for i in range(environment.state_dim))]
+        frame = read_table(paths[name], deployment_columns(environment.state_dim), "evaluate")
         try:
-            return deployment_from_frame(read_table(paths[name], columns, "evaluate"), environment.state_dim,
-                                         device)
-        except ValueError as exc:
+            return deployment_from_frame(frame, environment.state_dim, device)
+        except ValueError as exc:  # a value that is not a number
             raise artifact_error(paths[name], str(exc), "evaluate") from exc
 
     rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
@@ -345,7 +344,6 @@ def risk_job(controller: str, members: Sequence[str], quantiles: Sequence[str], 
     if len(cells) != len(alphas):
         raise ValueError(f"{controller}: {len(alphas)} alphas but {len(cells)} evaluation cells")
     curve = summarize(read_cells(cells, trials))
-    curve = curve.assign(violations=curve.violations.astype(int), violation=curve.violation_rate)
     if curve.controller.nunique() != 1 or curve.controller.iloc[0] != spec.name:
         raise ValueError(f"{controller}: its risk control read cells of {sorted(set(curve.controller))}")
     if sorted(curve.alpha) != sorted(alphas):

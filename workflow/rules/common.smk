@@ -81,9 +81,9 @@ ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRAT
     f"ensemble{FULL}_{configuration(st, m)}" for m in OTHER_MODES for st in STRATEGIES]
 # One subsets job per size and highest seed: each waits only for the members it uses.
 SUBSET_JOBS = subset_jobs(SEEDS) if config["subsets"]["all"] else []
-RISK_POLICIES = MEMBER_CONTROLLERS + [f"ensemble{FULL}_{configuration(st, m)}" for m in EVAL_MODES
-                                      for st in TABLE_STRATEGIES]
+# Every member and the full ensemble in every mode and strategy: what the coverage audit and the risk stage cover.
 COVERAGE_POLICIES = audit_policies(SEEDS, TABLE_STRATEGIES, EVAL_MODES)
+RISK_POLICIES = COVERAGE_POLICIES
 CERT_POLICIES = []
 for _policy in config["certify"]["policies"]:
     for _name in MEMBER_CONTROLLERS if _policy == "members" else [parse_controller(_policy).name]:
