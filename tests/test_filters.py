@@ -172,3 +172,67 @@ def test_bad_filter_arguments():
     f = EnsembleFilter(members(1), [0.0], "single")
     with pytest.raises(RuntimeError, match="reset"):
         f.decide(state_with([(-1.0,)]))
+
+
+class Linear:
+    """V(x) = w . x + b, batch for batch the same numbers; pi_safe a constant control; counts its rows."""
+
+    def __init__(self, w, b, u):
+        self.w, self.b, self.u = w, b, u
+        self.rows = 0
+
+    def value(self, x):
+        self.rows += x.shape[0]
+        return (x * self.w).sum(-1) + self.b
+
+    def action(self, x):
+        return torch.tensor([-0.5, self.u], dtype=x.dtype).expand(x.shape[0], 2).clone()
+
+
+def _linear_members(generator):
+    return [Linear(0.3 * torch.randn(10, generator=generator, dtype=torch.float64),
+                   float(torch.randn((), generator=generator, dtype=torch.float64)), 0.3 * (j - 1))
+            for j in range(3)]
+
+
+@pytest.mark.parametrize("strategy", ["multiple", "single", "confident"])
+def test_asking_members_until_one_vouches_changes_no_rollout(strategy, monkeypatch):
+    """The filter stops evaluating a row's members at its first voucher; the rollout is the one of evaluating
+    every bound at every step, as the algorithm box does (the reference here)."""
+    from hjcp.rollout import simulate
+    from hjcp.seeding import stream
+    from hjcp.strategies import Strategy
+
+    env = Highway()
+    x0 = env.sample_initial(300, generator=stream("test", 3), dtype=torch.float64)
+    lazy_members, full_members = (_linear_members(stream("test", 4)) for _ in range(2))
+    quantiles = [0.1, 0.2, 0.0]
+    lazy = simulate(env, EnsembleFilter(lazy_members, quantiles, strategy, env=env), x0, 60, record=True)
+    with monkeypatch.context() as patch:
+        patch.setattr(Strategy, "reads_first_voucher_only", property(lambda self: False))
+        full = simulate(env, EnsembleFilter(full_members, quantiles, strategy, env=env), x0, 60, record=True)
+    assert (full.sources == -1).any() and (full.sources >= 0).any()  # pi_nom and some pi_safe both act
+    for field in ("violated", "success", "steps", "safe_steps", "switches", "states", "sources"):
+        assert torch.equal(getattr(lazy, field), getattr(full, field)), field
+    assert sum(m.rows for m in lazy_members) < sum(m.rows for m in full_members)
+
+
+def test_members_are_asked_in_the_order_of_the_first_steps_vouches():
+    from hjcp.env import X_F
+
+    on_x_f = torch.zeros(10, dtype=torch.float64)
+    on_x_f[X_F] = 1.0
+    # First step, every bound: member 0 (V = x_f) vouches for one row, member 1 for none, member 2 for both.
+    a, b, c = Linear(on_x_f, 0.0, 0.0), Linear(0 * on_x_f, -1.0, 0.0), Linear(0 * on_x_f, 1.0, 0.0)
+    f = EnsembleFilter([a, b, c], [0.0, 0.0, 0.0], "multiple")
+    f.reset(2)
+    x = state_with([(0.5,), (-0.5,)])
+    assert f.decide(x).source.tolist() == [-1, -1] and [m.rows for m in (a, b, c)] == [2, 2, 2]
+    # The order is now c, a, b: c vouches for every row, so neither a nor b is evaluated.
+    assert f.decide(x).source.tolist() == [-1, -1] and [m.rows for m in (a, b, c)] == [2, 2, 4]
+    c.b = -0.7  # c vouches for no row: a is asked next on both and vouches for the first; b sees the second,
+    # where no member vouches, and the argmax (a, at -0.5) acts
+    assert f.decide(x).source.tolist() == [-1, 0] and [m.rows for m in (a, b, c)] == [4, 3, 6]
+    f.reset(2)  # a new batch asks everyone again
+    f.decide(x)
+    assert [m.rows for m in (a, b, c)] == [6, 5, 8]

@@ -80,20 +80,50 @@ class EnsembleFilter(Controller):
             env = getattr(members[0], "env", None) or Highway()
         self.env = env
         self._active: torch.Tensor | None = None
+        self._ask_order: list[int] | None = None  # the order in which _release_bounds asks the members
 
     def reset(self, n: int) -> None:
         self._active = torch.full((int(n),), NOMINAL, dtype=torch.long)
+        self._ask_order = None
 
     def lower_bounds(self, x_next: torch.Tensor) -> torch.Tensor:
         """``(M, n)`` calibrated lower bounds ``V_j(x_next) - q_j``."""
         return torch.stack([m.value(x_next) - q for m, q in zip(self.members, self.quantiles)])
 
+    def _release_bounds(self, x_next: torch.Tensor) -> torch.Tensor:
+        """``lower_bounds`` as a strategy that ``reads_first_voucher_only`` reads them: each row's members are
+        evaluated only until the first whose bound is > 0, and a later member's bound there reads ``-inf``.
+
+        Under the paper's release such a row goes to pi_nom whatever the later bounds are, and the strategy
+        reads nothing else there; every bound of a row that no member vouches for is evaluated. On a batch's
+        first step every bound is, and the members are then asked in the order of how many of those rows each
+        vouched for (ties: the lower index), so that the member that vouches most is usually the only one
+        evaluated: about 1.2 member evaluations per step instead of 5 for the full ensemble (README, "Measured").
+        """
+        if self._ask_order is None:
+            bounds = self.lower_bounds(x_next)
+            vouches = (bounds > 0).sum(dim=1).tolist()
+            self._ask_order = sorted(range(len(self.members)), key=lambda j: (-vouches[j], j))
+            return bounds
+        n = x_next.shape[0]
+        bounds = x_next.new_full((len(self.members), n), -math.inf)
+        pending = torch.arange(n, device=x_next.device)  # the rows that no member has vouched for yet
+        for j in self._ask_order:
+            if pending.numel() == 0:
+                break
+            bound = self.members[j].value(x_next if pending.numel() == n else x_next[pending]) - self.quantiles[j]
+            bounds[j, pending] = bound.to(bounds.dtype)
+            pending = pending[~(bound > 0)]
+        return bounds
+
     def decide(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> Decision:
         u_nom = self.env.nominal_action(x)
-        bounds = self.lower_bounds(self.env.step(x, u_nom))
+        x_next = self.env.step(x, u_nom)
+        lazy = self._strategy.reads_first_voucher_only
+        bounds = self._release_bounds(x_next) if lazy else self.lower_bounds(x_next)
         best_bound, best = bounds.max(dim=0)
         release = self._strategy.release
-        needs_safe = ~((best_bound if release is None else release(bounds)) > 0)  # NaN bounds count as unsafe
+        needs_safe = ~((best_bound if release is None else release(bounds)) > 0)  # a NaN bound never vouches
         sticky = self._strategy.sticky
         active = self._active_rows(rows, x) if sticky else None
         if self._strategy.choose_here:  # each member's bound on its own pi_safe from x, not on pi_nom's x_next

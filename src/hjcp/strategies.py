@@ -36,6 +36,13 @@ class Strategy:
         if self.commits and not self.sticky:
             raise ValueError(f"strategy {self.name!r}: only a sticky strategy can commit to a member")
 
+    @property
+    def reads_first_voucher_only(self) -> bool:
+        """Whether, on a step that pi_nom takes, the strategy reads no bound but the one that vouched for it: the
+        paper's release (any member's bound > 0) on a strategy that commits to no member. The filter then leaves
+        the members after a row's first voucher unevaluated there (``EnsembleFilter._release_bounds``)."""
+        return self.release is None and not self.commits
+
 
 def _multiple(bounds, best, active):
     return best
