@@ -23,7 +23,7 @@ rule evaluate:
     """One controller, a member (Algorithm 1) or an ensemble (Algorithm 2), at every alpha: a cell of
     per-trial outcomes for each, and the coverage audit's (b) states of each (one nominal step per trial,
     drawn uniformly, with the member whose bound released pi_nom), so that the audit reruns no filter. One job
-    per controller, not per cell: a cell's rollouts take about 3 s, and a job's start (torch's import) about
+    per controller, not per cell: a cell's rollouts take about 1 s, and a job's start (torch's import) about
     2 s more. Adding an alpha therefore reruns every controller's job, and what reads its cells."""
     input:
         unpack(controller_inputs),
