@@ -236,3 +236,18 @@ def test_members_are_asked_in_the_order_of_the_first_steps_vouches():
     f.reset(2)  # a new batch asks everyone again
     f.decide(x)
     assert [m.rows for m in (a, b, c)] == [6, 5, 8]
+
+
+def test_a_nan_bound_is_unsafe_where_it_is_evaluated():
+    zero = torch.zeros(10, dtype=torch.float64)
+    x = state_with([(0.0,)])
+    for strategy, after_nan in (("multiple", -1), ("committed", 0)):
+        a, c = Linear(zero, 1.0, 0.0), Linear(zero, 0.5, 0.0)
+        f = EnsembleFilter([a, c], [0.0, 0.0], strategy)
+        f.reset(1)
+        assert f.decide(x, torch.tensor([0])).source.tolist() == [-1]  # both vouch; a is asked first from now on
+        c.b = float("nan")
+        # multiple: a vouches, so c's bound is never computed and pi_nom acts; committed evaluates both bounds,
+        # and the NaN makes the step unsafe: a, which vouched for the first step, is committed to and acts
+        assert f.decide(x, torch.tensor([0])).source.tolist() == [after_nan], strategy
+        assert c.rows == (1 if strategy == "multiple" else 2)

@@ -39,7 +39,11 @@ class EnsembleFilter(Controller):
     A sticky strategy (``single``, ``committed``) keeps its active member per trial; ``reset(n)`` clears it.
     Ties in the argmax go to the lowest member index. A quantile of ``+inf``
     (the conformal rank exceeded the calibration set) makes that member's
-    bound ``-inf``: it never vouches for pi_nom.
+    bound ``-inf``: it never vouches for pi_nom. A NaN bound makes the step unsafe where it is evaluated.
+    Under the paper's release a strategy that commits to no member evaluates a row's members only until one
+    vouches (``_release_bounds``), so the NaN bound of a member asked after the voucher is never computed and
+    the release stands; with every bound evaluated (a batch's first step, ``unanimous``, ``committed``) it
+    does not.
 
     Parameters
     ----------
@@ -123,7 +127,7 @@ class EnsembleFilter(Controller):
         bounds = self._release_bounds(x_next) if lazy else self.lower_bounds(x_next)
         best_bound, best = bounds.max(dim=0)
         release = self._strategy.release
-        needs_safe = ~((best_bound if release is None else release(bounds)) > 0)  # a NaN bound never vouches
+        needs_safe = ~((best_bound if release is None else release(bounds)) > 0)  # NaN bounds count as unsafe
         sticky = self._strategy.sticky
         active = self._active_rows(rows, x) if sticky else None
         if self._strategy.choose_here:  # each member's bound on its own pi_safe from x, not on pi_nom's x_next
