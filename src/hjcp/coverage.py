@@ -62,6 +62,14 @@ def fresh_coverage(scores, q_hat: float) -> Coverage:
 PICK_STREAM = "coverage-deployment-pick"
 
 
+DEPLOYMENT_COLUMNS = ("trial", "step", "member")
+
+
+def deployment_columns(state_dim: int) -> list[str]:
+    """Every column of a deployment-state file: ``DEPLOYMENT_COLUMNS``, then the state's coordinates."""
+    return [*DEPLOYMENT_COLUMNS, *(f"x{i}" for i in range(int(state_dim)))]
+
+
 @dataclass(frozen=True)
 class DeploymentStates:
     """(b)'s states of one deployed filter: per trial with a nominal step, one such step drawn uniformly.
@@ -84,19 +92,8 @@ class DeploymentStates:
 
         x = self.x_next.double().cpu().numpy()
         seeds = np.asarray([int(s) for s in seeds])
-        frame = pd.DataFrame({"trial": self.trial.cpu().numpy(), "step": self.step.cpu().numpy(),
-                              "member": seeds[self.member.cpu().numpy()]})
-        for i in range(x.shape[1]):
-            frame[f"x{i}"] = x[:, i]
-        return frame
-
-
-DEPLOYMENT_COLUMNS = ("trial", "step", "member")
-
-
-def deployment_columns(state_dim: int) -> list[str]:
-    """Every column of a deployment-state file: ``DEPLOYMENT_COLUMNS``, then the state's coordinates."""
-    return [*DEPLOYMENT_COLUMNS, *(f"x{i}" for i in range(int(state_dim)))]
+        values = [self.trial.cpu().numpy(), self.step.cpu().numpy(), seeds[self.member.cpu().numpy()], *x.T]
+        return pd.DataFrame(dict(zip(deployment_columns(x.shape[1]), values)))
 
 
 def deployment_from_frame(frame, state_dim: int, device="cpu", dtype=None):
