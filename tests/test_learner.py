@@ -344,7 +344,7 @@ def test_hard_reset_fraction_is_refused_with_the_wide_box_or_a_system_without_on
 
 
 def test_fused_adamw_takes_the_same_step_as_the_default_kernel():
-    from hjcp.ddpg import _Learner
+    from hjcp.ddpg import _Learner, transitions
 
     env = Highway()
     x = env.sample_initial(256, generator=stream("test", 1))
@@ -357,7 +357,7 @@ def test_fused_adamw_takes_the_same_step_as_the_default_kernel():
         learner.fit_normalizer(x)
         start = [p.detach().clone() for p in learner.online]
         for update in range(3):
-            learner.step(batch, update)
+            learner.step(transitions(env, learner.actor.normalizer, *batch), update)
         learners[fused] = (learner, start)
     plain, fused = learners[False][0], learners[True][0]
     assert [o.defaults["fused"] for o in (fused.actor_opt, fused.critic_opt)] == [True, True]
@@ -370,7 +370,7 @@ def test_fused_adamw_takes_the_same_step_as_the_default_kernel():
 
 
 def test_policy_delay_steps_the_actor_on_every_kth_update_only():
-    from hjcp.ddpg import _Learner
+    from hjcp.ddpg import _Learner, transitions
 
     env = Highway()
     x = env.sample_initial(256, generator=stream("test", 1))
@@ -382,7 +382,7 @@ def test_policy_delay_steps_the_actor_on_every_kth_update_only():
         actor_moved, critic_moved, losses = [], [], []
         for update in range(6):
             actor, critic = ([p.detach().clone() for p in ps] for ps in (learner.actor_params, learner.critic_params))
-            losses.append(float(learner.step(batch, update)[1].detach()))
+            losses.append(float(learner.step(transitions(env, learner.actor.normalizer, *batch), update)[1].detach()))
             actor_moved.append(any(not torch.equal(p, q) for p, q in zip(learner.actor_params, actor)))
             critic_moved.append(any(not torch.equal(p, q) for p, q in zip(learner.critic_params, critic)))
         assert critic_moved == [True] * 6
@@ -391,3 +391,71 @@ def test_policy_delay_steps_the_actor_on_every_kth_update_only():
             assert losses[1] == losses[2] == losses[0] and losses[4] == losses[5] == losses[3] != losses[0]
     with pytest.raises(ValueError, match="policy_delay"):
         DDPGConfig(policy_delay=0)
+
+
+def test_replay_buffer_stores_the_margins_and_features_an_update_would_compute():
+    from hjcp.ddpg import ReplayBuffer, transitions
+    from hjcp.networks import Normalizer
+
+    env = Highway()
+    g = stream("test", 11)
+    buffer = ReplayBuffer(100, env, torch.device("cpu"))
+    steps = []
+    for _ in range(3):  # 90 rows in a ring of 100: the third batch wraps around
+        x = env.sample_initial(30, generator=g)
+        u = torch.rand(30, env.action_dim, generator=g) * 2 - 1
+        steps.append((x, u, env.step(x, u)))
+        buffer.add(*steps[-1])
+    with pytest.raises(RuntimeError, match="set_normalizer"):
+        buffer.sample(8, g)
+    normalizer = Normalizer(env.features, env.feature_dim)
+    normalizer.fit(buffer.x[: buffer.size])
+    buffer.set_normalizer(normalizer)  # maps the rows stored before it
+    x = env.sample_initial(30, generator=g)
+    u = torch.rand(30, env.action_dim, generator=g) * 2 - 1
+    steps.append((x, u, env.step(x, u)))
+    buffer.add(*steps[-1])  # overwrites the first 20 rows
+    assert (buffer.size, buffer.cursor) == (100, 20)
+    x, u, x_next = (torch.cat(parts)[-100:].roll(20, 0) for parts in zip(*steps))  # the ring's order
+    expected = transitions(env, normalizer, x, u, x_next)
+    for name, stored in zip(expected._fields, (buffer.x, buffer.u, buffer.x_next, buffer.h, buffer.h_next,
+                                               buffer.f, buffer.f_next)):
+        assert torch.equal(stored, getattr(expected, name)), name
+    sample_g, index_g = stream("test", 12), stream("test", 12)
+    batch = buffer.sample(16, sample_g)
+    idx = torch.randint(100, (16,), generator=index_g)
+    for name, value in zip(batch._fields, batch):
+        assert torch.equal(value, getattr(expected, name)[idx]), name
+
+
+def test_mlp_runs_the_layers_of_nn_sequential():
+    from torch import nn
+
+    from hjcp.networks import mlp
+
+    net = mlp([16, 32, 32, 2], stream("test", 13))
+    reference = nn.Sequential(*net)  # the same modules, run by nn.Sequential's forward
+    x = torch.randn(50, 16, generator=stream("test", 14), requires_grad=True)
+    ours, theirs = net(x), reference(x)
+    assert torch.equal(ours, theirs) and list(net.state_dict()) == list(reference.state_dict())
+    grads = torch.autograd.grad(ours.square().sum(), [x, *net.parameters()])
+    assert all(torch.equal(a, b) for a, b in
+               zip(grads, torch.autograd.grad(theirs.square().sum(), [x, *reference.parameters()])))
+
+
+@pytest.mark.parametrize("scale", [0.01, 100.0])
+def test_gradient_clipping_is_torchs(scale):
+    from torch import nn
+
+    from hjcp.ddpg import _clip_grad_norm_
+
+    g = stream("test", 15)
+    grads = [scale * torch.randn(shape, generator=g) for shape in ((256, 18), (256,), (1, 256))]
+    params = [nn.Parameter(torch.zeros_like(t)) for t in grads]
+    for p, t in zip(params, grads):
+        p.grad = t.clone()
+    nn.utils.clip_grad_norm_(params, 10.0)
+    ours = [t.clone() for t in grads]
+    _clip_grad_norm_(ours, 10.0)
+    assert all(torch.equal(a, p.grad) for a, p in zip(ours, params))
+    assert all(torch.equal(a, t) for a, t in zip(ours, grads)) == (scale == 0.01)  # a small norm is left alone

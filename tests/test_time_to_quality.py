@@ -3,7 +3,7 @@ import time
 import pytest
 import torch
 
-from hjcp.ddpg import DDPGConfig, _Learner
+from hjcp.ddpg import DDPGConfig, _Learner, transitions
 from hjcp.env import Highway
 from hjcp.seeding import stream
 from hjcp.time_to_quality import run_hjcp
@@ -83,7 +83,7 @@ def test_sb3_updates_equal_hjcps_updates_from_the_same_weights_and_batches(polic
     for update, batch in enumerate(batches):
         model.replay_buffer.sample = lambda *args, batch=batch, **kwargs: data(batch)
         model.train(gradient_steps=1, batch_size=cfg.batch_size)
-        learner.step(batch, update=update)
+        learner.step(transitions(env, learner.actor.normalizer, *batch), update=update)
         actor_after.append(theirs.actor.net[0].weight.detach().clone())
 
     for mine, sb3 in ((learner.actor.net, theirs.actor.net), (learner.critic.net, theirs.critic.net),

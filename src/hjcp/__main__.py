@@ -17,7 +17,7 @@ from hjcp.config import ConfigError, load_config, resolve_device, validate_confi
 
 # hjcp.bench's subcommands, spelled here so that --help does not import torch (a test keeps them equal).
 BENCH_COMMANDS = ("rollout", "ddpg", "nominal", "quality", "coverage", "ensembles", "failures", "actor-gap",
-                  "time-to-quality", "risk")
+                  "time-to-quality", "risk", "train")
 
 
 def _seed(text: str) -> int:

@@ -506,6 +506,43 @@ def bench_time_to_quality(args) -> None:
             print("time to quality: hjcp did not reach the target within its budget")
 
 
+def bench_train(args) -> None:
+    """A short training run of a config's recipe: its time, and a digest of the weights it ends with.
+
+    The recipe is the config's ``train:`` section with ``--updates`` updates, a curve validation every third
+    of them (``--trials`` trials, as many calibration trajectories) and 50 warm-up steps. The digest is the
+    SHA-256 of the actor's and the critic's tensors: a change that must not change the numbers (a faster
+    update, say) must leave it as it was, on the same machine and torch.
+    """
+    import dataclasses
+    import hashlib
+
+    import yaml
+
+    from hjcp.ddpg import DDPGConfig
+    from hjcp.training import fit
+
+    with open(args.config) as f:
+        recipe = yaml.safe_load(f)["train"]
+    recipe.update(total_updates=args.updates, eval_every=max(1, args.updates // 3), eval_trials=args.trials,
+                  eval_calibration=args.trials, warmup_steps=50)
+    cfg = dataclasses.replace(DDPGConfig.from_dict(recipe), threads=args.threads)
+    times, digests = [], set()
+    for _ in range(args.repeats):
+        cpu, start = time.process_time(), time.perf_counter()
+        result = fit(cfg, args.seed, env=Highway(), log=lambda line: None)
+        times.append((time.perf_counter() - start, time.process_time() - cpu))
+        h = hashlib.sha256()
+        for net in (result.member.actor.net, result.member.critic.net):
+            for tensor in net.state_dict().values():
+                h.update(tensor.cpu().numpy().tobytes())
+        digests.add(h.hexdigest()[:16])
+    wall, cpu = (statistics.median(t[i] for t in times) for i in (0, 1))
+    print(f"{args.updates} updates of {args.config}'s recipe, seed {args.seed}, {args.threads} thread(s), "
+          f"{args.repeats} run(s): median {wall:.2f} s wall, {cpu:.2f} s CPU, {args.updates / wall:.1f} updates/s; "
+          f"weights digest {', '.join(sorted(digests))}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hjcp bench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -599,6 +636,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--n-cert", type=int, default=2000, help="fresh certification trials")
     _configuration_flags(r)
     r.set_defaults(run=bench_risk)
+    tr = sub.add_parser("train", help="a short training run of the config's recipe: its time and weights digest")
+    tr.add_argument("--config", default="config.yaml", help="workflow config whose train: section is the recipe")
+    tr.add_argument("--updates", type=int, default=3000)
+    tr.add_argument("--trials", type=int, default=200, help="trials and calibration trajectories per validation")
+    tr.add_argument("--seed", type=int, default=1)
+    tr.add_argument("--repeats", type=int, default=1)
+    tr.add_argument("--threads", type=int, default=1)
+    tr.set_defaults(run=bench_train)
     return parser
 
 

@@ -22,7 +22,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import pandas as pd
 import torch
@@ -179,24 +179,67 @@ def backup_target(h_x: torch.Tensor, h_next: torch.Tensor, v_next: torch.Tensor,
     return (1 - gamma) * h_x + gamma * torch.minimum(h_x, v_next)
 
 
-class ReplayBuffer:
-    """A ring buffer of ``(x, u, x')`` in preallocated tensors; h is recomputed from the states."""
+class Batch(NamedTuple):
+    """Transitions as an update reads them: ``(x, u, x')``, and what the update needs of both states, their
+    margins ``h`` and their network features (the shared normalizer's map)."""
 
-    def __init__(self, capacity: int, state_dim: int, action_dim: int, device: torch.device):
-        self.x = torch.empty((capacity, state_dim), device=device)
-        self.u = torch.empty((capacity, action_dim), device=device)
-        self.x_next = torch.empty((capacity, state_dim), device=device)
+    x: torch.Tensor
+    u: torch.Tensor
+    x_next: torch.Tensor
+    h: torch.Tensor
+    h_next: torch.Tensor
+    f: torch.Tensor
+    f_next: torch.Tensor
+
+
+def transitions(env: Env, normalizer: nn.Module, x: torch.Tensor, u: torch.Tensor, x_next: torch.Tensor) -> Batch:
+    """``(x, u, x')`` with the margins and features of both states."""
+    with torch.no_grad():
+        return Batch(x, u, x_next, env.margin(x), env.margin(x_next), normalizer(x), normalizer(x_next))
+
+
+class ReplayBuffer:
+    """A ring buffer of ``Batch`` rows in preallocated tensors.
+
+    The margins and features of a state are computed once, when it is stored, not at each of the
+    ``updates_per_step * batch_size / n_envs`` (16 by default) draws of it: every quantity is row by row, so
+    they are the same numbers, and an update takes about 3% less time. The features need the fitted normalizer,
+    so ``add`` stores none before ``set_normalizer``, which then maps the rows already stored.
+    """
+
+    def __init__(self, capacity: int, env: Env, device: torch.device):
+        def column(*shape):
+            return torch.empty((capacity, *shape), device=device)
+
+        self.env = env
+        self.x, self.u, self.x_next = column(env.state_dim), column(env.action_dim), column(env.state_dim)
+        self.h, self.h_next = column(), column()
+        self.f, self.f_next = column(env.feature_dim), column(env.feature_dim)
+        self.normalizer: nn.Module | None = None
         self.capacity, self.size, self.cursor = capacity, 0, 0
+
+    def set_normalizer(self, normalizer: nn.Module) -> None:
+        self.normalizer = normalizer
+        with torch.no_grad():
+            for states, features in ((self.x, self.f), (self.x_next, self.f_next)):
+                features[: self.size] = normalizer(states[: self.size])
 
     def add(self, x: torch.Tensor, u: torch.Tensor, x_next: torch.Tensor) -> None:
         idx = (torch.arange(x.shape[0], device=x.device) + self.cursor) % self.capacity
         self.x[idx], self.u[idx], self.x_next[idx] = x, u, x_next
+        with torch.no_grad():
+            self.h[idx], self.h_next[idx] = self.env.margin(x), self.env.margin(x_next)
+            if self.normalizer is not None:
+                self.f[idx], self.f_next[idx] = self.normalizer(x), self.normalizer(x_next)
         self.cursor = (self.cursor + x.shape[0]) % self.capacity
         self.size = min(self.size + x.shape[0], self.capacity)
 
-    def sample(self, batch: int, generator: torch.Generator):
+    def sample(self, batch: int, generator: torch.Generator) -> Batch:
+        if self.normalizer is None:
+            raise RuntimeError("set_normalizer before the first sample: the stored features are not mapped yet")
         idx = torch.randint(self.size, (batch,), generator=generator, device=generator.device)
-        return self.x[idx], self.u[idx], self.x_next[idx]
+        return Batch(*(column.index_select(0, idx) for column in
+                       (self.x, self.u, self.x_next, self.h, self.h_next, self.f, self.f_next)))
 
 
 @dataclass
@@ -289,12 +332,21 @@ def set_learning_rates(cfg: DDPGConfig, update: int, actor_opt: torch.optim.Opti
             group["lr"] = lr * factor
 
 
+def _clip_grad_norm_(grads: list[torch.Tensor], max_norm: float) -> None:
+    """``nn.utils.clip_grad_norm_(..., max_norm)`` on one network's gradients, which share a device and a dtype:
+    the operations of its foreach path, in its order, without its per-call grouping and wrappers (about 80 us of
+    its 150 us here, on every update)."""
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+    torch._foreach_mul_(grads, torch.clamp(max_norm / (total + 1e-6), max=1.0))
+
+
 def _descend(opt: torch.optim.Optimizer, params: list, loss: torch.Tensor, clip: float) -> None:
-    grads = torch.autograd.grad(loss, params)
+    grads = list(torch.autograd.grad(loss, params))
+    if clip > 0:
+        with torch.no_grad():
+            _clip_grad_norm_(grads, float(clip))
     for p, gr in zip(params, grads):
         p.grad = gr
-    if clip > 0:
-        nn.utils.clip_grad_norm_(params, clip)
     opt.step()
 
 
@@ -359,20 +411,17 @@ class _Learner:
         for module in [self.actor_target, *self.critic_targets]:
             module.normalizer.load_state_dict(self.actor.normalizer.state_dict())
 
-    def step(self, batch: tuple[torch.Tensor, ...], update: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def step(self, batch: Batch, update: int) -> tuple[torch.Tensor, torch.Tensor]:
         """One critic update on ``batch`` and, every ``policy_delay`` updates, one actor update; returns the
-        critic's loss and the actor's latest."""
+        critic's loss and the actor's latest. Every network shares one fixed input map (``fit_normalizer``), so
+        ``batch`` carries the features once, not once per network call (``transitions``)."""
         cfg = self.cfg
         set_learning_rates(cfg, update, self.actor_opt, self.critic_opt)
-        x, u, x_next = batch
-        # Every network shares one fixed input map (fit_normalizer), so each batch is mapped once,
-        # not once per network call: the same numbers, about 5% less time per update.
-        f_x = self.actor.normalizer(x)
+        x, u, f_x = batch.x, batch.u, batch.f
         with torch.no_grad():
-            f_next = self.actor_target.normalizer(x_next)
-            u_next = self.actor_target.from_features(f_next)
-            v_next = torch.stack([c.from_features(f_next, u_next) for c in self.critic_targets]).min(0).values
-            y = backup_target(self.env.margin(x), self.env.margin(x_next), v_next, _gamma(cfg, update))
+            u_next = self.actor_target.from_features(batch.f_next)
+            v_next = torch.stack([c.from_features(batch.f_next, u_next) for c in self.critic_targets]).min(0).values
+            y = backup_target(batch.h, batch.h_next, v_next, _gamma(cfg, update))
         critic_loss = sum(nn.functional.mse_loss(c.from_features(f_x, u), y) for c in self.critics)
         _descend(self.critic_opt, self.critic_params, critic_loss, cfg.grad_clip)
         if actor_steps(cfg, update):
@@ -431,15 +480,16 @@ def train(
     learner = _Learner(cfg, env, stream("init", seed, device=device), device)
     probe_x = env.sample_initial(cfg.probe_states, generator=stream("probe", seed, device=device))
 
-    buffer = ReplayBuffer(cfg.buffer_size, env.state_dim, env.action_dim, device)
+    buffer = ReplayBuffer(cfg.buffer_size, env, device)
     collector = _Collector(env, cfg, g_data)
     for _ in range(cfg.warmup_steps):
         buffer.add(*collector.step(None, None))
     if buffer.size == 0:
         buffer.add(*collector.step(None, None))
     learner.fit_normalizer(buffer.x[: buffer.size])
-    guard = DivergenceGuard(seed, torch.cat((env.margin(buffer.x[: buffer.size]),
-                                             env.margin(buffer.x_next[: buffer.size]))), len(learner.critics))
+    buffer.set_normalizer(learner.actor.normalizer)
+    guard = DivergenceGuard(seed, torch.cat((buffer.h[: buffer.size], buffer.h_next[: buffer.size])),
+                            len(learner.critics))
 
     member = DDPGMember(learner.actor, learner.critic, env, cfg.gamma)
     columns = validate.columns if validate is not None else ()
