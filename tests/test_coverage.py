@@ -113,3 +113,28 @@ def test_audit_reads_each_controllers_states_by_name_and_checks_the_releasing_bo
     for row, name in zip(rows, asked):
         c = expected[name]  # the filter deployed from x0 and audited in one go
         assert (row["deployed_n"], round(row["deployed"] * row["deployed_n"])) == (c.n, c.covered) and c.n > 0
+
+
+def test_safe_returns_computes_each_members_v_star_of_a_state_once():
+    from hjcp.coverage import SafeReturns
+
+    env = Highway()
+    a, b = members()
+    x = env.sample_initial(40, generator=stream("test", 9), dtype=torch.float64)
+    asked = torch.cat((x[:30], x[10:40], x[:5]))  # 65 rows, 40 distinct states
+    v_star = SafeReturns(env, horizon=30)
+    got = v_star(a, asked)
+    # each row's own rollout, one row at a time (these members' rows do not share a batch's rounding)
+    one_by_one = torch.cat([safe_return(env, a, asked[i:i + 1], a.gamma, 30) for i in range(asked.shape[0])])
+    assert torch.equal(got, one_by_one) and got.dtype == asked.dtype
+    assert (v_star.asked, v_star.computed) == (65, 40)
+    calls = a.calls
+    assert torch.equal(v_star(a, x[5:25]), one_by_one[5:25])  # remembered: no rollout at all
+    assert a.calls == calls and (v_star.asked, v_star.computed) == (85, 40)
+    # another member's V* of the same states is its own
+    assert torch.equal(v_star(b, x[:3]), safe_return(env, b, x[:3], b.gamma, 30)) and v_star.computed == 43
+    # a state that differs in one bit is another state
+    nudged = x[:1].clone()
+    nudged[0, 4] = torch.nextafter(nudged[0, 4], torch.tensor(100.0, dtype=nudged.dtype))
+    v_star(a, nudged)
+    assert v_star.computed == 44

@@ -79,3 +79,13 @@ def test_risk_from_a_curve_is_risk_control_on_the_trials_that_gave_the_curve():
     assert (row["fresh_violation"], row["fresh_success"]) == (fresh_curve.violation, fresh_curve.success)
     with pytest.raises(ValueError, match="mixes trial counts"):
         risk_from_curve(env, make, curve.assign(trials=[300, 300, 299, 300]), fresh, epsilon, 0.05)
+
+
+def test_the_risk_job_reads_only_declared_files_and_writes_one_per_policy(tmp_path):
+    from hjcp.jobs import risk_jobs
+
+    plan = {"member1": {"members": ["m1.pt"], "quantiles": ["q1.json"], "cells": ["c1.csv"]}}
+    with pytest.raises(ValueError, match="plans 1 policies .* writes 2 files"):
+        risk_jobs(plan, ["a.csv", "b.csv"])
+    with pytest.raises(ValueError, match=r"not among its inputs: \['c1.csv'\]"):
+        risk_jobs(plan, ["a.csv"], inputs=["m1.pt", "q1.json"])

@@ -272,13 +272,14 @@ def _joint_calibration_for(mode: str, joint_csv, seeds):
 
 
 def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
-                       deployed: Sequence[str], out_csv, *, seeds, alpha: float, strategies, modes=None, n_cal=None,
-                       env: dict, device: str) -> None:
-    """The coverage audit at one alpha (``hjcp.coverage.audit``): members, and the full ensemble in every mode.
-    ``deployed`` holds the (b) states that the evaluate stage wrote, one file per controller of
-    ``hjcp.coverage.audit_policies`` in its order."""
+                       deployed: Sequence[str], outs: Sequence[str], *, seeds, alphas: Sequence[float], strategies,
+                       modes=None, n_cal=None, env: dict, device: str) -> None:
+    """The coverage audit at each alpha of ``alphas`` (``hjcp.coverage.audit``), written to ``outs`` in that
+    order: members, and the full ensemble in every mode. ``deployed`` holds the (b) states that the evaluate
+    stage wrote, for each alpha in turn one file per controller of ``hjcp.coverage.audit_policies`` in its order.
+    One ``SafeReturns`` serves every alpha, so each member's V* of a state is computed once."""
     from hjcp.config import resolve_device
-    from hjcp.coverage import audit, audit_policies, deployment_columns, deployment_from_frame
+    from hjcp.coverage import SafeReturns, audit, audit_policies, deployment_columns, deployment_from_frame
     from hjcp.ensemble_calibration import joint_calibration
     from hjcp.member import load_member
     from hjcp.systems import make_env
@@ -286,27 +287,33 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     device = resolve_device(device)
     environment = make_env(env)
     policies = audit_policies(seeds, strategies, modes)
-    if len(deployed) != len(policies):
-        raise ValueError(f"the audit at alpha {alpha} reads {len(policies)} deployment-state files "
-                         f"({', '.join(policies)}), got {len(deployed)}")
+    alphas, outs, deployed = [float(a) for a in alphas], list(outs), list(deployed)
+    if len(outs) != len(alphas) or len(deployed) != len(policies) * len(alphas):
+        raise ValueError(f"the audit at alphas {alphas} writes one file per alpha and reads {len(policies)} "
+                         f"deployment-state files per alpha ({', '.join(policies)}); got {len(outs)} output and "
+                         f"{len(deployed)} deployment-state files")
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
     fresh_scores = {int(s): read_scores(p, rule="coverage_fresh") for s, p in zip(seeds, fresh)}
     parts = _joint_residuals(joint_csv, seeds)
     joint = joint_calibration(parts["calibration"])
-    paths = dict(zip(policies, deployed))
+    v_star = SafeReturns(environment)
+    for i, (alpha, out_csv) in enumerate(zip(alphas, outs)):
+        paths = dict(zip(policies, deployed[i * len(policies):(i + 1) * len(policies)]))
 
-    def states_of(name):
-        frame = read_table(paths[name], deployment_columns(environment.state_dim), "evaluate")
-        try:
-            return deployment_from_frame(frame, environment.state_dim, device)
-        except ValueError as exc:  # a value that is not a number
-            raise artifact_error(paths[name], str(exc), "evaluate") from exc
+        def states_of(name, paths=paths):
+            frame = read_table(paths[name], deployment_columns(environment.state_dim), "evaluate")
+            try:
+                return deployment_from_frame(frame, environment.state_dim, device)
+            except ValueError as exc:  # a value that is not a number
+                raise artifact_error(paths[name], str(exc), "evaluate") from exc
 
-    rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
-                 fresh_residuals=parts["fresh"], strategies=strategies, modes=modes)
-    write_csv(out_csv, pd.DataFrame(rows))
-    print(pd.DataFrame(rows).round(4).to_string(index=False))
+        rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
+                     fresh_residuals=parts["fresh"], strategies=strategies, modes=modes, v_star=v_star)
+        write_csv(out_csv, pd.DataFrame(rows))
+        print(f"alpha {alpha:g}:")
+        print(pd.DataFrame(rows).round(4).to_string(index=False))
+    print(f"V* of {v_star.computed} states for {v_star.asked} (b) states")
 
 
 def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> None:
@@ -361,6 +368,22 @@ def risk_job(controller: str, members: Sequence[str], quantiles: Sequence[str], 
            **risk_from_curve(environment, make, curve, fresh, epsilon, delta)}
     write_csv(out_csv, pd.DataFrame([row]))
     print(row)
+
+
+def risk_jobs(plan: dict, outs: Sequence[str], *, inputs: Sequence[str] | None = None, **options) -> None:
+    """``risk_job`` for each policy of ``plan`` (policy -> its ``members``, ``quantiles`` and ``cells``), written
+    to ``outs`` in the plan's order. With ``inputs``, the files the job declares: each planned file must be one,
+    so that no file is read that the workflow does not track."""
+    outs = list(outs)
+    if len(outs) != len(plan):
+        raise ValueError(f"risk control plans {len(plan)} policies ({', '.join(plan)}) but writes {len(outs)} files")
+    if inputs is not None:
+        declared = {str(p) for p in inputs}
+        undeclared = sorted({str(p) for entry in plan.values() for paths in entry.values() for p in paths} - declared)
+        if undeclared:
+            raise ValueError(f"risk control reads files that are not among its inputs: {undeclared}")
+    for (policy, entry), out_csv in zip(plan.items(), outs):
+        risk_job(policy, entry["members"], entry["quantiles"], entry["cells"], out_csv, **options)
 
 
 RISK_COLUMNS = ("policy", "kind", "mode", "epsilon", "delta", "alpha", "selection_violation", "fresh_violation",

@@ -2,6 +2,7 @@
 
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
@@ -240,11 +241,19 @@ def subset_job_seeds(wildcards):
     return [s for s in SEEDS if s <= int(wildcards.last)]
 
 
+def risk_plan(wildcards=None):
+    """Each risk policy's files: the evaluate job's inputs, and its cells, on which Learn then Test selects."""
+    plan = {}
+    for policy in RISK_POLICIES:
+        wc = SimpleNamespace(controller=policy)
+        plan[policy] = {**controller_inputs(wc), "cells": [cell_file(policy, a) for a in ALPHAS]}
+    return plan
+
+
 def risk_inputs(wildcards):
-    """The evaluate job's inputs, and its cells: Learn then Test selects on the evaluation cells."""
-    return {**controller_inputs(wildcards), "cells": [cell_file(wildcards.controller, a) for a in ALPHAS]}
-
-
-def coverage_deployed_inputs(wildcards):
-    """The (b) states of every audited controller at one alpha, in ``hjcp.coverage.audit_policies``' order."""
-    return [deployed_file(c, wildcards.alpha) for c in COVERAGE_POLICIES]
+    """Every file of ``risk_plan``, once each."""
+    files = {"members": [], "quantiles": [], "cells": []}
+    for entry in risk_plan().values():
+        for key, paths in entry.items():
+            files[key] += [p for p in paths if p not in files[key]]
+    return files

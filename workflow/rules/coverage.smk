@@ -52,18 +52,21 @@ rule joint_residuals:
 
 
 rule coverage_audit:
-    """Coverage (a) and (b) at one alpha, for every member and the full ensemble in every mode and strategy; (b)
-    on the states that the evaluate jobs drew from the evaluation trials."""
+    """Coverage (a) and (b) at every alpha, for every member and the full ensemble in every mode and strategy;
+    (b) on the states that the evaluate jobs drew from the evaluation trials. One job for all alphas: adding an
+    alpha reruns every evaluate job, and with it every alpha's (b) states, so a job per alpha would rerun no
+    less; and one job computes a member's V* of a state once where several policies deployed at it."""
     input:
         members=[member_file(s) for s in SEEDS],
         calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
         fresh=[f"{R}/coverage/fresh/seed{s}.csv" for s in SEEDS],
         joint=joint_residuals_file(FULL),
-        deployed=coverage_deployed_inputs,
+        deployed=[deployed_file(c, a) for a in ALPHAS for c in COVERAGE_POLICIES],
     output:
-        f"{R}/coverage/alpha{{alpha}}.csv",
+        [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
     params:
         seeds=SEEDS,
+        alphas=[float(a) for a in ALPHAS],
         strategies=TABLE_STRATEGIES,
         modes=EVAL_MODES,
         n_cal=config["calibration"]["n_cal"],
@@ -71,9 +74,9 @@ rule coverage_audit:
         device=DEVICE,
         code=library_code("hjcp.jobs:coverage_audit_job"),
     log:
-        f"{R}/logs/coverage/alpha{{alpha}}.log",
+        f"{R}/logs/coverage/audit.log",
     benchmark:
-        f"{R}/benchmarks/coverage/alpha{{alpha}}.tsv"
+        f"{R}/benchmarks/coverage/audit.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"

@@ -5,12 +5,14 @@
 
 
 rule risk:
-    """One policy's risk-controlled alpha and its certificate."""
+    """Every policy's risk-controlled alpha and its certificate, one file each. One job: each policy's part
+    takes a few seconds, about as long as a job's start."""
     input:
         unpack(risk_inputs),
     output:
-        f"{R}/risk/{{controller}}.csv",
+        [f"{R}/risk/{policy}.csv" for policy in RISK_POLICIES],
     params:
+        plan=risk_plan,
         alphas=[float(a) for a in ALPHAS],
         epsilon=config["risk"]["epsilon"],
         delta=config["risk"]["delta"],
@@ -18,11 +20,11 @@ rule risk:
         trials=TRIALS,
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:risk_job"),
+        code=library_code("hjcp.jobs:risk_jobs"),
     log:
-        f"{R}/logs/risk/{{controller}}.log",
+        f"{R}/logs/risk/risk.log",
     benchmark:
-        f"{R}/benchmarks/risk/{{controller}}.tsv"
+        f"{R}/benchmarks/risk/risk.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"
