@@ -470,7 +470,7 @@ def _edit(path: Path, old: str, new: str):
 
 DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_selection", "eval_summary", "certify",
                        "certify_summary", "table1", "table2", "fig2_robustness", "fig3a_strategies",
-                       "fig3b_certificate", "fig4_env", "member_figures", "member_curves", "coverage_fresh",
+                       "fig3b_certificate", "fig4_env", "member_figures", "member_curves",
                        "joint_residuals", "ensemble_quantiles", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
                        "risk_table", "subset_cells", "subsets_table", "all"}
 FIGURES = {"fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_figures", "member_curves",

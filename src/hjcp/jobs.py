@@ -20,7 +20,7 @@ from hjcp.io import (artifact_error, read_cells, read_certificate, read_quantile
 
 
 TORCH_RULES = {"train", "calibrate", "evaluate", "evaluate_nominal", "evaluate_selection", "certify", "fig4_env",
-               "known_answer", "coverage_fresh", "joint_residuals", "coverage_audit", "risk", "subset_cells"}
+               "known_answer", "joint_residuals", "coverage_audit", "risk", "subset_cells"}
 
 
 # Every workflow rule that runs torch has `threads: 1`; `hjcp train|calibrate|evaluate|certify` pin the same.
@@ -51,16 +51,23 @@ def job(snakemake):
             raise
 
 
-def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int | None, env: dict, device: str) -> None:
+def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int | None, env: dict, device: str,
+                  fresh_csv=None, n_fresh: int | None = None) -> None:
+    """Phase 1's calibration set of one member; with ``fresh_csv``, also its ``n_fresh`` fresh calibration-like
+    states for the coverage audit's kind (a), so that the workflow loads torch and the member once for both."""
     from hjcp.calibration import calibrate_seeded
     from hjcp.config import resolve_device
     from hjcp.member import load_member
     from hjcp.systems import make_env
 
+    if (fresh_csv is None) != (n_fresh is None):
+        raise ValueError("fresh_csv and n_fresh go together: the fresh states' file and their number")
     member = load_member(member_path, resolve_device(device))
     table = calibrate_seeded(make_env(env), member, n_cal, seed, horizon=horizon)
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} calibration states, mean score {table.score.mean():.4f}")
+    if fresh_csv is not None:
+        _write_fresh(member, fresh_csv, seed=seed, n_fresh=n_fresh, env=env)
 
 
 def quantile_job(calibration_csv, out_json, *, seed: int, alpha: float, n_cal: int | None = None) -> None:
@@ -217,14 +224,11 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
 
 # -- coverage audit ------------------------------------------------------------------------------
 
-def coverage_fresh_job(member_path, out_csv, *, seed: int, n_fresh: int, env: dict, device: str) -> None:
+def _write_fresh(member, out_csv, *, seed: int, n_fresh: int, env: dict) -> None:
     """Fresh calibration-like states of one member (their own streams) and their scores: coverage kind (a)."""
     from hjcp.calibration import COVERAGE_STREAMS, calibrate_seeded
-    from hjcp.config import resolve_device
-    from hjcp.member import load_member
     from hjcp.systems import make_env
 
-    member = load_member(member_path, resolve_device(device))
     table = calibrate_seeded(make_env(env), member, n_fresh, seed, streams=COVERAGE_STREAMS)
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} fresh calibration-like states")
@@ -294,7 +298,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
                          f"{len(deployed)} deployment-state files")
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
-    fresh_scores = {int(s): read_scores(p, rule="coverage_fresh") for s, p in zip(seeds, fresh)}
+    fresh_scores = {int(s): read_scores(p, rule="calibrate") for s, p in zip(seeds, fresh)}
     parts = _joint_residuals(joint_csv, seeds)
     joint = joint_calibration(parts["calibration"])
     v_star = SafeReturns(environment)

@@ -1,11 +1,15 @@
 rule calibrate:
-    """Section 4.1.1: one visited state per q = 0 trajectory, its V* and its score."""
+    """Section 4.1.1: one visited state per q = 0 trajectory, its V* and its score; and the coverage audit's
+    fresh calibration-like states of the member (kind (a); their own streams), which take about 1 s beside a
+    job's start of about 3 s."""
     input:
         member=member_file("{seed}"),
     output:
-        f"{R}/calibration/seed{{seed}}.csv",
+        calibration=f"{R}/calibration/seed{{seed}}.csv",
+        fresh=f"{R}/coverage/fresh/seed{{seed}}.csv",
     params:
         n_cal=config["calibration"]["n_cal"],
+        n_fresh=config["coverage"]["n_fresh"],
         horizon=config["calibration"]["horizon"],
         env=ENV,
         device=DEVICE,

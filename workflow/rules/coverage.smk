@@ -2,28 +2,6 @@
 # calibration-like states (a) and at deployment (b), for members and the full ensemble per mode.
 
 
-rule coverage_fresh:
-    """Fresh calibration-like states of one member, with their scores (their own streams)."""
-    input:
-        member_file("{seed}"),
-    output:
-        f"{R}/coverage/fresh/seed{{seed}}.csv",
-    params:
-        n_fresh=config["coverage"]["n_fresh"],
-        env=ENV,
-        device=DEVICE,
-        code=library_code("hjcp.jobs:coverage_fresh_job"),
-    log:
-        f"{R}/logs/coverage/fresh_seed{{seed}}.log",
-    benchmark:
-        f"{R}/benchmarks/coverage/fresh_seed{{seed}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
-    script:
-        "../scripts/coverage_fresh.py"
-
-
 rule joint_residuals:
     """An ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set, and fresh
     states for the ensemble's coverage (a)."""
