@@ -508,3 +508,12 @@ def test_rerun_triggers_plan_exactly_the_stages_whose_code_or_parameters_changed
     assert set(planned) == set(expected), planned
     if "train" in expected:
         assert planned["train"] == len(SMOKE_SEEDS) and planned["evaluate"] == SMOKE_EVALUATE_JOBS
+
+
+def test_the_calibrate_job_takes_the_fresh_states_file_and_their_number_together(tmp_path):
+    from hjcp.jobs import calibrate_job
+
+    with pytest.raises(ValueError, match="fresh_csv and n_fresh go together"):
+        calibrate_job(tmp_path / "seed1.pt", tmp_path / "cal.csv", seed=1, n_cal=10, horizon=None, env={},
+                      device="cpu", fresh_csv=tmp_path / "fresh.csv")
+    assert not list(tmp_path.iterdir())  # refused before anything was read or written
