@@ -120,25 +120,25 @@ rule fig4_env:
 
 
 rule member_figures:
-    """Each member's training curves and calibration scores. One job for every member: a member's figures take
-    about 2 s, a job's start (torch, to read the checkpoint, and matplotlib) about 5 s."""
+    """One member's training curves and calibration scores. A job per member, though its start costs more than
+    its figures: it runs while the last member trains, when the other core has little else to do. In one job
+    for every member, they waited for the last member and added to the run's end."""
     input:
-        members=[member_file(s) for s in SEEDS],
-        histories=[f"{R}/members/seed{s}.train.csv" for s in SEEDS],
-        calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
-        quantiles=[f"{R}/quantiles/seed{s}.json" for s in SEEDS],
+        member=member_file("{seed}"),
+        history=f"{R}/members/seed{{seed}}.train.csv",
+        calibration=f"{R}/calibration/seed{{seed}}.csv",
+        quantiles=f"{R}/quantiles/seed{{seed}}.json",
     output:
-        training=[f for s in SEEDS for f in figure_files(f"{R}/figures/member{s}_training", category="Members",
-                                                         subcategory="Training", caption="../report/member_training.rst")],
-        scores=[f for s in SEEDS for f in figure_files(f"{R}/figures/member{s}_scores", category="Members",
-                                                       subcategory="Calibration", caption="../report/member_scores.rst")],
+        training=figure_files(f"{R}/figures/member{{seed}}_training", category="Members",
+                        subcategory="Training", caption="../report/member_training.rst"),
+        scores=figure_files(f"{R}/figures/member{{seed}}_scores", category="Members",
+                      subcategory="Calibration", caption="../report/member_scores.rst"),
     params:
-        seeds=SEEDS,
         code=library_code("hjcp.jobs:member_figures_job"),
     log:
-        f"{R}/logs/figures/members.log",
+        f"{R}/logs/figures/member{{seed}}.log",
     benchmark:
-        f"{R}/benchmarks/figures/members.tsv"
+        f"{R}/benchmarks/figures/member{{seed}}.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"
