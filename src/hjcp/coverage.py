@@ -159,7 +159,9 @@ class SafeReturns:
 
     def __init__(self, env, horizon: int | None = None):
         self.env, self.horizon = env, horizon
-        self._known: dict[int, dict[bytes, float]] = {}  # id(member) -> state bytes -> V*
+        # member -> state bytes -> V*; keyed by the member object itself (identity), which the cache keeps alive,
+        # so that a new member never finds a collected one's values under a reused id
+        self._known: dict[object, dict[bytes, float]] = {}
         self.asked = self.computed = 0
 
     def __call__(self, member, x: torch.Tensor) -> torch.Tensor:
@@ -167,7 +169,7 @@ class SafeReturns:
 
         from hjcp.calibration import safe_return
 
-        known = self._known.setdefault(id(member), {})
+        known = self._known.setdefault(member, {})
         keys = [row.tobytes() for row in x.detach().cpu().numpy()]
         first: dict[bytes, int] = {}
         for i, key in enumerate(keys):
@@ -186,7 +188,8 @@ def states_coverage(env, members, quantiles, x_next: torch.Tensor, member: torch
                     horizon: int | None = None, v_star: SafeReturns | None = None) -> Coverage:
     """(b) on given states: the share whose releasing bound ``V_j - q_j <= V*_j`` held, ``j = member`` of each
     state (an index into ``members`` and ``quantiles``), with ``V*_j`` from member j's own pi_safe (from
-    ``v_star``, which may remember them across calls)."""
+    ``v_star``, which may remember them across calls; ``horizon`` sets the rollout's only when ``v_star`` is
+    None, since a ``SafeReturns`` has its own)."""
     import torch
 
     v_star = v_star or SafeReturns(env, horizon)
