@@ -11,6 +11,7 @@ from hjcp.conformal import (
     conformal_quantile,
     conformal_rank,
     coverage_distribution,
+    coverage_p_value,
     nonconformity_scores,
     wilson_interval,
 )
@@ -108,6 +109,31 @@ def test_lemma1_matches_simulated_conditional_coverage():
     ks = stats.kstest(coverage, d.cdf)
     assert ks.statistic < 1.95 / math.sqrt(len(coverage))  # the KS 0.001 critical value
     assert coverage.mean() == pytest.approx(d.mean(), abs=4 * d.std() / math.sqrt(len(coverage)))
+
+
+def test_coverage_test_by_hand_when_the_coverage_is_uniform():
+    # n = 1 and alpha = 0.5: l = floor(2 * 0.5) = 1, the coverage is Beta(1, 1) = U(0, 1), and a Binomial(m, U)
+    # count is uniform on 0..m, so P(X <= c) = (c + 1) / (m + 1).
+    for m, covered in [(4, 0), (4, 2), (9, 9), (100, 37)]:
+        assert coverage_p_value(covered, m, 1, 0.5) == pytest.approx((covered + 1) / (m + 1), rel=1e-12)
+    assert coverage_p_value(0, 10, 10, 0.05) == 1.0  # l = 0: q_hat = +inf covers everything
+    with pytest.raises(ValueError, match="k must be an integer in"):
+        coverage_p_value(11, 10, 100, 0.1)
+
+
+def test_coverage_test_holds_its_level_where_a_binomial_test_does_not():
+    # Simulated split conformal with U(0, 1) scores: calibrate on n, count coverage on m fresh points. Under this
+    # null the p-value is (discretely) super-uniform; the binomial test at 1 - alpha ignores the calibration draw.
+    rng = np.random.default_rng(7)
+    n, m, alpha, runs = 500, 2000, 0.06, 3000
+    q = np.array([conformal_quantile(rng.uniform(size=n), alpha) for _ in range(runs)])
+    covered = rng.binomial(m, q)  # each fresh point is covered with probability q_hat itself
+    p = np.array([coverage_p_value(int(c), m, n, alpha) for c in covered])
+    binomial = stats.binom.cdf(covered, m, 1 - alpha)
+    sd = math.sqrt(0.05 * 0.95 / runs)
+    assert (p <= 0.05).mean() <= 0.05 + 3 * sd
+    assert (p <= 0.05).mean() >= 0.05 - 3 * sd  # exact, so not far below its level either
+    assert (binomial <= 0.05).mean() > 0.05 + 10 * sd
 
 
 @pytest.mark.parametrize("n, k", [(50, 0), (50, 2), (100, 7), (1000, 31), (5000, 250), (20, 20), (1, 0)])

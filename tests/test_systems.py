@@ -17,8 +17,8 @@ from hjcp.member import load_member, read_checkpoint, save_member
 from hjcp.nominal import NominalController
 from hjcp.rollout import simulate
 from hjcp.seeding import stream
-from hjcp.systems import (KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS, SYSTEM_OPTIONS, SYSTEMS, Env,
-                          check_options, env_spec, make_env, system_class)
+from hjcp.systems import (KNOWN_ANSWER_SYSTEMS, RECIPE_HOOKS, SCENE_FIGURE_SYSTEMS, SYSTEM_HOOKS, SYSTEM_OPTIONS,
+                          SYSTEMS, Env, check_options, env_spec, hook_name, make_env, system_class)
 from hjcp.training import fit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,6 +50,10 @@ def test_registry_tables_agree_with_the_classes_and_the_schema():
         env = cls()
         assert (name in KNOWN_ANSWER_SYSTEMS) == has_known_answer(env)
         assert set(env.options()) == set(keywords)
+        offered = {hook_name(key) for key in RECIPE_HOOKS if callable(getattr(env, hook_name(key), None))}
+        assert set(SYSTEM_HOOKS[name]) == offered, name
+    assert list(SYSTEM_HOOKS) == list(SYSTEMS)
+    assert list(schema["properties"]["recipes"]["properties"]) == list(SYSTEMS)
     assert set(SCENE_FIGURE_SYSTEMS) <= set(SYSTEMS)
     schema_options = set(schema["properties"]["env"]["properties"]) - {"system"}
     assert schema_options <= {k for keys in SYSTEM_OPTIONS.values() for k in keys}
@@ -123,8 +127,11 @@ def test_value_iteration_invariants(grid_value):
     assert far.sum() > 100 and torch.allclose(v[far], torch.ones_like(v[far]), atol=1e-6)
 
 
-def test_value_iteration_is_at_least_a_feasible_policy_return(grid_value):
-    env = DoubleIntegrator()
+def test_value_iteration_is_at_least_a_feasible_policy_return():
+    # The plain signed distance: a Lipschitz margin, so that the grid's interpolation error has the bound below
+    # (the crash margin's step at the wall would put a jump between two grid points).
+    env = DoubleIntegrator(crash_margin=0.0)
+    grid_value = env.value_iteration(0.99, points=121)
 
     class Brake:  # full braking: a feasible policy, so its return bounds the optimal value from below
         gamma = 0.99
@@ -142,11 +149,47 @@ def test_value_iteration_is_at_least_a_feasible_policy_return(grid_value):
 
 
 def test_discounting_gap_shrinks_as_gamma_approaches_one():
-    env = DoubleIntegrator()
+    env = DoubleIntegrator(crash_margin=0.0)  # the plain signed distance, whose discounted value is optimistic
     x = env.training_reset(20000, generator=stream("vi", 2)).double()
     truth = env.safe(x)
     gaps = [iou(env.value_iteration(g, points=121)(x) > 0, truth) for g in (0.95, 0.99, 0.999)]
     assert gaps[0] < gaps[1] < gaps[2]
+
+
+def _grid_filter_violations(env, value, x0):
+    """Trials of the paper's q = 0 switching rule on ``value`` with full braking as pi_safe, that fail."""
+    x, failed, done = x0, torch.zeros(len(x0), dtype=torch.bool), torch.zeros(len(x0), dtype=torch.bool)
+    for _ in range(env.horizon):
+        u_nom = env.nominal_action(x)
+        release = value(env.step(x, u_nom)) > 0
+        x = env.step(x, torch.where(release[:, None], u_nom, -torch.ones_like(u_nom)))
+        failed |= env.is_failure(x) & ~done
+        done |= env.is_failure(x) | env.reached_goal(x)
+    return failed
+
+
+def test_the_crash_margin_makes_the_exact_value_a_sound_filter():
+    """The known answer the members are held to is reachable: with the margin's step at the wall, the exact
+    discounted value's zero set is the true safe set (up to the grid), and Algorithm 1 on it at q = 0 fails
+    exactly on the trials that start outside the safe set. With the plain signed distance, it fails in all."""
+    x0 = DoubleIntegrator().sample_initial(2000, generator=stream("evaluation", 0)).double()
+    for crash_margin, gamma in ((1.0, 0.99), (1.0, 0.95), (0.3, 0.99)):
+        env = DoubleIntegrator(crash_margin=crash_margin)
+        value = env.value_iteration(gamma, points=201)
+        x = env.training_reset(20000, generator=stream("vi", 3)).double()
+        assert iou(value(x) > 0, env.safe(x)) > 0.98, (crash_margin, gamma)
+        assert torch.equal(_grid_filter_violations(env, value, x0), ~env.safe(x0)), (crash_margin, gamma)
+    plain = DoubleIntegrator(crash_margin=0.0)
+    assert bool(_grid_filter_violations(plain, plain.value_iteration(0.99, points=201), x0).all())
+
+
+def test_the_crash_margin_steps_down_at_the_wall_only():
+    env = DoubleIntegrator(crash_margin=0.5)
+    x = torch.tensor([[1.9, 0.0], [2.0, 0.0], [2.1, 1.0], [-3.0, 0.0]], dtype=torch.float64)
+    assert env.margin(x).tolist() == pytest.approx([0.1, -0.5, -0.6, 1.0])
+    assert env.is_failure(x).tolist() == DoubleIntegrator(crash_margin=0.0).is_failure(x).tolist()
+    with pytest.raises(ValueError, match="crash_margin must be >= 0"):
+        DoubleIntegrator(crash_margin=-1.0)
 
 
 def test_member_checkpoint_keeps_its_system(tmp_path):
@@ -173,12 +216,13 @@ def test_short_run_end_to_end():
     member = fit(cfg, 1, env=env, log=lambda line: None).member
     n_cal, alpha = 1000, 0.1
     q_hat = conformal_quantile(calibrate_seeded(env, member, n_cal, 1, horizon=env.horizon).score.to_numpy(), alpha)
-    report = member_report(env, member, q_hat, env.value_iteration(member.gamma, points=121), seed=1, n_states=2000,
-                           points=100)
+    report = member_report(env, member, q_hat, env.value_iteration(member.gamma, points=121), seed=1, alpha=alpha,
+                           n_cal=n_cal, n_states=2000, points=100)
     # Lemma 1: coverage given the calibration set is Beta-distributed; a 1e-3 quantile of it is what a correct
     # calibration can still produce, and the fresh-state interval must reach it.
     plausible = coverage_distribution(n_cal, alpha).ppf(1e-3)
     assert report["coverage_own_high"] >= plausible
+    assert report["coverage_own_p"] >= 1e-3
     assert all(0 <= report[k] <= 1 for k in ("iou_true", "iou_grid", "iou_grid_true"))
 
     x0 = env.sample_initial(500, generator=stream("evaluation", 0))

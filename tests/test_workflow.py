@@ -126,6 +126,10 @@ def test_single_table_target_plans_only_what_table1_needs(fresh):
         ({"certify": {"policies": ["ensemble1-5_multiple_median"]}}, ["certify.policies", "multiple_median"]),
         ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
         ({"env": {"system": "pendulum"}}, ["system", "enum"]),
+        # config.yaml's recipe is the highway's: switching the system alone must not train on it
+        ({"env": {"system": "double_integrator"}}, ["recipes", "no training recipe for system 'double_integrator'"]),
+        ({"env": {"system": "double_integrator"}, "recipes": {"double_integrator": {"progress_weight": 0.1}}},
+         ["train.progress_weight", "progress(x, u)", "'double_integrator' has none"]),
     ],
 )
 def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path, override, names):

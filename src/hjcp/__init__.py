@@ -13,7 +13,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "hjcp.calibration": ["calibrate", "safe_return"],
     "hjcp.conformal": ["Certificate", "certify", "conformal_quantile", "conformal_rank", "coverage_distribution",
-                       "nonconformity_scores", "wilson_interval"],
+                       "coverage_p_value", "nonconformity_scores", "wilson_interval"],
     "hjcp.controller": ["NOMINAL", "Controller", "Decision", "Member"],
     "hjcp.ddpg": ["DDPGConfig", "backup_target", "train"],
     "hjcp.env": ["STATE_NAMES", "Highway"],

@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from hjcp.config import ConfigError, load_config, resolve_device, validate_config
+from hjcp.config import ConfigError, load_config, resolve_device, training_recipe, validate_config
 
 # hjcp.bench's subcommands, spelled here so that --help does not import torch (a test keeps them equal).
 BENCH_COMMANDS = ("rollout", "ddpg", "nominal", "quality", "coverage", "ensembles", "failures", "actor-gap",
@@ -64,7 +64,7 @@ def _train(args) -> int:
         raise ConfigError(f"--out {out}: a member checkpoint ends in .pt")
     csv = writable_file("--csv", args.csv) if args.csv else None
     config = _config(args.config)
-    train_cfg = dict(config["train"])
+    train_cfg = training_recipe(config)
     from hjcp.ddpg import DDPGConfig, TrainingDivergedError
 
     try:

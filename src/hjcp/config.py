@@ -6,7 +6,6 @@ import functools
 import os
 from pathlib import Path
 
-import torch
 import yaml
 
 
@@ -81,6 +80,7 @@ def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
     problems = config_problems(config)
     try:
         check_options(config["env"])
+        training_recipe(config)
     except ValueError as exc:
         problems.append(str(exc))
     if problems:
@@ -88,8 +88,35 @@ def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
     return config
 
 
+def training_recipe(config: dict) -> dict:
+    """The ``train:`` settings a run trains with: its system's ``recipes`` entry, overridden by ``train:``.
+
+    Only the running system's recipe is read, so a key tuned for one system
+    never reaches another. A config that gives recipes but none for the running
+    system is an error: its members would silently train on the dataclass
+    defaults. So is a key that needs a method the system lacks
+    (``hjcp.systems.RECIPE_HOOKS``), such as ``progress_weight`` on a system
+    without ``progress(x, u)``.
+    """
+    from hjcp.systems import DEFAULT_SYSTEM, recipe_problems
+
+    system = (config.get("env") or {}).get("system", DEFAULT_SYSTEM)
+    recipes = config.get("recipes") or {}
+    if recipes and system not in recipes:
+        raise ConfigError(f"recipes: no training recipe for system {system!r} (the config has recipes for "
+                          f"{sorted(recipes)}); add recipes.{system}, as configs/double_integrator.yaml does for "
+                          "its system")
+    recipe = {**(recipes.get(system) or {}), **(config.get("train") or {})}
+    problems = recipe_problems(system, recipe)
+    if problems:
+        raise ConfigError("; ".join(problems))
+    return recipe
+
+
 def resolve_device(device: str | None) -> str:
     """``auto`` picks CUDA when it is available, else the CPU; ``cuda`` without a GPU is an error."""
+    import torch
+
     device = device or "auto"
     if device == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"

@@ -109,6 +109,29 @@ def coverage_distribution(n: int, alpha):
     return stats.beta(int(n) + 1 - l, l)
 
 
+def coverage_p_value(covered: int, m: int, n: int, alpha) -> float:
+    """The one-sided exact test of Lemma 1 on ``m`` fresh points, ``covered`` of which the bound covered.
+
+    The p-value ``P(X <= covered)`` under the law of the count when calibration
+    set and fresh points are exchangeable: given the calibration set the count is
+    ``Binomial(m, C)``, and the coverage ``C`` is ``coverage_distribution(n, alpha)``,
+    so ``X ~ BetaBinomial(m, n + 1 - l, l)``. A small value says the bound covers
+    less often than Lemma 1 allows. Testing against ``Binomial(m, 1 - alpha)``
+    instead would ignore the calibration set's own draw and reject a correct
+    procedure far more often than its level says. Ties among the scores only
+    raise the coverage, so the test stays valid (conservative) with them.
+    """
+    check_trial_counts(m, covered, "m (fresh points)")
+    from scipy import stats
+
+    try:
+        law = coverage_distribution(n, alpha)
+    except ValueError:  # q_hat = +inf covers every point
+        return 1.0
+    a, b = law.args
+    return float(stats.betabinom.cdf(int(covered), int(m), a, b))
+
+
 @dataclass(frozen=True)
 class Certificate:
     """Theorem 1: ``P(J > 0) ~ Beta(a, b)`` with ``a = n - k``, ``b = k + 1``.

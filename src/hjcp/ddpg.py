@@ -33,7 +33,7 @@ from hjcp.member import DDPGMember, build_networks
 from hjcp.networks import Critic
 from hjcp.paper_values import PAPER_ALPHA
 from hjcp.seeding import stream
-from hjcp.systems import Env, mixed_starts
+from hjcp.systems import Env, check_env_hooks, mixed_starts
 
 
 # Fields set by the job that runs the training, not by the config's `train:` section.
@@ -263,9 +263,7 @@ class _Collector:
 
     def __init__(self, env: Env, cfg: DDPGConfig, generator: torch.Generator):
         self.env, self.cfg, self.g = env, cfg, generator
-        if cfg.hard_reset_fraction and not callable(getattr(env, "hard_reset", None)):
-            raise ValueError(f"train.hard_reset_fraction needs a system with hard_reset(n, generator); "
-                             f"{env.name} has none")
+        check_env_hooks(env, {"hard_reset_fraction": cfg.hard_reset_fraction})
         n = cfg.n_envs
         self.x = self._fresh(n)
         self.t = torch.zeros(n, dtype=torch.long, device=self.x.device)
@@ -379,8 +377,7 @@ class _Learner:
 
     def __init__(self, cfg: DDPGConfig, env: Env, generator: torch.Generator, device: torch.device):
         self.cfg, self.env = cfg, env
-        if cfg.progress_weight and not callable(getattr(env, "progress", None)):
-            raise ValueError(f"train.progress_weight needs a system with progress(x, u); {env.name} has none")
+        check_env_hooks(env, {"progress_weight": cfg.progress_weight})
         self.actor, critic = build_networks(cfg.hidden_sizes, env, generator)
         self.critics = [critic]
         if cfg.twin_critics:

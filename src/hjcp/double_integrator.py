@@ -8,11 +8,26 @@ Braking at full strength is the best any controller can do, so the true
 
     p + max(v, 0)^2 / (2 a_max) <= wall.
 
-The margin is ``h = min(wall - p, margin_cap)``: capping it leaves the safe
-set as it is and keeps the discounted value bounded where the wall is far.
+The margin is ``h = min(wall - p, margin_cap)`` before the wall and
+``wall - p - crash_margin`` at or past it. Capping leaves the safe set as it
+is and keeps the discounted value bounded where the wall is far. The step down
+by ``crash_margin`` at the wall leaves the failure set as it is too, and makes
+a crash cost the same at any speed. Without it (``crash_margin = 0``, the plain
+signed distance) the states that can only just not stop hit the wall at a
+crawl, with a margin barely below 0. The discounted value of such a state is
+then a sum of positive margins on the way less a tiny one at the end: it is
+positive although the state is doomed. So ``{V > 0}`` is larger than the safe
+set, and even the exact value, with full braking as pi_safe, fails in every
+trial under the paper's switching rule. With the step, the exact value's zero
+set is the true safe set up to the grid, and the same filter fails only where
+the trial starts outside it.
 The nominal controller cruises at ``v_cruise`` towards the wall and ignores
 it; a trial succeeds on docking, once ``p >= goal`` (close to the wall) at a
 speed ``v <= goal_speed``. pi_nom alone never docks: it hits the wall.
+The system offers no ``progress(x, u)``: the goal lies just before the wall,
+so speed towards it is speed towards the failure set, and a pi_safe that broke
+ties that way would learn to hit the wall (training refuses
+``progress_weight > 0`` here).
 
 ``value_iteration`` computes the discounted safety value of the paper's
 backup (with the learner's terminal rule) on a grid, independently of the
@@ -49,22 +64,26 @@ class DoubleIntegrator:
     training_box = (TRAINING_LOW, TRAINING_HIGH)
 
     def __init__(self, *, dt: float = 0.1, horizon: int = 100, wall: float = 2.0, a_max: float = 1.0,
-                 goal: float = 1.8, goal_speed: float = 0.3, margin_cap: float = 1.0, v_cruise: float = 1.0):
+                 goal: float = 1.8, goal_speed: float = 0.3, margin_cap: float = 1.0, v_cruise: float = 1.0,
+                 crash_margin: float = 1.0):
         for label, value in (("dt", dt), ("a_max", a_max), ("margin_cap", margin_cap), ("v_cruise", v_cruise),
                              ("goal_speed", goal_speed)):
             if not value > 0:
                 raise ValueError(f"{label} must be positive, got {value!r}")
+        if not crash_margin >= 0:
+            raise ValueError(f"crash_margin must be >= 0, got {crash_margin!r}")
         if int(horizon) != horizon or horizon < 1:
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
         if not goal < wall:
             raise ValueError(f"goal ({goal!r}) must lie before the wall ({wall!r})")
         self.dt, self.horizon, self.wall, self.a_max = float(dt), int(horizon), float(wall), float(a_max)
         self.goal, self.goal_speed = float(goal), float(goal_speed)
-        self.margin_cap, self.v_cruise = float(margin_cap), float(v_cruise)
+        self.margin_cap, self.v_cruise, self.crash_margin = float(margin_cap), float(v_cruise), float(crash_margin)
 
     def options(self) -> dict:
         return {"dt": self.dt, "horizon": self.horizon, "wall": self.wall, "a_max": self.a_max, "goal": self.goal,
-                "goal_speed": self.goal_speed, "margin_cap": self.margin_cap, "v_cruise": self.v_cruise}
+                "goal_speed": self.goal_speed, "margin_cap": self.margin_cap, "v_cruise": self.v_cruise,
+                "crash_margin": self.crash_margin}
 
     def __repr__(self) -> str:
         return f"DoubleIntegrator(wall={self.wall:g}, a_max={self.a_max:g})"
@@ -83,7 +102,8 @@ class DoubleIntegrator:
 
     def margin(self, x: torch.Tensor) -> torch.Tensor:
         _check(x)
-        return (self.wall - x[..., P]).clamp(max=self.margin_cap)
+        distance = self.wall - x[..., P]
+        return torch.where(distance > 0, distance.clamp(max=self.margin_cap), distance - self.crash_margin)
 
     def is_failure(self, x: torch.Tensor) -> torch.Tensor:
         return self.margin(x) <= 0
@@ -95,10 +115,6 @@ class DoubleIntegrator:
     def nominal_action(self, x: torch.Tensor) -> torch.Tensor:
         """Cruise control towards the wall: ``clip(2 (v_cruise - v) / a_max, -1, 1)``."""
         return (2.0 * (self.v_cruise - x[..., V:V + 1]) / self.a_max).clamp(-1.0, 1.0)
-
-    def progress(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """The speed towards the goal after control ``u``."""
-        return x[..., V] + self.a_max * self.dt * u[..., 0].clamp(-1.0, 1.0)
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         return x

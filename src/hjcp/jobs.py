@@ -203,8 +203,9 @@ def certify_summary_job(inputs: Sequence[str], out_csv, *, n_cert: Sequence[int]
 
 
 def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], nominal_cell, out_stem,
-                     *, seeds, alpha, trials, evaluation_seed, env, device) -> None:
-    """The members against their system's known answer (``hjcp.known_answer``): csv and md."""
+                     *, seeds, alpha, n_cal, trials, evaluation_seed, env, device) -> None:
+    """The members against their system's known answer (``hjcp.known_answer``): csv and md; ``n_cal``
+    calibration states stand behind each quantile."""
     from hjcp.config import resolve_device
     from hjcp.known_answer import report, report_markdown
     from hjcp.member import load_member
@@ -215,7 +216,7 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
     read = {int(s): read_cells([p], trials) for s, p in zip(seeds, cells)}
-    table = report(environment, loaded, qs, read, read_cells([nominal_cell], trials), alpha=alpha,
+    table = report(environment, loaded, qs, read, read_cells([nominal_cell], trials), alpha=alpha, n_cal=n_cal,
                    trials=trials, evaluation_seed=evaluation_seed)
     markdown = report_markdown(table)
     write_csv_markdown(out_stem, table, markdown)

@@ -9,8 +9,9 @@ learner), one member and its calibrated ``q_hat`` give:
   system's training box; the grid value's own IoU with the true safe set
   measures what discounting alone costs;
 * coverage on fresh calibration-like states: how often ``V - q_hat <= V*``
-  held, against the member's own pi_safe return (Lemma 1's statement) and
-  against the grid value (the best any policy can do);
+  held, against the member's own pi_safe return (Lemma 1's statement), with
+  the one-sided exact test of Lemma 1 (``hjcp.conformal.coverage_p_value``),
+  and against the grid value (the best any policy can do);
 * the violation rate of Algorithm 1 on the evaluation trials, beside the
   share of those trials that start outside the true safe set (no controller
   can save them) and pi_nom's violation rate.
@@ -22,7 +23,7 @@ import pandas as pd
 import torch
 
 from hjcp.calibration import safe_return, visited_states
-from hjcp.conformal import wilson_interval
+from hjcp.conformal import coverage_p_value, wilson_interval
 from hjcp.filters import SwitchingFilter
 from hjcp.seeding import stream
 
@@ -50,9 +51,10 @@ def _rate(hits: int, n: int) -> dict:
 
 
 @torch.inference_mode()
-def member_report(env, member, q_hat: float, grid_value, *, seed: int, n_states: int = 2000,
-                  points: int = 400) -> dict:
-    """The known-answer figures of one member at one calibrated q_hat (module docstring)."""
+def member_report(env, member, q_hat: float, grid_value, *, seed: int, alpha: float, n_cal: int,
+                  n_states: int = 2000, points: int = 400) -> dict:
+    """The known-answer figures of one member at its q_hat of ``alpha`` from ``n_cal`` calibration states
+    (module docstring)."""
     device = member.device
     x = dense_grid(env, points).to(device)
     learned = member.value(x) > 0
@@ -67,7 +69,8 @@ def member_report(env, member, q_hat: float, grid_value, *, seed: int, n_states:
     v_grid = grid_value(states)
     own = safe_return(env, member, states, member.gamma, env.horizon)
     n = states.shape[0]
-    by_own = _rate(int((bound <= own).sum()), n)
+    covered = int((bound <= own).sum())
+    by_own = _rate(covered, n)
     by_grid = _rate(int((bound <= v_grid).sum()), n)
     return {
         "iou_true": iou(learned, truth),
@@ -75,6 +78,7 @@ def member_report(env, member, q_hat: float, grid_value, *, seed: int, n_states:
         "iou_grid_true": iou(reference, truth),
         "value_mae_grid": float((v_theta - v_grid).abs().mean()),
         "coverage_own": by_own["rate"], "coverage_own_low": by_own["low"], "coverage_own_high": by_own["high"],
+        "coverage_own_p": coverage_p_value(covered, n, n_cal, alpha),
         "coverage_grid": by_grid["rate"], "coverage_grid_low": by_grid["low"],
         "coverage_grid_high": by_grid["high"],
         "coverage_states": n,
@@ -87,10 +91,11 @@ def unavoidable_rate(env, x0: torch.Tensor) -> float:
 
 
 def report(env, members: dict, quantiles: dict, cells: dict, nominal_cell: pd.DataFrame, *, alpha: float,
-           trials: int, evaluation_seed: int) -> pd.DataFrame:
+           n_cal: int, trials: int, evaluation_seed: int) -> pd.DataFrame:
     """One row per member: its known-answer figures at ``alpha`` and its Algorithm 1 cell's violation.
 
-    The grid value is computed at each member's own discount.
+    ``quantiles`` maps each seed to its q_hat of ``alpha`` from ``n_cal`` calibration states. The grid value
+    is computed at each member's own discount.
     """
     from hjcp.evaluation import initial_states
 
@@ -106,30 +111,35 @@ def report(env, members: dict, quantiles: dict, cells: dict, nominal_cell: pd.Da
         violation = _rate(v, len(cell))
         rows.append({
             "member": int(seed), "alpha": float(alpha), "q_hat": float(quantiles[seed]),
-            **member_report(env, member, float(quantiles[seed]), grid_value, seed=int(seed)),
+            **member_report(env, member, float(quantiles[seed]), grid_value, seed=int(seed), alpha=float(alpha),
+                            n_cal=int(n_cal)),
             "violation": violation["rate"], "violation_low": violation["low"], "violation_high": violation["high"],
             "success": float(cell.success.mean()), "unavoidable": unavoidable, "nominal_violation": nominal_violation,
-            "trials": len(cell), "grid_iterations": grid_value.iterations,
+            "trials": len(cell), "n_cal": int(n_cal), "grid_iterations": grid_value.iterations,
         })
     return pd.DataFrame(rows)
 
 
 def report_markdown(table: pd.DataFrame) -> str:
     lines = [
-        "| member | q_hat | IoU vs true set | IoU vs grid value | coverage vs own V* | coverage vs grid value "
-        "| violation | unavoidable | nominal violation | success |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| member | q_hat | IoU vs true set | IoU vs grid value | coverage vs own V* | Lemma 1 test p "
+        "| coverage vs grid value | violation | unavoidable | nominal violation | success |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table.itertuples():
         lines.append(
             f"| {r.member} | {r.q_hat:.3f} | {r.iou_true:.3f} | {r.iou_grid:.3f} "
-            f"| {r.coverage_own:.3f} [{r.coverage_own_low:.3f}, {r.coverage_own_high:.3f}] "
+            f"| {r.coverage_own:.3f} [{r.coverage_own_low:.3f}, {r.coverage_own_high:.3f}] | {r.coverage_own_p:.3f} "
             f"| {r.coverage_grid:.3f} [{r.coverage_grid_low:.3f}, {r.coverage_grid_high:.3f}] "
             f"| {r.violation:.3f} [{r.violation_low:.3f}, {r.violation_high:.3f}] | {r.unavoidable:.3f} "
             f"| {r.nominal_violation:.3f} | {r.success:.3f} |")
     first = table.iloc[0]
     lines += ["", f"alpha = {first.alpha:g}; {int(first.trials)} evaluation trials per member; coverage on "
               f"{int(first.coverage_states)} fresh calibration-like states; brackets are 95% Wilson intervals. "
+              f"Lemma 1 test p: the one-sided exact test that the bound covers as often as Lemma 1 says "
+              f"(beta-binomial, from {int(first.n_cal)} calibration states); a small p says it covers less, and "
+              f"across these {len(table)} members a family-wise 5% test rejects where p < {0.05 / len(table):.4g} "
+              "(Bonferroni). "
               f"The grid value's own zero set has IoU {first.iou_grid_true:.3f} with the true safe set: "
               "what discounting alone costs."]
     return "\n".join(lines) + "\n"

@@ -31,8 +31,16 @@ SCENE_FIGURE_SYSTEMS = ("highway",)
 # Each system's constructor keywords, so that a config's env: section is checked before any job runs.
 SYSTEM_OPTIONS = {
     "highway": ("oncoming", "dt", "horizon", "goal_y", "collision_radius", "road"),
-    "double_integrator": ("dt", "horizon", "wall", "a_max", "goal", "goal_speed", "margin_cap", "v_cruise"),
+    "double_integrator": ("dt", "horizon", "wall", "a_max", "goal", "goal_speed", "margin_cap", "v_cruise",
+                          "crash_margin"),
 }
+# The optional Env methods each system offers (a test keeps this true to the classes), and the training key
+# that needs each: a recipe that sets the key for a system without the method stops before any job runs.
+SYSTEM_HOOKS = {
+    "highway": ("hard_reset", "progress"),
+    "double_integrator": (),
+}
+RECIPE_HOOKS = {"progress_weight": "progress(x, u)", "hard_reset_fraction": "hard_reset(n, *, generator)"}
 
 
 def mixed_starts(paper: "torch.Tensor", other: "torch.Tensor", share: float,
@@ -69,8 +77,11 @@ class Env(Protocol):
     def training_reset(self, n: int, *, generator: torch.Generator) -> torch.Tensor:
         """``n`` states of the wider box that training may reset to (``train.wide_reset_fraction``)."""
 
-    # Optional: ``hard_reset(n, *, generator)``, states of the system's hardest cases inside the trial box, that
-    # training may reset to (``train.hard_reset_fraction``). A system without it refuses that key.
+    # Optional (``SYSTEM_HOOKS``; a system without one refuses the training key that needs it, ``RECIPE_HOOKS``):
+    # ``hard_reset(n, *, generator)``, states of the system's hardest cases inside the trial box, that training
+    # may reset to (``train.hard_reset_fraction``); and ``progress(x, u)``, the task's progress after control u,
+    # towards which pi_safe breaks near-ties (``train.progress_weight``). A system whose task has no direction
+    # that is safe to favour (the double integrator's goal lies just before its wall) offers none.
 
     def step(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """The next state; ``u`` is clamped to the control box."""
@@ -118,6 +129,27 @@ def check_options(options: Mapping | None) -> None:
     if foreign:
         raise ValueError(f"env: {foreign} are not options of system {name!r}; its options are "
                          f"{list(SYSTEM_OPTIONS[name])}")
+
+
+def hook_name(key: str) -> str:
+    """The method name behind a ``RECIPE_HOOKS`` key (``progress`` for ``progress_weight``)."""
+    return RECIPE_HOOKS[key].partition("(")[0]
+
+
+def recipe_problems(system: str, recipe: Mapping) -> list[str]:
+    """One message per training key that ``recipe`` turns on although ``system`` lacks the method it needs."""
+    offered = SYSTEM_HOOKS[system]
+    return [f"train.{key} = {recipe[key]!r} needs a system with {signature}; {system!r} has none, so set it to 0"
+            for key, signature in RECIPE_HOOKS.items() if recipe.get(key) and hook_name(key) not in offered]
+
+
+def check_env_hooks(env: Env, settings: Mapping) -> None:
+    """Raise a ValueError for a training key that ``settings`` turns on although ``env`` lacks its method."""
+    missing = [f"train.{key} needs a system with {signature}; {env.name} has none"
+               for key, signature in RECIPE_HOOKS.items()
+               if settings.get(key) and not callable(getattr(env, hook_name(key), None))]
+    if missing:
+        raise ValueError("; ".join(missing))
 
 
 def system_class(name: str) -> type:

@@ -15,6 +15,7 @@ from hjcp.provenance import code_digest, tracked
 from hjcp.strategies import config_problems as strategy_problems, ordered as in_registry_order
 from hjcp.subsets import subset_jobs
 from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS, check_options
+from hjcp.config import training_recipe
 
 R = config["results"].rstrip("/")
 SEEDS = [int(s) for s in config["seeds"]]
@@ -34,7 +35,6 @@ FULL = subset_label(SEEDS)
 TRIALS = config["evaluation"]["trials"]
 # Sorted, so that reordering keys in a config file does not count as a parameter change;
 # logging-only keys (train.log_every) are no parameter at all.
-TRAIN = tracked("train", config["train"])
 ENV = tracked("env", config["env"])
 DEVICE = config["device"]
 SYSTEM = config["env"]["system"]
@@ -48,10 +48,11 @@ def library_code(entry):
 
 def _check_config():
     problems = strategy_problems(config) + mode_problems(config)
-    try:
-        check_options(config["env"])
-    except ValueError as exc:
-        problems.append(str(exc))
+    for check in (lambda: check_options(config["env"]), lambda: training_recipe(config)):
+        try:
+            check()
+        except ValueError as exc:
+            problems.append(str(exc))
     for name, alpha in (("tables.alpha", TABLE_ALPHA), ("certify.alpha", CERT_ALPHA)):
         if alpha not in ALPHAS:
             problems.append(f"{name} = {alpha} is not in alphas {ALPHAS}")
@@ -74,6 +75,8 @@ def _check_config():
 
 
 _check_config()
+# The running system's recipe with train:'s overrides (hjcp.config.training_recipe), as tracked above.
+TRAIN = tracked("train", training_recipe(config))
 
 MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
 # The paper's mode for every subset, the other modes for the full ensemble, each at every alpha. Every

@@ -15,6 +15,7 @@ rule known_answer:
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
+        n_cal=config["calibration"]["n_cal"],
         trials=TRIALS,
         evaluation_seed=config["evaluation"]["seed"],
         env=ENV,

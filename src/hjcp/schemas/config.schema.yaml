@@ -47,8 +47,21 @@ properties:
       goal_speed: {description: "double_integrator only: docking speed limit", type: number, exclusiveMinimum: 0}
       margin_cap: {description: "double_integrator only: cap of the margin h", type: number, exclusiveMinimum: 0}
       v_cruise: {description: "double_integrator only: pi_nom's cruise speed", type: number, exclusiveMinimum: 0}
+      crash_margin: {description: "double_integrator only: how far the margin steps down at the wall (0: the plain signed distance)", type: number, minimum: 0}
+  recipes:
+    description: >
+      each system's training recipe (hjcp.DDPGConfig fields); a run takes its env.system's only, so one
+      system's tuning never reaches another. A test keeps the keys equal to SYSTEMS
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      highway: {$ref: "#/properties/train"}
+      double_integrator: {$ref: "#/properties/train"}
   train:
-    description: hjcp.DDPGConfig fields; unset fields take the dataclass defaults
+    description: >
+      overrides of the running system's recipe (recipes.<system>), key by key; fields set in neither take
+      the hjcp.DDPGConfig defaults
     type: object
     additionalProperties: false
     default: {}
