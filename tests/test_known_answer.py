@@ -16,7 +16,8 @@ import yaml
 from snakemake.utils import update_config
 
 from conftest import ROOT, copy_workflow, snakemake
-from hjcp.config import training_recipe, validate_config
+from hjcp.config import training_recipe
+from hjcp.config_checks import validate_config
 from hjcp.ddpg import RUNTIME_FIELDS, DDPGConfig
 from hjcp.member import read_checkpoint
 

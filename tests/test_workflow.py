@@ -110,28 +110,31 @@ def test_single_table_target_plans_only_what_table1_needs(fresh):
     assert not any("/figures/" in o for o in outputs)
 
 
-@pytest.mark.parametrize(
-    "override, names",
-    [
-        ({"alphas": [0.06, 1.5]}, ["alphas", "exclusiveMaximum"]),
-        ({"train": {"learning_rate": 1e-3}}, ["learning_rate", "additionalProperties"]),
-        ({"evaluation": {"trials": "many"}}, ["trials", "type"]),
-        ({"env": {"oncoming": "rear"}}, ["oncoming", "enum"]),
-        ({"seeds": []}, ["seeds", "minItems"]),
-        ({"tables": {"alpha": 0.05}}, ["tables.alpha", "not in alphas"]),
-        ({"evaluation": {"subsets": ["1-7"]}}, ["subsets", "1-7", "not in seeds"]),
-        ({"evaluation": {"strategies": ["majority"]}}, ["evaluation.strategies", "unknown strategy 'majority'"]),
-        ({"evaluation": {"modes": ["per_member", "median"]}}, ["evaluation.modes", "unknown calibration mode 'median'"]),
-        ({"evaluation": {"modes": ["joint"]}}, ["evaluation.modes", "keep the paper's mode 'per_member'"]),
-        ({"certify": {"policies": ["ensemble1-5_multiple_median"]}}, ["certify.policies", "multiple_median"]),
-        ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
-        ({"env": {"system": "pendulum"}}, ["system", "enum"]),
-        # config.yaml's recipe is the highway's: switching the system alone must not train on it
-        ({"env": {"system": "double_integrator"}}, ["recipes", "no training recipe for system 'double_integrator'"]),
-        ({"env": {"system": "double_integrator"}, "recipes": {"double_integrator": {"progress_weight": 0.1}}},
-         ["train.progress_weight", "progress(x, u)", "'double_integrator' has none"]),
-    ],
-)
+# Configs that must stop before any job, and what the message must name. The CLI
+# (hjcp.config_checks.validate_config) and the Snakefile run the same checks (hjcp.config_checks.config_problems),
+# so both refuse each one alike.
+BAD_CONFIGS = [
+    ({"alphas": [0.06, 1.5]}, ["alphas", "exclusiveMaximum"]),
+    ({"train": {"learning_rate": 1e-3}}, ["learning_rate", "additionalProperties"]),
+    ({"evaluation": {"trials": "many"}}, ["trials", "type"]),
+    ({"env": {"oncoming": "rear"}}, ["oncoming", "enum"]),
+    ({"seeds": []}, ["seeds", "minItems"]),
+    ({"tables": {"alpha": 0.05}}, ["tables.alpha", "not in alphas"]),
+    ({"evaluation": {"subsets": ["1-7"]}}, ["subsets", "1-7", "not in seeds"]),
+    ({"evaluation": {"strategies": ["majority"]}}, ["evaluation.strategies", "unknown strategy 'majority'"]),
+    ({"evaluation": {"modes": ["per_member", "median"]}}, ["evaluation.modes", "unknown calibration mode 'median'"]),
+    ({"evaluation": {"modes": ["joint"]}}, ["evaluation.modes", "keep the paper's mode 'per_member'"]),
+    ({"certify": {"policies": ["ensemble1-5_multiple_median"]}}, ["certify.policies", "multiple_median"]),
+    ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
+    ({"env": {"system": "pendulum"}}, ["system", "enum"]),
+    # config.yaml's recipe is the highway's: switching the system alone must not train on it
+    ({"env": {"system": "double_integrator"}}, ["recipes", "no training recipe for system 'double_integrator'"]),
+    ({"env": {"system": "double_integrator"}, "recipes": {"double_integrator": {"progress_weight": 0.1}}},
+     ["train.progress_weight", "progress(x, u)", "'double_integrator' has none"]),
+]
+
+
+@pytest.mark.parametrize("override, names", BAD_CONFIGS)
 def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path, override, names):
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(override))
@@ -141,6 +144,22 @@ def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path,
     assert "Job stats" not in message
     for name in names:
         assert name in message, message[-3000:]
+
+
+@pytest.mark.parametrize("override, names", BAD_CONFIGS)
+def test_the_cli_refuses_what_the_snakefile_refuses(override, names):
+    from snakemake.utils import update_config
+
+    from hjcp.config import ConfigError
+    from hjcp.config_checks import validate_config
+
+    config = yaml.safe_load((ROOT / "config.yaml").read_text())
+    update_config(config, override)
+    with pytest.raises(ConfigError) as refused:
+        validate_config(config, "bad.yaml")
+    message = " ".join(str(refused.value).split())
+    for name in names:
+        assert name in message, message
 
 
 def test_smoke_run_writes_every_table_and_figure(smoke_run):

@@ -13,7 +13,8 @@ import os
 import sys
 from pathlib import Path
 
-from hjcp.config import ConfigError, load_config, resolve_device, training_recipe, validate_config
+from hjcp.config import ConfigError, load_config, resolve_device, training_recipe
+from hjcp.config_checks import validate_config
 
 # hjcp.bench's subcommands, spelled here so that --help does not import torch (a test keeps them equal).
 BENCH_COMMANDS = ("rollout", "ddpg", "nominal", "quality", "coverage", "ensembles", "failures", "actor-gap",

@@ -59,35 +59,6 @@ def schema_keys(section: str) -> set[str]:
     return set(_schema()["properties"][section]["properties"])
 
 
-def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
-    """Check ``config`` against the workflow's schema and fill in its defaults, as the Snakefile does.
-
-    The same schema and the same validator (Snakemake's) serve the workflow and
-    the CLI, so a value one accepts the other accepts too. A failure is a
-    ConfigError naming ``source``, the key and the schema rule it broke.
-    """
-    from snakemake.exceptions import WorkflowError
-    from snakemake.utils import validate
-
-    try:
-        validate(config, str(SCHEMA), set_default=True)
-    except WorkflowError as exc:
-        detail = " ".join(str(exc).split())
-        raise ConfigError(f"{source}: {detail}") from None
-    from hjcp.strategies import config_problems
-    from hjcp.systems import check_options
-
-    problems = config_problems(config)
-    try:
-        check_options(config["env"])
-        training_recipe(config)
-    except ValueError as exc:
-        problems.append(str(exc))
-    if problems:
-        raise ConfigError(f"{source}: " + "; ".join(problems))
-    return config
-
-
 def training_recipe(config: dict) -> dict:
     """The ``train:`` settings a run trains with: its system's ``recipes`` entry, overridden by ``train:``.
 

@@ -37,11 +37,36 @@ def logging_only(section: str, values: dict) -> dict:
 
 
 @functools.cache
+def _package_root() -> Path:
+    spec = importlib.util.find_spec(PACKAGE)  # a top-level name: found without running the package
+    return Path(spec.origin).parent
+
+
+@functools.cache
+def _module_file(module: str) -> Path | None:
+    """The source file of ``hjcp`` module or subpackage ``module``, found on disk without importing anything
+    (``importlib.util.find_spec`` of a submodule would run its parent packages, and with them torch)."""
+    parts = module.split(".")
+    if parts[0] != PACKAGE or not all(part.isidentifier() for part in parts):
+        return None
+    base = _package_root().joinpath(*parts[1:])
+    for candidate in (base / "__init__.py", base.with_suffix(".py")) if len(parts) > 1 else (base / "__init__.py",):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _parents(module: str) -> set[str]:
+    """The packages above ``module`` inside ``hjcp``: importing it runs each of their ``__init__``."""
+    parts = module.split(".")
+    return {".".join(parts[:k]) for k in range(1, len(parts))}
+
+
+@functools.cache
 def _module_tree(module: str) -> tuple[Path, ast.Module]:
-    spec = importlib.util.find_spec(module)
-    if spec is None or spec.origin is None:
+    path = _module_file(module)
+    if path is None:
         raise ValueError(f"code_digest: no module {module!r}")
-    path = Path(spec.origin)
     return path, ast.parse(path.read_text(), filename=str(path))
 
 
@@ -58,18 +83,22 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
 def _named_module(text: str) -> str | None:
     """The module of a registry string such as ``"hjcp.env:Highway"``, where that module exists."""
     module, colon, name = text.partition(":")
-    if not (colon and name.isidentifier() and module.startswith(PACKAGE + ".")
-            and all(part.isidentifier() for part in module.split("."))):
+    if not (colon and name.isidentifier() and module.startswith(PACKAGE + ".")):
         return None
-    return module if importlib.util.find_spec(module) else None
+    return module if _module_file(module) else None
 
 
 def _imported_modules(node: ast.AST, current: str) -> set[str]:
     """The ``hjcp`` modules that the imports anywhere inside ``node`` name, and those its strings name.
 
-    A registry that maps names to ``"hjcp.module:Class"`` strings (``hjcp.systems.SYSTEMS``) reaches that code
-    through ``importlib`` at run time, which no import statement shows; the string is the dependency.
+    Every import form counts: ``import hjcp.a.b``, ``from hjcp.a import b`` (a module where ``b`` is one, else a
+    name in ``hjcp.a``), ``from hjcp.a.b import f`` and their relative forms (``from . import b``,
+    ``from ..a import f``), with the packages above each module, whose ``__init__`` the import runs. A registry
+    that maps names to ``"hjcp.module:Class"`` strings (``hjcp.systems.SYSTEMS``) reaches that code through
+    ``importlib`` at run time, which no import statement shows; the string is the dependency.
     """
+    package = current if _module_file(current) and _module_file(current).name == "__init__.py" else \
+        current.rpartition(".")[0]
     found = set()
     for sub in ast.walk(node):
         if isinstance(sub, ast.Constant) and isinstance(sub.value, str):
@@ -81,13 +110,12 @@ def _imported_modules(node: ast.AST, current: str) -> set[str]:
         elif isinstance(sub, ast.ImportFrom):
             base = sub.module or ""
             if sub.level:
-                parent = current.rsplit(".", sub.level)[0]
-                base = f"{parent}.{base}" if base else parent
+                anchor = package.rsplit(".", sub.level - 1)[0] if sub.level > 1 else package
+                base = f"{anchor}.{base}" if base else anchor
             found.add(base)
-            # `from hjcp import figures` names a module, where `from hjcp.io import x` names a function.
-            found |= {f"{base}.{a.name}" for a in sub.names if importlib.util.find_spec(f"{base}.{a.name}")} \
-                if base == PACKAGE else set()
-    return {m for m in found if m == PACKAGE or m.startswith(PACKAGE + ".")}
+            found |= {f"{base}.{a.name}" for a in sub.names if _module_file(f"{base}.{a.name}")}
+    found = {m for m in found if _module_file(m)}
+    return found.union(*(_parents(m) for m in found))
 
 
 def _top_level_names(tree: ast.Module) -> dict[str, ast.stmt]:
@@ -150,7 +178,8 @@ def _reached_parts(entries: tuple[str, ...]) -> dict[str, tuple[tuple[ast.stmt, 
         else:
             whole.add(module)
     reached = {}
-    todo = [*functions, *whole, PACKAGE]
+    # Importing an entry's module runs the packages above it too.
+    todo = [*functions, *whole, PACKAGE, *sorted(set().union(*(_parents(m) for m in [*functions, *whole])))]
     while todo:
         name = todo.pop()
         if name in reached:

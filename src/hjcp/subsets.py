@@ -65,7 +65,7 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
     for subset in subsets:
         ensemble = [members[s] for s in subset]
         joint = None
-        if "joint" in modes:
+        if any(MODES[mode].needs_joint for mode in modes):  # the registry says which modes need it
             label_key = sum(1 << int(s) for s in subset)  # one joint-calibration stream per subset
             joint = joint_calibration(residuals(env, ensemble, n_joint,
                                                 initial_generator=stream("subset-joint", joint_seed, label_key,

@@ -9,13 +9,13 @@ sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 from hjcp.evaluation import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
                              parse_subset, subset_label)
 from hjcp.coverage import audit_policies
-from hjcp.ensemble_calibration import (MODES, PAPER_MODE, config_problems as mode_problems,
-                                       ordered as in_mode_order, suffix_pattern)
+from hjcp.ensemble_calibration import MODES, PAPER_MODE, ordered as in_mode_order, suffix_pattern
 from hjcp.provenance import code_digest, tracked
-from hjcp.strategies import config_problems as strategy_problems, ordered as in_registry_order
+from hjcp.strategies import ordered as in_registry_order
 from hjcp.subsets import subset_jobs
-from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS, check_options
+from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS
 from hjcp.config import training_recipe
+from hjcp.config_checks import config_problems
 
 R = config["results"].rstrip("/")
 SEEDS = [int(s) for s in config["seeds"]]
@@ -47,29 +47,7 @@ def library_code(entry):
 
 
 def _check_config():
-    problems = strategy_problems(config) + mode_problems(config)
-    for check in (lambda: check_options(config["env"]), lambda: training_recipe(config)):
-        try:
-            check()
-        except ValueError as exc:
-            problems.append(str(exc))
-    for name, alpha in (("tables.alpha", TABLE_ALPHA), ("certify.alpha", CERT_ALPHA)):
-        if alpha not in ALPHAS:
-            problems.append(f"{name} = {alpha} is not in alphas {ALPHAS}")
-    for label in config["evaluation"]["subsets"]:
-        unknown = sorted(set(parse_subset(label)) - set(SEEDS))
-        if unknown:
-            problems.append(f"evaluation.subsets entry {label!r} names seeds {unknown} that are not in seeds {SEEDS}")
-    for policy in config["certify"]["policies"]:
-        if policy == "members" or any(policy in p for p in problems):  # an unknown strategy, reported above
-            continue
-        try:
-            unknown = sorted(set(parse_controller(policy).members) - set(SEEDS))
-        except ValueError as exc:
-            problems.append(f"certify.policies entry {policy!r}: {exc}")
-            continue
-        if unknown:
-            problems.append(f"certify.policies entry {policy!r} names seeds {unknown} that are not in seeds {SEEDS}")
+    problems = config_problems(config)  # the same checks as the CLI's (hjcp.config_checks.validate_config)
     if problems:
         raise ValueError("invalid config:\n  " + "\n  ".join(problems))
 
