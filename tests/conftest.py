@@ -41,6 +41,17 @@ def state_with(values, dtype=torch.float64):
     return torch.stack(rows)
 
 
+# Fixtures that run the workflow: a test that uses one is slow (`pytest -m "not slow"` leaves it out), as is a
+# test marked @pytest.mark.slow, which runs Snakemake, the CLI or a real training run by itself.
+WORKFLOW_FIXTURES = {"smoke_run", "smoke_report", "fresh", "trigger_run", "known_answer_run"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if WORKFLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
+
+
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "tests" / "smoke.yaml"
 SMOKE_RESULTS = "results/smoke"  # the smoke config's `results:` folder

@@ -327,6 +327,7 @@ CLI_FAULTS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fault", sorted(CLI_FAULTS))
 def test_cli_fault_names_the_flag_before_training(fault, tmp_path):
     extra, train_overrides, expected = CLI_FAULTS[fault]
@@ -342,6 +343,7 @@ def test_cli_fault_names_the_flag_before_training(fault, tmp_path):
     assert time.perf_counter() - start < 60  # it stopped at the check, not after a training run
 
 
+@pytest.mark.slow
 def test_cli_divergence_is_reported_without_a_checkpoint(tmp_path):
     config = _tiny_config(tmp_path, critic_lr=1000.0)
     proc = hjcp_cli("train", "--seed", "1", "--config", str(config), "--out", str(tmp_path / "seed1.pt"), cwd=tmp_path)
@@ -400,6 +402,7 @@ def test_smoke_run_beside_a_real_run_touches_nothing_of_it(smoke_run):
     assert written == {("results", "smoke")} | {Path(r).parts[:2] for r in REAL_RUN_SENTINELS}
 
 
+@pytest.mark.slow
 def test_diverging_training_in_the_workflow_fails_without_a_member(tmp_path):
     work = copy_workflow(tmp_path)
     config = yaml.safe_load((ROOT / "tests/smoke.yaml").read_text())

@@ -239,6 +239,7 @@ def _latest(metrics, update):
     return (update,)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("select_by", ["success", "curve"])
 def test_validations_do_not_touch_training_so_eval_every_leaves_the_last_checkpoint_unchanged(select_by):
     # Validations (calibration and trials on their own streams) must leave the training streams and weights
@@ -275,6 +276,7 @@ def test_validations_start_at_select_after():
     assert result.selected_update == 150  # ties go to the later checkpoint
 
 
+@pytest.mark.slow
 def test_curve_selection_keeps_the_best_validated_quality():
     from hjcp.config import SCHEMA
     from hjcp.training import SELECTORS, fit

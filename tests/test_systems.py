@@ -207,6 +207,7 @@ def test_member_checkpoint_keeps_its_system(tmp_path):
     assert read_checkpoint(tmp_path / "m.pt")["env"]["system"] == "double_integrator"
 
 
+@pytest.mark.slow
 def test_short_run_end_to_end():
     """A short run shows the pipeline works on the new system, and the guarantee that needs no good member:
     conformal coverage of fresh calibration-like states. It cannot show a good safe set, and does not try."""

@@ -32,6 +32,7 @@ def planned_outputs(*args, cwd=ROOT) -> list[str]:
     return [path for line in re.findall(r"^    output: (.+)$", out, flags=re.M) for path in line.split(", ")]
 
 
+@pytest.mark.slow
 def test_lint_passes():
     proc = snakemake("--lint")
     assert "Congratulations" in proc.stdout + proc.stderr
