@@ -45,7 +45,7 @@ def config_problems(config: dict) -> list[str]:
     subsets and policies name but ``seeds`` lacks.
     """
     from hjcp.ensemble_calibration import config_problems as mode_problems
-    from hjcp.evaluation import alpha_label, parse_controller, parse_subset
+    from hjcp.names import alpha_label, parse_controller, parse_subset
     from hjcp.strategies import config_problems as strategy_problems
     from hjcp.systems import check_options
 

@@ -235,7 +235,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
     import torch
 
     from hjcp.ensemble_calibration import MODES, PAPER_MODE
-    from hjcp.evaluation import ControllerSpec
+    from hjcp.names import ControllerSpec
 
     seeds = list(members)
     rows = []
@@ -276,7 +276,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
 def audit_policies(seeds, strategies, modes) -> list[str]:
     """The workflow names of the controllers that ``audit`` reads (b) states of, in its order."""
     from hjcp.ensemble_calibration import MODES
-    from hjcp.evaluation import ControllerSpec
+    from hjcp.names import ControllerSpec
 
     names = [ControllerSpec("member", (int(s),)).name for s in seeds]
     if len(seeds) > 1:

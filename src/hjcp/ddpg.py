@@ -33,7 +33,8 @@ from hjcp.member import DDPGMember, build_networks
 from hjcp.networks import Critic
 from hjcp.paper_values import PAPER_ALPHA
 from hjcp.seeding import stream
-from hjcp.systems import Env, check_env_hooks, mixed_starts
+from hjcp.sampling import mixed_starts
+from hjcp.systems import Env, check_env_hooks
 
 
 # Fields set by the job that runs the training, not by the config's `train:` section.

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import torch
 
-from hjcp.systems import uniform_box
+from hjcp.sampling import uniform_box
 
 STATE_NAMES = ("p", "v")
 P, V = 0, 1

@@ -29,7 +29,7 @@ import torch
 from gymnasium.vector import AutoresetMode
 
 from hjcp.env import ACTION_DIM, STATE_DIM, Highway
-from hjcp.systems import mixed_starts
+from hjcp.sampling import mixed_starts
 
 ENV_ID = "hjcp/Highway-v0"
 VECTOR_ENV_ID = "hjcp/HighwayVector-v0"

@@ -14,6 +14,10 @@ import importlib
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
+# Re-exported: the systems' shared samplers live in hjcp.sampling, which the systems import (they must not
+# import this registry, whose strings name them).
+from hjcp.sampling import mixed_starts, uniform_box  # noqa: F401
+
 if TYPE_CHECKING:
     import torch
 
@@ -41,16 +45,6 @@ SYSTEM_HOOKS = {
     "double_integrator": (),
 }
 RECIPE_HOOKS = {"progress_weight": "progress(x, u)", "hard_reset_fraction": "hard_reset(n, *, generator)"}
-
-
-def mixed_starts(paper: "torch.Tensor", other: "torch.Tensor", share: float,
-                 generator: "torch.Generator") -> "torch.Tensor":
-    """Row by row, ``other`` with probability ``share`` and ``paper`` otherwise (one uniform draw a row): how
-    training and the gym views mix a system's extra reset box into the trial box."""
-    import torch
-
-    use_other = torch.rand(paper.shape[0], generator=generator, device=generator.device) < share
-    return torch.where(use_other[:, None], other, paper)
 
 
 @runtime_checkable
@@ -99,24 +93,6 @@ class Env(Protocol):
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """The networks' input map, ``(..., feature_dim)``."""
-
-
-def uniform_box(low, high, n: int, generator: torch.Generator, dtype=None) -> torch.Tensor:
-    """``n`` states drawn uniformly from the box ``[low, high]``, on the generator's device (float32 by default).
-
-    The generator is required: every random stream in hjcp is explicit.
-    """
-    import torch
-
-    if not isinstance(generator, torch.Generator):
-        raise TypeError("sampling states needs a torch.Generator (generator=...)")
-    if int(n) != n or n < 0:
-        raise ValueError(f"n must be a non-negative integer, got {n!r}")
-    dtype = torch.float32 if dtype is None else dtype
-    device = generator.device
-    lo = torch.tensor(low, dtype=dtype, device=device)
-    hi = torch.tensor(high, dtype=dtype, device=device)
-    return lo + (hi - lo) * torch.rand((int(n), len(lo)), generator=generator, dtype=dtype, device=device)
 
 
 def check_options(options: Mapping | None) -> None:

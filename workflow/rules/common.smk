@@ -6,8 +6,8 @@ from types import SimpleNamespace
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
-from hjcp.evaluation import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
-                             parse_subset, subset_label)
+from hjcp.names import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
+                        parse_subset, subset_label)
 from hjcp.coverage import audit_policies
 from hjcp.ensemble_calibration import MODES, PAPER_MODE, ordered as in_mode_order, suffix_pattern
 from hjcp.provenance import code_digest, tracked
