@@ -27,3 +27,31 @@ def test_radar_rings_step_as_the_caption_says(largest_violation, rings):
     assert np.allclose(violation_radar.get_yticks(), rings)
     assert [t.get_text() for t in violation_radar.get_yticklabels()] == [f"{r:.2f}" for r in rings]
     figures.plt.close(fig)
+
+
+def test_safe_sets_draws_each_members_zero_levels_where_they_lie():
+    # A disc of radius 1 is the "true" set; member 7's V = 0 is the circle of radius 0.8 and its bound
+    # V - q_hat = 0 the circle of radius 0.6, so each drawn level must lie at its own radius.
+    p = v = np.linspace(-1.5, 1.5, 121)
+    radius = np.hypot(*np.meshgrid(p, v, indexing="ij"))
+    value = 0.8 - radius
+    fig = figures.safe_sets(p, v, radius <= 1.0, 1.0 - radius, {7: (value, 0.2, 0.64), 9: (value, 0.0, 0.64)},
+                            alpha=0.06)
+    first, second = fig.axes[:2]
+    assert first.get_title() == "member 7: IoU 0.640, q̂ = 0.200"
+
+    def radii(ax, color):
+        from matplotlib.colors import to_rgba
+
+        lines = [c for c in ax.collections if len(c.get_edgecolor()) and len(c.get_paths())]  # not the fill
+        paths = [path for c in lines if np.allclose(c.get_edgecolor()[0], to_rgba(color)) for path in c.get_paths()]
+        assert paths, color
+        return np.concatenate([np.hypot(*path.vertices.T) for path in paths])
+
+    assert np.allclose(radii(first, figures.VIOLATION), 0.8, atol=0.02)
+    assert np.allclose(radii(first, figures.SUCCESS), 0.6, atol=0.02)
+    assert np.allclose(radii(second, figures.SUCCESS), 0.8, atol=0.02)  # q_hat = 0: the bound is V itself
+    assert np.allclose(radii(first, "k"), 1.0, atol=0.03)
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[:3] == ["true safe set", "its boundary", "grid value = 0"]
+    figures.plt.close(fig)

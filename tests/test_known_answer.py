@@ -94,3 +94,10 @@ def test_the_summary_is_a_valid_markdown_table(known_answer_run):
     rows = [line for line in lines if line.startswith("|")]
     assert len(rows) == 2 + len(config["seeds"])
     assert len({row.count("|") for row in rows}) == 1  # every row has the header's cells
+
+
+def test_the_safe_sets_figure_is_written(known_answer_run):
+    work, config = known_answer_run
+    stem = work / config["results"] / "known_answer/safe_sets"
+    assert stem.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert stem.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-"

@@ -203,11 +203,13 @@ def certify_summary_job(inputs: Sequence[str], out_csv, *, n_cert: Sequence[int]
 
 
 def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], nominal_cell, out_stem,
-                     *, seeds, alpha, n_cal, trials, evaluation_seed, env, device) -> None:
-    """The members against their system's known answer (``hjcp.known_answer``): csv and md; ``n_cal``
-    calibration states stand behind each quantile."""
+                     figure_stem, *, seeds, alpha, n_cal, trials, evaluation_seed, env, device) -> None:
+    """The members against their system's known answer (``hjcp.known_answer``): csv and md at ``out_stem``,
+    and the safe sets' figure (``hjcp.figures.safe_sets``) at ``figure_stem``, from the same grid values;
+    ``n_cal`` calibration states stand behind each quantile."""
+    from hjcp import figures
     from hjcp.config import resolve_device
-    from hjcp.known_answer import report, report_markdown
+    from hjcp.known_answer import grid_values, report, report_markdown, safe_set_slices
     from hjcp.member import load_member
     from hjcp.systems import make_env
 
@@ -216,11 +218,17 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
     read = {int(s): read_cells([p], trials) for s, p in zip(seeds, cells)}
+    grids = grid_values(environment, loaded)
     table = report(environment, loaded, qs, read, read_cells([nominal_cell], trials), alpha=alpha, n_cal=n_cal,
-                   trials=trials, evaluation_seed=evaluation_seed)
+                   trials=trials, evaluation_seed=evaluation_seed, grids=grids)
     markdown = report_markdown(table)
     write_csv_markdown(out_stem, table, markdown)
     print(markdown)
+    slices = safe_set_slices(environment, loaded, grids)
+    ious = dict(zip(table.member, table.iou_true))
+    members_drawn = {s: (value, qs[s], ious[s]) for s, value in slices["values"].items()}
+    figures.save(figures.safe_sets(slices["p"], slices["v"], slices["truth"], slices["grid_value"], members_drawn,
+                                   alpha), figure_stem)
 
 
 # -- coverage audit ------------------------------------------------------------------------------

@@ -85,21 +85,42 @@ def member_report(env, member, q_hat: float, grid_value, *, seed: int, alpha: fl
     }
 
 
+def grid_values(env, members: dict) -> dict:
+    """The grid value of ``env`` at each discount that ``members`` use: ``{gamma: GridValue}``."""
+    return {gamma: env.value_iteration(gamma) for gamma in sorted({m.gamma for m in members.values()})}
+
+
+@torch.inference_mode()
+def safe_set_slices(env, members: dict, grids: dict, points: int = 200) -> dict:
+    """What ``hjcp.figures.safe_sets`` draws, on a ``points x points`` grid of the training box, as numpy:
+    ``p`` and ``v`` (the axes), ``truth``, ``grid_value`` and each member's ``values`` (indexed ``[p, v]``)."""
+    x = dense_grid(env, points)
+    shape = (points, points)
+    low, high = env.training_box
+    first = next(iter(members.values()))
+    return {
+        "p": torch.linspace(low[0], high[0], points).numpy(), "v": torch.linspace(low[1], high[1], points).numpy(),
+        "truth": env.safe(x).reshape(shape).numpy(),
+        "grid_value": grids[first.gamma](x).reshape(shape).numpy(),
+        "values": {seed: m.value(x.to(m.device)).reshape(shape).cpu().numpy() for seed, m in members.items()},
+    }
+
+
 def unavoidable_rate(env, x0: torch.Tensor) -> float:
     """The share of initial states outside the true safe set: failures no controller prevents."""
     return float((~env.safe(x0)).double().mean())
 
 
 def report(env, members: dict, quantiles: dict, cells: dict, nominal_cell: pd.DataFrame, *, alpha: float,
-           n_cal: int, trials: int, evaluation_seed: int) -> pd.DataFrame:
+           n_cal: int, trials: int, evaluation_seed: int, grids: dict | None = None) -> pd.DataFrame:
     """One row per member: its known-answer figures at ``alpha`` and its Algorithm 1 cell's violation.
 
     ``quantiles`` maps each seed to its q_hat of ``alpha`` from ``n_cal`` calibration states. The grid value
-    is computed at each member's own discount.
+    is computed at each member's own discount (``grid_values``), unless ``grids`` gives it.
     """
     from hjcp.evaluation import initial_states
 
-    grids = {gamma: env.value_iteration(gamma) for gamma in sorted({m.gamma for m in members.values()})}
+    grids = grid_values(env, members) if grids is None else grids
     x0 = initial_states(env, trials, "evaluation", evaluation_seed)
     unavoidable = unavoidable_rate(env, x0)
     nominal_violation = float(nominal_cell.violated.mean())

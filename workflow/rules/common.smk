@@ -190,7 +190,8 @@ def known_answer_outputs():
     """The known-answer report, for a system whose true safe set and grid value are known."""
     if SYSTEM not in KNOWN_ANSWER_SYSTEMS:
         return []
-    return [f"{R}/known_answer/summary.{ext}" for ext in ("csv", "md")]
+    return [f"{R}/known_answer/summary.{ext}" for ext in ("csv", "md")] + [
+        f"{R}/known_answer/safe_sets.{ext}" for ext in ("pdf", "png")]
 
 
 def all_outputs():

@@ -1,6 +1,7 @@
 rule known_answer:
     """The members against the system's known answer: IoU with the true safe set, coverage against the
-    grid value, and Algorithm 1's violation beside the unavoidable share (only for such systems)."""
+    grid value, and Algorithm 1's violation beside the unavoidable share (only for such systems); and a
+    figure of each member's learned safe set against the true one."""
     input:
         members=[member_file(s) for s in SEEDS],
         quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
@@ -12,6 +13,8 @@ rule known_answer:
             category="Known answer",
             caption="../report/known_answer.rst",
         ),
+        figure_files(f"{R}/known_answer/safe_sets", category="Known answer",
+                     caption="../report/known_answer_safe_sets.rst"),
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
