@@ -119,6 +119,9 @@ def test_coverage_test_by_hand_when_the_coverage_is_uniform():
     assert coverage_p_value(0, 10, 10, 0.05) == 1.0  # l = 0: q_hat = +inf covers everything
     with pytest.raises(ValueError, match="k must be an integer in"):
         coverage_p_value(11, 10, 100, 0.1)
+    for n, alpha in ((0, 0.1), (2.5, 0.1), (100, 1.5), (100, float("nan"))):  # never a silent p = 1
+        with pytest.raises(ValueError):
+            coverage_p_value(5, 10, n, alpha)
 
 
 def test_coverage_test_holds_its_level_where_a_binomial_test_does_not():

@@ -47,6 +47,7 @@ def test_each_system_trains_on_its_own_recipe_alone():
     # The highway's tuning keys stay the highway's: none that the double integrator's recipe leaves out reaches it.
     leaked = set(highway_recipe) - set(own)
     assert leaked and not leaked & set(training_recipe(workflow_config(CONFIG)))
+    assert training_recipe({}) == {}  # a minimal file of the default system: the dataclass defaults
 
 
 @pytest.fixture(scope="module")

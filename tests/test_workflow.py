@@ -148,19 +148,23 @@ def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path,
 
 
 @pytest.mark.parametrize("override, names", BAD_CONFIGS)
-def test_the_cli_refuses_what_the_snakefile_refuses(override, names):
+@pytest.mark.parametrize("over_the_defaults", [True, False], ids=["over config.yaml", "alone"])
+def test_the_cli_refuses_what_the_snakefile_refuses(override, names, over_the_defaults, tmp_path, capsys):
+    """`hjcp train --config` reads one file: the override written over config.yaml, as the Snakefile merges it,
+    or the override alone, with the schema's defaults. Either way it stops before training, naming the key."""
     from snakemake.utils import update_config
 
-    from hjcp.config import ConfigError
-    from hjcp.config_checks import validate_config
+    from hjcp.__main__ import main
 
-    config = yaml.safe_load((ROOT / "config.yaml").read_text())
+    config = yaml.safe_load((ROOT / "config.yaml").read_text()) if over_the_defaults else {}
     update_config(config, override)
-    with pytest.raises(ConfigError) as refused:
-        validate_config(config, "bad.yaml")
-    message = " ".join(str(refused.value).split())
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(config))
+    assert main(["train", "--seed", "1", "--config", str(path), "--out", str(tmp_path / "seed1.pt")]) == 2
+    message = " ".join(capsys.readouterr().err.split())
     for name in names:
         assert name in message, message
+    assert not (tmp_path / "seed1.pt").exists()
 
 
 def test_smoke_run_writes_every_table_and_figure(smoke_run):

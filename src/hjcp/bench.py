@@ -475,12 +475,11 @@ def bench_time_to_quality(args) -> None:
         import stable_baselines3  # noqa: F401
     except ImportError:
         raise SystemExit("python -m hjcp.bench time-to-quality needs the bench extra: pip install -e '.[bench]'")
-    from hjcp.config import load_config, training_recipe
     from hjcp.ddpg import DDPGConfig
 
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
-    train_section = training_recipe(load_config(args.config)) if args.config else {}
+    train_section = highway_recipe(args.config) if args.config else {}
     cfg = DDPGConfig.from_dict({**train_section, **json.loads(args.train)})
     cfg = dataclasses.replace(cfg, eval_every=args.eval_every, threads=1)
     env = Highway()
@@ -506,22 +505,33 @@ def bench_time_to_quality(args) -> None:
             print("time to quality: hjcp did not reach the target within its budget")
 
 
-def bench_train(args) -> None:
-    """A short training run of a config's recipe: its time, and a digest of the weights it ends with.
+def highway_recipe(path) -> dict:
+    """The highway's recipe in the workflow config at ``path`` (its ``recipes.highway`` with ``train:``'s
+    overrides): what the benchmarks that train on the highway run. A config of another system is refused."""
+    from hjcp.config import ConfigError, load_config, training_recipe
 
-    The recipe is the config's (``hjcp.config.training_recipe``) with ``--updates`` updates, a curve validation every third
-    of them (``--trials`` trials, as many calibration trajectories) and 50 warm-up steps. The digest is the
+    config = load_config(path)
+    system = (config.get("env") or {}).get("system", "highway")
+    if system != "highway":
+        raise ConfigError(f"--config {path}: env.system is {system!r}, but this benchmark trains on the highway")
+    return training_recipe(config)
+
+
+def bench_train(args) -> None:
+    """A short training run of a config's highway recipe: its time, and a digest of the weights it ends with.
+
+    The recipe is ``highway_recipe``'s with ``--updates`` updates, a curve validation every third of them
+    (``--trials`` trials, as many calibration trajectories) and 50 warm-up steps. The digest is the
     SHA-256 of the actor's and the critic's tensors: a change that must not change the numbers (a faster
     update, say) must leave it as it was, on the same machine and torch.
     """
     import dataclasses
     import hashlib
 
-    from hjcp.config import load_config, training_recipe
     from hjcp.ddpg import DDPGConfig
     from hjcp.training import fit
 
-    recipe = training_recipe(load_config(args.config))
+    recipe = highway_recipe(args.config)
     recipe.update(total_updates=args.updates, eval_every=max(1, args.updates // 3), eval_trials=args.trials,
                   eval_calibration=args.trials, warmup_steps=50)
     cfg = dataclasses.replace(DDPGConfig.from_dict(recipe), threads=args.threads)
@@ -616,7 +626,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(run=bench_actor_gap)
     t = sub.add_parser("time-to-quality", help="wall time to a good member: hjcp's DDPG against SB3's, same backup")
     t.add_argument("--seeds", type=int, nargs="+", default=[1])
-    t.add_argument("--config", default="config.yaml", help="workflow config whose highway recipe (with train:'s overrides) is the one raced")
+    t.add_argument("--config", default="config.yaml",
+                   help="workflow config whose highway recipe (with train:'s overrides) is the one raced")
     t.add_argument("--train", default="{}", help="JSON DDPGConfig overrides on top of it")
     t.add_argument("--target", type=float, default=0.90, help="quality to reach (success at violation <= bound)")
     t.add_argument("--max-violation", type=float, default=MAX_VIOLATION)
@@ -635,7 +646,8 @@ def build_parser() -> argparse.ArgumentParser:
     _configuration_flags(r)
     r.set_defaults(run=bench_risk)
     tr = sub.add_parser("train", help="a short training run of the config's recipe: its time and weights digest")
-    tr.add_argument("--config", default="config.yaml", help="workflow config whose highway recipe (with train:'s overrides) is trained")
+    tr.add_argument("--config", default="config.yaml",
+                    help="workflow config whose highway recipe (with train:'s overrides) is trained")
     tr.add_argument("--updates", type=int, default=3000)
     tr.add_argument("--trials", type=int, default=200, help="trials and calibration trajectories per validation")
     tr.add_argument("--seed", type=int, default=1)

@@ -63,9 +63,10 @@ def training_recipe(config: dict) -> dict:
     """The ``train:`` settings a run trains with: its system's ``recipes`` entry, overridden by ``train:``.
 
     Only the running system's recipe is read, so a key tuned for one system
-    never reaches another. A config that gives recipes but none for the running
-    system is an error: its members would silently train on the dataclass
-    defaults. So is a key that needs a method the system lacks
+    never reaches another. A config without a recipe for the running system is
+    an error, as its members would silently train on the dataclass defaults;
+    only a config that gives no recipes at all and runs the default system (a
+    minimal file for the CLI) trains on those defaults. So is a key that needs a method the system lacks
     (``hjcp.systems.RECIPE_HOOKS``), such as ``progress_weight`` on a system
     without ``progress(x, u)``.
     """
@@ -73,7 +74,7 @@ def training_recipe(config: dict) -> dict:
 
     system = (config.get("env") or {}).get("system", DEFAULT_SYSTEM)
     recipes = config.get("recipes") or {}
-    if recipes and system not in recipes:
+    if system not in recipes and (recipes or system != DEFAULT_SYSTEM):
         raise ConfigError(f"recipes: no training recipe for system {system!r} (the config has recipes for "
                           f"{sorted(recipes)}); add recipes.{system}, as configs/double_integrator.yaml does for "
                           "its system")

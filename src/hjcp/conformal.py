@@ -122,13 +122,13 @@ def coverage_p_value(covered: int, m: int, n: int, alpha) -> float:
     raise the coverage, so the test stays valid (conservative) with them.
     """
     check_trial_counts(m, covered, "m (fresh points)")
+    if int(n) != n or n < 1:
+        raise ValueError(f"the calibration set size must be a positive integer, got {n!r}")
+    if math.floor((int(n) + 1) * _checked_alpha(alpha)) == 0:  # q_hat = +inf covers every point
+        return 1.0
     from scipy import stats
 
-    try:
-        law = coverage_distribution(n, alpha)
-    except ValueError:  # q_hat = +inf covers every point
-        return 1.0
-    a, b = law.args
+    a, b = coverage_distribution(n, alpha).args
     return float(stats.betabinom.cdf(int(covered), int(m), a, b))
 
 

@@ -203,10 +203,10 @@ def certify_summary_job(inputs: Sequence[str], out_csv, *, n_cert: Sequence[int]
 
 
 def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], nominal_cell, out_stem,
-                     figure_stem, *, seeds, alpha, n_cal, trials, evaluation_seed, env, device) -> None:
+                     figure_stem, *, seeds, alpha, n_cal, horizon, trials, evaluation_seed, env, device) -> None:
     """The members against their system's known answer (``hjcp.known_answer``): csv and md at ``out_stem``,
     and the safe sets' figure (``hjcp.figures.safe_sets``) at ``figure_stem``, from the same grid values;
-    ``n_cal`` calibration states stand behind each quantile."""
+    ``n_cal`` calibration states, their V* rolled out over ``horizon`` steps, stand behind each quantile."""
     from hjcp import figures
     from hjcp.config import resolve_device
     from hjcp.known_answer import grid_values, report, report_markdown, safe_set_slices
@@ -220,7 +220,7 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
     read = {int(s): read_cells([p], trials) for s, p in zip(seeds, cells)}
     grids = grid_values(environment, loaded)
     table = report(environment, loaded, qs, read, read_cells([nominal_cell], trials), alpha=alpha, n_cal=n_cal,
-                   trials=trials, evaluation_seed=evaluation_seed, grids=grids)
+                   horizon=horizon, trials=trials, evaluation_seed=evaluation_seed, grids=grids)
     markdown = report_markdown(table)
     write_csv_markdown(out_stem, table, markdown)
     print(markdown)

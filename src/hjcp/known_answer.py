@@ -52,9 +52,10 @@ def _rate(hits: int, n: int) -> dict:
 
 @torch.inference_mode()
 def member_report(env, member, q_hat: float, grid_value, *, seed: int, alpha: float, n_cal: int,
-                  n_states: int = 2000, points: int = 400) -> dict:
+                  horizon: int | None = None, n_states: int = 2000, points: int = 400) -> dict:
     """The known-answer figures of one member at its q_hat of ``alpha`` from ``n_cal`` calibration states
-    (module docstring)."""
+    (module docstring). ``horizon`` is the calibration's H of the V* rollout (None: the system's trial
+    length): the fresh states' V* must be the calibration's, or Lemma 1's test compares unlike scores."""
     device = member.device
     x = dense_grid(env, points).to(device)
     learned = member.value(x) > 0
@@ -67,7 +68,7 @@ def member_report(env, member, q_hat: float, grid_value, *, seed: int, alpha: fl
     v_theta = member.value(states)
     bound = v_theta - q_hat
     v_grid = grid_value(states)
-    own = safe_return(env, member, states, member.gamma, env.horizon)
+    own = safe_return(env, member, states, member.gamma, horizon)
     n = states.shape[0]
     covered = int((bound <= own).sum())
     by_own = _rate(covered, n)
@@ -97,6 +98,9 @@ def safe_set_slices(env, members: dict, grids: dict, points: int = 200) -> dict:
     x = dense_grid(env, points)
     shape = (points, points)
     low, high = env.training_box
+    gammas = {m.gamma for m in members.values()}
+    if len(gammas) != 1:
+        raise ValueError(f"safe_set_slices draws one grid value, but the members' discounts differ: {sorted(gammas)}")
     first = next(iter(members.values()))
     return {
         "p": torch.linspace(low[0], high[0], points).numpy(), "v": torch.linspace(low[1], high[1], points).numpy(),
@@ -112,10 +116,12 @@ def unavoidable_rate(env, x0: torch.Tensor) -> float:
 
 
 def report(env, members: dict, quantiles: dict, cells: dict, nominal_cell: pd.DataFrame, *, alpha: float,
-           n_cal: int, trials: int, evaluation_seed: int, grids: dict | None = None) -> pd.DataFrame:
+           n_cal: int, trials: int, evaluation_seed: int, horizon: int | None = None,
+           grids: dict | None = None) -> pd.DataFrame:
     """One row per member: its known-answer figures at ``alpha`` and its Algorithm 1 cell's violation.
 
-    ``quantiles`` maps each seed to its q_hat of ``alpha`` from ``n_cal`` calibration states. The grid value
+    ``quantiles`` maps each seed to its q_hat of ``alpha`` from ``n_cal`` calibration states with V* rolled out
+    over ``horizon`` steps (None: the system's trial length). The grid value
     is computed at each member's own discount (``grid_values``), unless ``grids`` gives it.
     """
     from hjcp.evaluation import initial_states
@@ -133,7 +139,7 @@ def report(env, members: dict, quantiles: dict, cells: dict, nominal_cell: pd.Da
         rows.append({
             "member": int(seed), "alpha": float(alpha), "q_hat": float(quantiles[seed]),
             **member_report(env, member, float(quantiles[seed]), grid_value, seed=int(seed), alpha=float(alpha),
-                            n_cal=int(n_cal)),
+                            n_cal=int(n_cal), horizon=horizon),
             "violation": violation["rate"], "violation_low": violation["low"], "violation_high": violation["high"],
             "success": float(cell.success.mean()), "unavoidable": unavoidable, "nominal_violation": nominal_violation,
             "trials": len(cell), "n_cal": int(n_cal), "grid_iterations": grid_value.iterations,

@@ -114,7 +114,7 @@ def hook_name(key: str) -> str:
 
 def recipe_problems(system: str, recipe: Mapping) -> list[str]:
     """One message per training key that ``recipe`` turns on although ``system`` lacks the method it needs."""
-    offered = SYSTEM_HOOKS[system]
+    offered = SYSTEM_HOOKS.get(system, ())  # an unknown system is check_options' to report
     return [f"train.{key} = {recipe[key]!r} needs a system with {signature}; {system!r} has none, so set it to 0"
             for key, signature in RECIPE_HOOKS.items() if recipe.get(key) and hook_name(key) not in offered]
 

@@ -19,6 +19,7 @@ rule known_answer:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
         n_cal=config["calibration"]["n_cal"],
+        horizon=config["calibration"]["horizon"],
         trials=TRIALS,
         evaluation_seed=config["evaluation"]["seed"],
         env=ENV,
