@@ -508,10 +508,10 @@ def bench_time_to_quality(args) -> None:
 def highway_recipe(path) -> dict:
     """The highway's recipe in the workflow config at ``path`` (its ``recipes.highway`` with ``train:``'s
     overrides): what the benchmarks that train on the highway run. A config of another system is refused."""
-    from hjcp.config import ConfigError, load_config, training_recipe
+    from hjcp.config import ConfigError, load_config, running_system, training_recipe
 
     config = load_config(path)
-    system = (config.get("env") or {}).get("system", "highway")
+    system = running_system(config)
     if system != "highway":
         raise ConfigError(f"--config {path}: env.system is {system!r}, but this benchmark trains on the highway")
     return training_recipe(config)

@@ -59,6 +59,13 @@ def schema_keys(section: str) -> set[str]:
     return set(_schema()["properties"][section]["properties"])
 
 
+def running_system(config: dict) -> str:
+    """The ``env.system`` a config runs (the default system where it names none)."""
+    from hjcp.systems import DEFAULT_SYSTEM
+
+    return (config.get("env") or {}).get("system", DEFAULT_SYSTEM)
+
+
 def training_recipe(config: dict) -> dict:
     """The ``train:`` settings a run trains with: its system's ``recipes`` entry, overridden by ``train:``.
 
@@ -66,13 +73,13 @@ def training_recipe(config: dict) -> dict:
     never reaches another. A config without a recipe for the running system is
     an error, as its members would silently train on the dataclass defaults;
     only a config that gives no recipes at all and runs the default system (a
-    minimal file for the CLI) trains on those defaults. So is a key that needs a method the system lacks
-    (``hjcp.systems.RECIPE_HOOKS``), such as ``progress_weight`` on a system
-    without ``progress(x, u)``.
+    minimal file for the CLI) trains on those defaults. A key that needs a method
+    the system lacks (``hjcp.systems.RECIPE_HOOKS``), such as ``progress_weight``
+    on a system without ``progress(x, u)``, is an error too.
     """
     from hjcp.systems import DEFAULT_SYSTEM, recipe_problems
 
-    system = (config.get("env") or {}).get("system", DEFAULT_SYSTEM)
+    system = running_system(config)
     recipes = config.get("recipes") or {}
     if system not in recipes and (recipes or system != DEFAULT_SYSTEM):
         raise ConfigError(f"recipes: no training recipe for system {system!r} (the config has recipes for "

@@ -122,9 +122,7 @@ def coverage_p_value(covered: int, m: int, n: int, alpha) -> float:
     raise the coverage, so the test stays valid (conservative) with them.
     """
     check_trial_counts(m, covered, "m (fresh points)")
-    if int(n) != n or n < 1:
-        raise ValueError(f"the calibration set size must be a positive integer, got {n!r}")
-    if math.floor((int(n) + 1) * _checked_alpha(alpha)) == 0:  # q_hat = +inf covers every point
+    if conformal_rank(n, alpha) > n:  # q_hat = +inf covers every point (and n, alpha are checked)
         return 1.0
     from scipy import stats
 

@@ -97,13 +97,13 @@ def safe_set_slices(env, members: dict, grids: dict, points: int = 200) -> dict:
     ``p`` and ``v`` (the axes), ``truth``, ``grid_value`` and each member's ``values`` (indexed ``[p, v]``)."""
     x = dense_grid(env, points)
     shape = (points, points)
-    low, high = env.training_box
+    axes = x.reshape(points, points, -1)
     gammas = {m.gamma for m in members.values()}
     if len(gammas) != 1:
         raise ValueError(f"safe_set_slices draws one grid value, but the members' discounts differ: {sorted(gammas)}")
     first = next(iter(members.values()))
     return {
-        "p": torch.linspace(low[0], high[0], points).numpy(), "v": torch.linspace(low[1], high[1], points).numpy(),
+        "p": axes[:, 0, 0].numpy(), "v": axes[0, :, 1].numpy(),
         "truth": env.safe(x).reshape(shape).numpy(),
         "grid_value": grids[first.gamma](x).reshape(shape).numpy(),
         "values": {seed: m.value(x.to(m.device)).reshape(shape).cpu().numpy() for seed, m in members.items()},

@@ -97,8 +97,8 @@ def _imported_modules(node: ast.AST, current: str) -> set[str]:
     that maps names to ``"hjcp.module:Class"`` strings (``hjcp.systems.SYSTEMS``) reaches that code through
     ``importlib`` at run time, which no import statement shows; the string is the dependency.
     """
-    package = current if _module_file(current) and _module_file(current).name == "__init__.py" else \
-        current.rpartition(".")[0]
+    source = _module_file(current)
+    package = current if source is not None and source.name == "__init__.py" else current.rpartition(".")[0]
     found = set()
     for sub in ast.walk(node):
         if isinstance(sub, ast.Constant) and isinstance(sub.value, str):

@@ -112,20 +112,25 @@ def hook_name(key: str) -> str:
     return RECIPE_HOOKS[key].partition("(")[0]
 
 
+def _hook_problems(system: str, offered, settings: Mapping) -> list[str]:
+    """One message per training key that ``settings`` turns on although the methods ``offered`` lack its own."""
+    return [f"train.{key} needs a system with {signature}; {system!r} has none, so set it to 0 (it is "
+            f"{settings[key]!r})"
+            for key, signature in RECIPE_HOOKS.items() if settings.get(key) and hook_name(key) not in offered]
+
+
 def recipe_problems(system: str, recipe: Mapping) -> list[str]:
-    """One message per training key that ``recipe`` turns on although ``system`` lacks the method it needs."""
-    offered = SYSTEM_HOOKS.get(system, ())  # an unknown system is check_options' to report
-    return [f"train.{key} = {recipe[key]!r} needs a system with {signature}; {system!r} has none, so set it to 0"
-            for key, signature in RECIPE_HOOKS.items() if recipe.get(key) and hook_name(key) not in offered]
+    """The hook problems of ``recipe`` for the registered ``system``, read from ``SYSTEM_HOOKS`` (no import)."""
+    return _hook_problems(system, SYSTEM_HOOKS.get(system, ()), recipe)  # an unknown system: check_options'
 
 
 def check_env_hooks(env: Env, settings: Mapping) -> None:
-    """Raise a ValueError for a training key that ``settings`` turns on although ``env`` lacks its method."""
-    missing = [f"train.{key} needs a system with {signature}; {env.name} has none"
-               for key, signature in RECIPE_HOOKS.items()
-               if settings.get(key) and not callable(getattr(env, hook_name(key), None))]
-    if missing:
-        raise ValueError("; ".join(missing))
+    """Raise a ValueError for a training key that ``settings`` turns on although the built ``env`` lacks its
+    method (any ``Env``, registered or not)."""
+    offered = [hook_name(key) for key in RECIPE_HOOKS if callable(getattr(env, hook_name(key), None))]
+    problems = _hook_problems(env.name, offered, settings)
+    if problems:
+        raise ValueError("; ".join(problems))
 
 
 def system_class(name: str) -> type:
