@@ -25,7 +25,7 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: $(STAMP)
-	$(BIN)/python -m hjcp.bench rollout
+	$(BIN)/python -m hjcp.lab.bench rollout
 
 clean-venv:
 	rm -rf $(VENV)

@@ -7,33 +7,26 @@ env:
   system: highway       # hjcp.systems.SYSTEMS; configs/double_integrator.yaml runs the second system
   # oncoming: front     # the default, which follows the public code; lateral follows the paper's prose
 
-# Each system's training recipe: fields of hjcp.DDPGConfig (src/hjcp/ddpg.py); fields left out take its
-# defaults. A run trains with the recipe of its env.system only, so that one system's tuning never reaches
-# another (configs/double_integrator.yaml gives that system's).
+# Each system's training recipe: what differs from hjcp.DDPGConfig's defaults (src/hjcp/learn/config.py), each
+# with why; a field left out takes its default (256x256 networks, gamma 0.99, 64 environments, 4 updates per
+# step, batches of 256, switching thresholds q ~ U[0, 3], checkpoints from 30% of training on, 1,000
+# calibration trajectories behind each validation). A run trains with the recipe of its env.system only, so that
+# one system's tuning never reaches another (configs/double_integrator.yaml gives that system's).
 recipes:
   highway:
-    hidden_sizes: [256, 256]
-    gamma: 0.99                   # 0.95 is too myopic here: see README, "Training the members"
     total_updates: 55000          # about 7 min per member on a 2-core EPYC with two members training at once
-    n_envs: 64
-    updates_per_step: 4
-    batch_size: 256
-    actor_lr: 0.0002              # twice DDPGConfig's, because the actor steps on every second update only
+    actor_lr: 0.0002              # twice the default, because the actor steps on every second update only
     policy_delay: 2               # TD3's delayed actor; critic and soft targets step on every update
-    switching_threshold_max: 3.0  # switching envs draw q ~ U[0, 3] per episode (0 = the paper's rule)
-    progress_weight: 0.15         # pi_safe breaks near-ties towards progress (README, "Training the members")
-    hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (README, "Training the members")
-    fused_adamw: true             # torch's fused AdamW kernel: faster per update (README, "Training the members")
-    # The delayed actor at twice the rate, progress 0.15 and 55,000 updates: the recipe that held on ten EPYC seeds
-    # (README, "Training the members").
-    # The checkpoint: of those every 5,000 updates from 30% of training on, the one of best quality on its alpha
-    # curve (best success among alphas with violation <= 0.05), on 1,000 held-out validation trials at q_hat
-    # from 1,000 held-out calibration trajectories; the eight validations cost about 90 s a member on the EPYC.
+    progress_weight: 0.15         # pi_safe breaks near-ties towards progress (docs/training.md)
+    hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (docs/training.md)
+    fused_adamw: true             # torch's fused AdamW kernel: faster per update (docs/training.md)
+    # The checkpoint: of those every 5,000 updates, the one of best quality on its alpha curve (best success
+    # among the alphas below with violation <= quality.max_violation), on 1,000 held-out validation trials; the
+    # eight validations cost about 90 s a member on the EPYC. This recipe held on ten seeds on the AMD EPYC and
+    # on the Intel Xeon (docs/training.md).
     select_by: curve
-    select_after: 0.3
     eval_every: 5000
     eval_trials: 1000
-    eval_calibration: 1000
 
 # Overrides of the running system's recipe, key by key (tests/smoke.yaml shrinks the members this way).
 train: {}
@@ -53,7 +46,7 @@ evaluation:
   seed: 0
   subsets: ["1-2", "1-3", "1-4", "1-5"]
   strategies: [single, multiple]
-  modes: [per_member, bonferroni, joint]   # hjcp.ensemble_calibration.MODES; per_member is the paper's
+  modes: [per_member, bonferroni, joint]   # hjcp.safety.modes.MODES; per_member is the paper's
 
 tables:
   alpha: 0.06

@@ -1,5 +1,5 @@
 # The second system, whose answer is known: a double integrator braking before a wall
-# (src/hjcp/double_integrator.py). Same workflow, same learner, calibration, filters and certificate:
+# (src/hjcp/systems/double_integrator.py). Same workflow, same learner, calibration, filters and certificate:
 #   snakemake -c2 all --configfile configs/double_integrator.yaml
 # Its known_answer stage writes results/double_integrator/known_answer/summary.{csv,md}: the IoU of
 # each member's {V > 0} with the true safe set, coverage against the member's own V* (with Lemma 1's
@@ -8,23 +8,18 @@ results: results/double_integrator
 seeds: [1, 2, 3]
 env:
   system: double_integrator
-# This system's whole recipe. A run reads the recipe of its env.system only, so the highway's tuning in
-# config.yaml (progress_weight, policy_delay, the curve selector, ...) never reaches this one; fields left
-# out take the hjcp.DDPGConfig defaults.
+# This system's recipe: what differs from the hjcp.DDPGConfig defaults, each with why (gamma 0.99, 64
+# environments, 4 updates per step, batches of 256 and checkpoints from 30% of training on are the defaults).
+# A run reads the recipe of its env.system only, so the highway's tuning in config.yaml (progress_weight,
+# policy_delay, the curve selector, ...) never reaches this one.
 recipes:
   double_integrator:
-    hidden_sizes: [64, 64]
-    gamma: 0.99
-    total_updates: 10000          # ten seeds at IoU >= 0.964 (README); 6,000 left seed 2 at IoU 0.904
-    n_envs: 64
-    updates_per_step: 4
-    batch_size: 256
+    hidden_sizes: [64, 64]        # a 2-D state: small networks learn its value in 10,000 updates
+    total_updates: 10000          # ten seeds at IoU >= 0.964 (docs/known_answer.md); 6,000 left seed 2 at IoU 0.904
     switching_threshold_max: 0.3  # margins are capped at 1 here (10x the highway's scale for its q)
     wide_reset_fraction: 0.5      # half the resets span both sides of the braking boundary
-    select_by: success            # docking needs no failure first, so success ranks safety too
-    select_after: 0.3
-    eval_every: 1000
-    eval_trials: 300
+    eval_every: 1000              # ten validations over the short run
+    eval_trials: 300              # validations cheap beside the short run
     eval_calibration: 500
 calibration:
   n_cal: 2000

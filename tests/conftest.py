@@ -7,8 +7,8 @@ import pytest
 import torch
 import yaml
 
-from hjcp.env import V_F, V_L, X_F, X_L
-from hjcp.evaluation import subset_label
+from hjcp.systems.highway import V_F, V_L, X_F, X_L
+from hjcp.evaluate.names import subset_label
 
 # Coordinates that one environment step leaves unchanged: a member that reads
 # its value from one of them has a lower bound the test sets directly.

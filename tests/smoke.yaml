@@ -1,7 +1,7 @@
 # The whole DAG in a few minutes on 2 cores: tiny members, small calibration sets, few trials.
 # Three members, not the paper's five: each job costs about 4 s, most of it importing torch, so the
 # member count sets the DAG's time (74 jobs against 107 with five). Every stage and rule still runs,
-# subsets of every size included; tests/test_tables.py checks the five-member tables' paper columns.
+# subsets of every size included; tests/report/test_tables.py checks the five-member tables' paper columns.
 # Writes under results/smoke, so it never touches a full run's results/.
 results: results/smoke
 device: cpu

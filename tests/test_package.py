@@ -15,12 +15,12 @@ def test_every_public_name_resolves():
     "hjcp",
     # what workflow/rules/common.smk imports: every job's process parses the Snakefile, so torch there would
     # cost every job its import time
-    "hjcp.names, hjcp.evaluation, hjcp.provenance, hjcp.strategies, hjcp.systems, hjcp.ensemble_calibration, "
-    "hjcp.config, hjcp.config_checks, hjcp.coverage, hjcp.subsets",
-    # what the jobs outside hjcp.jobs.TORCH_RULES import (quantiles, summaries, tables, figures): a torch import
-    # is 2 to 3 s of each such job, a fifth of the smoke run's jobs
-    "hjcp.jobs, hjcp.conformal, hjcp.quality, hjcp.risk, hjcp.subsets, hjcp.tables, hjcp.figures, hjcp.coverage, "
-    "hjcp.controller, hjcp.io",
+    "hjcp.evaluate.names, hjcp.evaluate.cells, hjcp.pipeline.provenance, hjcp.safety.strategies, hjcp.systems, hjcp.safety.modes, "
+    "hjcp.pipeline.config, hjcp.pipeline.config_checks, hjcp.evaluate.coverage, hjcp.evaluate.subsets",
+    # what the jobs that declare no torch import (quantiles, summaries, tables, figures): a torch import is 2 to
+    # 3 s of each such job, a fifth of the smoke run's jobs
+    "hjcp.pipeline.jobs, hjcp.pipeline.report_jobs, hjcp.core.conformal, hjcp.evaluate.quality, hjcp.evaluate.risk, hjcp.evaluate.subsets, hjcp.report.tables, hjcp.report.figures, hjcp.evaluate.coverage, "
+    "hjcp.core.protocols, hjcp.artifacts",
 ])
 def test_import_stays_free_of_torch(modules):
     code = f"import sys, {modules}; print('torch' in sys.modules)"
@@ -35,7 +35,7 @@ def test_no_import_circle_in_the_package():
     import graphlib
     from pathlib import Path
 
-    from hjcp.provenance import _imported_modules
+    from hjcp.pipeline.provenance import _imported_modules
 
     root = Path(__file__).resolve().parents[1] / "src"
     graph = {}
@@ -45,11 +45,51 @@ def test_no_import_circle_in_the_package():
         imported = _imported_modules(ast.parse(path.read_text()), module)
         # A module's parent packages run before it; an edge to them is no circle of this module's making.
         graph[module] = {m for m in imported if m != module and not module.startswith(m + ".")}
-    assert {"hjcp", "hjcp.systems", "hjcp.env"} <= set(graph)  # the walk found the package
+    assert {"hjcp", "hjcp.systems", "hjcp.systems.highway"} <= set(graph)  # the walk found the package
     try:
         list(graphlib.TopologicalSorter(graph).static_order())
     except graphlib.CycleError as exc:
         pytest.fail(f"import circle: {' -> '.join(exc.args[1])}")
+
+
+# The pipeline's stages, lowest first: a module imports its own subpackage and those below it, never one above.
+# learn and safety share a rank and do not import each other: members meet filters only in evaluate and pipeline.
+LAYERS = {"core": 0, "artifacts": 1, "systems": 2, "learn": 3, "safety": 3, "evaluate": 4, "report": 5,
+          "pipeline": 6, "lab": 7}
+
+
+def test_imports_run_down_the_pipeline_only():
+    import ast
+    from pathlib import Path
+
+    from hjcp.pipeline.provenance import _imported_modules
+
+    root = Path(__file__).resolve().parents[1] / "src"
+    found, wrong = set(), []
+    for path in sorted((root / "hjcp").rglob("*.py")):
+        parts = path.relative_to(root).with_suffix("").parts
+        module = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        if len(parts) < 2 or parts[1] not in LAYERS:
+            continue  # hjcp/__init__ (the lazy public surface) and hjcp/__main__ sit above every layer
+        found.add(parts[1])
+        for other in _imported_modules(ast.parse(path.read_text()), module):
+            layer = other.split(".")[1] if "." in other else None
+            if layer in LAYERS and layer != parts[1] and LAYERS[layer] >= LAYERS[parts[1]]:
+                wrong.append(f"{module} imports {other}")
+    assert found == set(LAYERS)
+    assert wrong == []
+
+
+def test_no_highway_default_outside_the_highway():
+    """Every seam takes its system: only hjcp.systems.highway, and what studies the highway alone (the
+    lab, the scene figure), builds a Highway()."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "src" / "hjcp"
+    allowed = {"systems/highway", "lab"}
+    builds = [str(p.relative_to(root)) for p in root.rglob("*.py") if "Highway(" in p.read_text()
+              and not any(str(p.relative_to(root)).startswith(a) for a in allowed)]
+    assert builds == []
 
 
 def test_the_papers_alpha_is_defined_once():
@@ -59,8 +99,8 @@ def test_the_papers_alpha_is_defined_once():
     import yaml
 
     import hjcp
-    from hjcp.ddpg import DDPGConfig
-    from hjcp.paper_values import PAPER_ALPHA
+    from hjcp.learn.config import DDPGConfig
+    from hjcp.core.paper import PAPER_ALPHA
 
     schema = yaml.safe_load((Path(hjcp.__file__).parent / "schemas/config.schema.yaml").read_text())["properties"]
     assert schema["tables"]["properties"]["alpha"]["default"] == PAPER_ALPHA
@@ -68,8 +108,9 @@ def test_the_papers_alpha_is_defined_once():
     assert DDPGConfig().eval_alpha == PAPER_ALPHA
 
 
-def test_help_lists_every_benchmark():
-    from hjcp import bench
-    from hjcp.__main__ import BENCH_COMMANDS
+def test_help_lists_every_benchmark_and_probe():
+    from hjcp.lab import bench, probes
+    from hjcp.pipeline.cli import BENCH_COMMANDS, PROBE_COMMANDS
 
     assert list(BENCH_COMMANDS) == bench.commands()
+    assert list(PROBE_COMMANDS) == probes.commands()

@@ -11,28 +11,37 @@ import importlib
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "hjcp.calibration": ["calibrate", "safe_return"],
-    "hjcp.conformal": ["Certificate", "certify", "conformal_quantile", "conformal_rank", "coverage_distribution",
-                       "coverage_p_value", "nonconformity_scores", "wilson_interval"],
-    "hjcp.controller": ["NOMINAL", "Controller", "Decision", "Member"],
-    "hjcp.ddpg": ["DDPGConfig", "backup_target", "train"],
-    "hjcp.env": ["STATE_NAMES", "Highway"],
-    "hjcp.evaluation": ["build_controller", "parse_controller", "summarize"],
-    "hjcp.filters": ["EnsembleFilter", "SwitchingFilter"],
-    "hjcp.io": ["read_ensemble_quantiles", "read_quantile"],
-    "hjcp.member": ["DDPGMember", "MemberFileError", "load_member", "save_member"],
-    "hjcp.nominal": ["NominalController", "nominal_action"],
-    "hjcp.rollout": ["Rollout", "simulate"],
-    "hjcp.seeding": ["stream"],
-    "hjcp.training": ["fit", "train_member"],
-    "hjcp.quality": ["CurveValidation", "alpha_curve", "best_member", "judge"],
-    "hjcp.risk": ["learn_then_test"],
-    "hjcp.coverage": ["deployment_coverage", "fresh_coverage"],
-    "hjcp.ensemble_calibration": ["MODES", "Mode", "joint_calibration", "quantile_record", "residuals"],
-    "hjcp.systems": ["SYSTEMS", "Env", "make_env"],
-    "hjcp.double_integrator": ["DoubleIntegrator"],
-    "hjcp.known_answer": ["member_report"],
-    "hjcp.certification": ["run_certification"],
+    # core
+    "hjcp.core.protocols": ["NOMINAL", "Controller", "Decision", "Env", "Member"],
+    "hjcp.core.rollout": ["Rollout", "simulate"],
+    "hjcp.core.seeding": ["stream"],
+    "hjcp.core.conformal": ["Certificate", "certify", "conformal_quantile", "conformal_rank", "coverage_distribution",
+                            "coverage_p_value", "nonconformity_scores", "wilson_interval"],
+    "hjcp.core.nominal": ["NominalController"],
+    "hjcp.artifacts": ["read_ensemble_quantiles", "read_quantile"],
+    # systems
+    "hjcp.systems": ["SYSTEMS", "make_env"],
+    "hjcp.systems.highway": ["STATE_NAMES", "Highway", "nominal_action"],
+    "hjcp.systems.double_integrator": ["DoubleIntegrator"],
+    # learn
+    "hjcp.learn.ddpg": ["DDPGConfig", "backup_target", "train"],
+    "hjcp.learn.member": ["DDPGMember", "MemberFileError", "load_member", "save_member"],
+    # safety
+    "hjcp.safety.calibration": ["calibrate", "safe_return"],
+    "hjcp.safety.filters": ["EnsembleFilter", "SwitchingFilter"],
+    "hjcp.safety.modes": ["MODES", "Mode", "joint_calibration", "quantile_record", "residuals"],
+    # evaluate
+    "hjcp.evaluate.names": ["parse_controller"],
+    "hjcp.evaluate.trials": ["TrialSet"],
+    "hjcp.evaluate.controllers": ["build_controller", "load_controller"],
+    "hjcp.evaluate.cells": ["run_cell", "run_cells", "summarize"],
+    "hjcp.evaluate.certification": ["run_certification"],
+    "hjcp.evaluate.quality": ["CurveValidation", "alpha_curve", "best_member", "judge"],
+    "hjcp.evaluate.risk": ["learn_then_test"],
+    "hjcp.evaluate.coverage": ["deployment_coverage", "fresh_coverage"],
+    "hjcp.evaluate.known_answer": ["member_report"],
+    # pipeline
+    "hjcp.pipeline.train_member": ["fit", "train_member"],
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 __all__ = sorted(_WHERE)

@@ -13,7 +13,7 @@ rule calibrate:
         horizon=config["calibration"]["horizon"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:calibrate_job"),
+        code=library_code("hjcp.pipeline.jobs:calibrate_job"),
     log:
         f"{R}/logs/calibrate/seed{{seed}}.log",
     benchmark:

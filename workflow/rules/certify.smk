@@ -9,7 +9,7 @@ rule certify:
         delta=config["certify"]["delta"],
         seed=config["certify"]["seed"],
         env=ENV,
-        code=library_code("hjcp.jobs:certify_job"),
+        code=library_code("hjcp.pipeline.jobs:certify_job"),
         device=DEVICE,
     log:
         f"{R}/logs/certify/{{controller}}_alpha{{alpha}}.log",
@@ -29,7 +29,7 @@ rule certify_summary:
         report(f"{R}/certify/summary.csv", category="Certification", caption="../report/certify.rst"),
     params:
         n_cert=config["certify"]["n_cert"],
-        code=library_code("hjcp.jobs:certify_summary_job"),
+        code=library_code("hjcp.pipeline.jobs:certify_summary_job"),
     log:
         f"{R}/logs/certify/summary.log",
     benchmark:

@@ -2,20 +2,19 @@
 
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 
-from hjcp.names import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
+from hjcp.evaluate.names import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
                         parse_subset, subset_label)
-from hjcp.coverage import audit_policies
-from hjcp.ensemble_calibration import MODES, PAPER_MODE, ordered as in_mode_order, suffix_pattern
-from hjcp.provenance import code_digest, tracked
-from hjcp.strategies import ordered as in_registry_order
-from hjcp.subsets import subset_jobs
+from hjcp.evaluate.coverage import audit_policies
+from hjcp.safety.modes import MODES, PAPER_MODE, ordered as in_mode_order, suffix_pattern
+from hjcp.pipeline.provenance import code_digest, tracked
+from hjcp.safety.strategies import ordered as in_registry_order
+from hjcp.evaluate.subsets import subset_jobs
 from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS
-from hjcp.config import training_recipe
-from hjcp.config_checks import config_problems
+from hjcp.pipeline.config import checkpoint_selection, training_recipe
+from hjcp.pipeline.config_checks import config_problems
 
 R = config["results"].rstrip("/")
 SEEDS = [int(s) for s in config["seeds"]]
@@ -43,18 +42,20 @@ PAPER_SYSTEM = SYSTEM == "highway"  # the paper's numbers sit beside ours only o
 
 def library_code(entry):
     """A rule's ``code`` parameter: the hjcp code its job runs, so that a change there reruns it."""
-    return code_digest(entry, "hjcp.jobs:job")
+    return code_digest(entry, "hjcp.pipeline.jobs:job")
 
 
 def _check_config():
-    problems = config_problems(config)  # the same checks as the CLI's (hjcp.config_checks.validate_config)
+    problems = config_problems(config)  # the same checks as the CLI's (hjcp.pipeline.config_checks.validate_config)
     if problems:
         raise ValueError("invalid config:\n  " + "\n  ".join(problems))
 
 
 _check_config()
-# The running system's recipe with train:'s overrides (hjcp.config.training_recipe), as tracked above.
+# The running system's recipe with train:'s overrides (hjcp.pipeline.config.training_recipe), as tracked above.
 TRAIN = tracked("train", training_recipe(config))
+# The alpha curve on which select_by: curve chooses each member's checkpoint (empty under select_by: success).
+SELECTION = checkpoint_selection(config)
 
 MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
 # The paper's mode for every subset, the other modes for the full ensemble, each at every alpha. Every
@@ -124,12 +125,27 @@ def policy_inputs(wildcards):
     return {"members": [member_file(s) for s in spec.members], "quantiles": _quantiles_at(spec, wildcards.alpha)}
 
 
+def quantiles_by_alpha(controller):
+    """alpha -> the quantile files a controller reads at that alpha, for every alpha in ``ALPHAS``."""
+    spec = parse_controller(controller)
+    return {float(alpha): _quantiles_at(spec, alpha) for alpha in ALPHAS}
+
+
 def controller_inputs(wildcards):
-    """Members and quantiles of a controller's evaluate job: the quantile files of each alpha in ``ALPHAS``'
-    order, as many for each."""
+    """Members and quantiles of a controller's evaluate job: every alpha's quantile files."""
     spec = parse_controller(wildcards.controller)
     return {"members": [member_file(s) for s in spec.members],
-            "quantiles": [q for alpha in ALPHAS for q in _quantiles_at(spec, alpha)]}
+            "quantiles": [q for files in quantiles_by_alpha(wildcards.controller).values() for q in files]}
+
+
+def cells_by_alpha(controller):
+    """alpha -> a controller's evaluation cell, for every alpha in ``ALPHAS``."""
+    return {float(alpha): cell_file(controller, alpha) for alpha in ALPHAS}
+
+
+def deployed_by_alpha(controller):
+    """alpha -> the file of a controller's coverage (b) states, for every alpha in ``ALPHAS``."""
+    return {float(alpha): deployed_file(controller, alpha) for alpha in ALPHAS}
 
 
 def ensemble_quantile_inputs(wildcards):
@@ -180,8 +196,7 @@ def table_names():
 
 def figure_names():
     scene = ["fig4_env"] if SYSTEM in SCENE_FIGURE_SYSTEMS else []
-    return ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", *scene, "member_curves",
-            "coverage_validity"] + [
+    return [*CELL_FIGURES, "fig3b_certificate", *scene, "coverage_validity"] + [
         f"member{s}_{kind}" for s in SEEDS for kind in ("training", "scores")
     ]
 
@@ -224,18 +239,24 @@ def subset_job_seeds(wildcards):
 
 
 def risk_plan(wildcards=None):
-    """Each risk policy's files: the evaluate job's inputs, and its cells, on which Learn then Test selects."""
-    plan = {}
-    for policy in RISK_POLICIES:
-        wc = SimpleNamespace(controller=policy)
-        plan[policy] = {**controller_inputs(wc), "cells": [cell_file(policy, a) for a in ALPHAS]}
-    return plan
+    """Each risk policy's files: its members, and alpha -> its quantile files and its evaluation cell, on which
+    Learn then Test selects."""
+    return {policy: {"members": [member_file(s) for s in parse_controller(policy).members],
+                     "quantiles": quantiles_by_alpha(policy), "cells": cells_by_alpha(policy)}
+            for policy in RISK_POLICIES}
 
 
 def risk_inputs(wildcards):
     """Every file of ``risk_plan``, once each."""
     files = {"members": [], "quantiles": [], "cells": []}
     for entry in risk_plan().values():
-        for key, paths in entry.items():
+        found = {"members": entry["members"], "cells": list(entry["cells"].values()),
+                 "quantiles": [q for qs in entry["quantiles"].values() for q in qs]}
+        for key, paths in found.items():
             files[key] += [p for p in paths if p not in files[key]]
     return files
+
+
+def audit_deployed():
+    """alpha -> policy -> the coverage (b) states that the evaluate job of each audited policy wrote."""
+    return {float(alpha): {c: deployed_file(c, alpha) for c in COVERAGE_POLICIES} for alpha in ALPHAS}

@@ -1,4 +1,4 @@
-# The coverage audit (hjcp.coverage): how often the bound that released pi_nom held, on fresh
+# The coverage audit (hjcp.evaluate.coverage): how often the bound that released pi_nom held, on fresh
 # calibration-like states (a) and at deployment (b), for members and the full ensemble per mode.
 
 
@@ -17,7 +17,7 @@ rule joint_residuals:
         n_fresh=config["coverage"]["n_fresh"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:joint_residuals_job"),
+        code=library_code("hjcp.pipeline.jobs:joint_residuals_job"),
     log:
         f"{R}/logs/calibration/joint_{{subset}}.log",
     benchmark:
@@ -39,18 +39,19 @@ rule coverage_audit:
         calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
         fresh=[f"{R}/coverage/fresh/seed{s}.csv" for s in SEEDS],
         joint=joint_residuals_file(FULL),
-        deployed=[deployed_file(c, a) for a in ALPHAS for c in COVERAGE_POLICIES],
+        deployed=[f for by_policy in audit_deployed().values() for f in by_policy.values()],
     output:
         [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
     params:
+        deployed=audit_deployed(),
+        outs={float(a): f"{R}/coverage/alpha{a}.csv" for a in ALPHAS},
         seeds=SEEDS,
-        alphas=[float(a) for a in ALPHAS],
         strategies=TABLE_STRATEGIES,
         modes=EVAL_MODES,
         n_cal=config["calibration"]["n_cal"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:coverage_audit_job"),
+        code=library_code("hjcp.pipeline.jobs:coverage_audit_job"),
     log:
         f"{R}/logs/coverage/audit.log",
     benchmark:
@@ -71,7 +72,7 @@ rule coverage_summary:
                caption="../report/coverage.rst"),
     params:
         alpha=float(TABLE_ALPHA),
-        code=library_code("hjcp.jobs:coverage_summary_job"),
+        code=library_code("hjcp.pipeline.report_jobs:coverage_summary_job"),
     log:
         f"{R}/logs/coverage/summary.log",
     benchmark:
@@ -90,7 +91,7 @@ rule coverage_validity:
     output:
         figure_files(f"{R}/figures/coverage_validity", category="Coverage", caption="../report/coverage.rst"),
     params:
-        code=library_code("hjcp.jobs:validity_figure_job"),
+        code=library_code("hjcp.pipeline.report_jobs:validity_figure_job"),
     log:
         f"{R}/logs/figures/coverage_validity.log",
     benchmark:

@@ -7,7 +7,7 @@ rule evaluate_nominal:
         seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:evaluate_job"),
+        code=library_code("hjcp.pipeline.jobs:evaluate_job"),
     log:
         f"{R}/logs/eval/nominal.log",
     benchmark:
@@ -31,12 +31,14 @@ rule evaluate:
         cells=[cell_file("{controller}", alpha) for alpha in ALPHAS],
         deployed=[deployed_file("{controller}", alpha) for alpha in ALPHAS],
     params:
-        alphas=ALPHAS,
+        quantiles=lambda wc: quantiles_by_alpha(wc.controller),
+        cells=lambda wc: cells_by_alpha(wc.controller),
+        deployed=lambda wc: deployed_by_alpha(wc.controller),
         trials=config["evaluation"]["trials"],
         seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:evaluate_controller_job"),
+        code=library_code("hjcp.pipeline.jobs:evaluate_controller_job"),
     log:
         f"{R}/logs/eval/{{controller}}.log",
     benchmark:
@@ -61,7 +63,7 @@ rule evaluate_selection:
         env=ENV,
         device=DEVICE,
         stream_name="selection",
-        code=library_code("hjcp.jobs:evaluate_job"),
+        code=library_code("hjcp.pipeline.jobs:evaluate_job"),
     log:
         f"{R}/logs/eval/selection_{{controller}}_alpha{{alpha}}.log",
     benchmark:
@@ -81,7 +83,7 @@ rule eval_summary:
         report(f"{R}/eval/summary.csv", category="Evaluation", caption="../report/summary.rst"),
     params:
         trials=TRIALS,
-        code=library_code("hjcp.jobs:summary_job"),
+        code=library_code("hjcp.pipeline.jobs:summary_job"),
     log:
         f"{R}/logs/eval/summary.log",
     benchmark:

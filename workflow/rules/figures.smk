@@ -6,71 +6,56 @@ ENSEMBLE_MAIN = f"ensemble{FULL}_{MAIN_STRATEGY}"
 ENSEMBLE_BY_STRATEGY = {configuration_label(c): f"ensemble{FULL}_{c}" for c in CONFIGURATIONS}
 
 
-rule fig2_robustness:
+# Figures drawn from the evaluation cells: each is one function of hjcp.report.figures.CELL_FIGURES, called on
+# the summary of the cells of the controllers in "read", with "args"; one entry here adds one, and the rule
+# cell_figure draws every one. The caption is the report's (workflow/report/cell_figure.rst renders it).
+CELL_FIGURES = {
+    "fig2_robustness": {
+        "draw": "robustness",
+        "read": [ENSEMBLE_MAIN] + MEMBER_CONTROLLERS,
+        "args": {"controllers": [ENSEMBLE_MAIN] + MEMBER_CONTROLLERS,
+                 "titles": [f"ensemble {FULL} ({MAIN_STRATEGY})"] + [f"member {s}" for s in SEEDS]},
+        "caption": "Violation (blue) and success (orange) rates across alpha for the ensemble (multiple) and each member, with 95% Wilson intervals (the paper's Figure 2).",
+    },
+    "member_curves": {
+        "draw": "alpha_curves",
+        "read": MEMBER_CONTROLLERS,
+        "args": {"controllers": MEMBER_CONTROLLERS, "titles": [f"member {s}" for s in SEEDS],
+                 "max_violation": config["quality"]["max_violation"]},
+        "caption": "Each member under Algorithm 1 across the alpha grid: violation (blue) and success (orange) rates with 95% Wilson intervals, on the evaluation trials. The dashed line is the quality bar's violation bound (``quality.max_violation``); the dotted line marks the alpha of highest success among the alphas within it. ``python -m hjcp.lab.probes quality`` makes the same choice on a selection stream and reports it on a disjoint one.",
+    },
+    "fig3a_strategies": {
+        "draw": "strategies",
+        "read": list(ENSEMBLE_BY_STRATEGY.values()),
+        "args": {"controllers": ENSEMBLE_BY_STRATEGY},
+        "caption": "The full ensemble's switching strategies (single, multiple) in each calibration mode across alpha: line plots with 95% Wilson intervals, and the paper's radar form (Figure 3a).",
+    },
+}
+
+
+rule cell_figure:
+    """One figure of CELL_FIGURES, from its controllers' cells at every alpha."""
     input:
-        [cell_file(c, a) for c in [ENSEMBLE_MAIN] + MEMBER_CONTROLLERS for a in ALPHAS],
+        lambda wc: [cell_file(c, a) for c in CELL_FIGURES[wc.figure]["read"] for a in ALPHAS],
     output:
-        figure_files(f"{R}/figures/fig2_robustness", category="Figures",
-               caption="../report/fig2.rst"),
+        figure_files(f"{R}/figures/{{figure}}", category="Figures", caption="../report/cell_figure.rst"),
+    wildcard_constraints:
+        figure="|".join(CELL_FIGURES),
     params:
-        controllers=[ENSEMBLE_MAIN] + MEMBER_CONTROLLERS,
-        titles=[f"ensemble {FULL} ({MAIN_STRATEGY})"] + [f"member {s}" for s in SEEDS],
+        draw=lambda wc: CELL_FIGURES[wc.figure]["draw"],
+        args=lambda wc: CELL_FIGURES[wc.figure]["args"],
+        caption=lambda wc: CELL_FIGURES[wc.figure]["caption"],
         trials=TRIALS,
-        code=library_code("hjcp.jobs:robustness_figure_job"),
+        code=library_code("hjcp.pipeline.report_jobs:cell_figure_job"),
     log:
-        f"{R}/logs/figures/fig2_robustness.log",
+        f"{R}/logs/figures/{{figure}}.log",
     benchmark:
-        f"{R}/benchmarks/figures/fig2_robustness.tsv"
+        f"{R}/benchmarks/figures/{{figure}}.tsv"
     threads: 1
     conda:
         "../envs/hjcp.yaml"
     script:
-        "../scripts/fig_robustness.py"
-
-
-rule member_curves:
-    """Each member's violation and success across alpha, with the curve's quality rule marked."""
-    input:
-        [cell_file(c, a) for c in MEMBER_CONTROLLERS for a in ALPHAS],
-    output:
-        figure_files(f"{R}/figures/member_curves", category="Members",
-               caption="../report/member_curves.rst"),
-    params:
-        controllers=MEMBER_CONTROLLERS,
-        titles=[f"member {s}" for s in SEEDS],
-        max_violation=config["quality"]["max_violation"],
-        trials=TRIALS,
-        code=library_code("hjcp.jobs:alpha_curves_figure_job"),
-    log:
-        f"{R}/logs/figures/member_curves.log",
-    benchmark:
-        f"{R}/benchmarks/figures/member_curves.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
-    script:
-        "../scripts/fig_member_curves.py"
-
-
-rule fig3a_strategies:
-    input:
-        [cell_file(c, a) for c in ENSEMBLE_BY_STRATEGY.values() for a in ALPHAS],
-    output:
-        figure_files(f"{R}/figures/fig3a_strategies", category="Figures",
-               caption="../report/fig3a.rst"),
-    params:
-        controllers=ENSEMBLE_BY_STRATEGY,
-        trials=TRIALS,
-        code=library_code("hjcp.jobs:strategies_figure_job"),
-    log:
-        f"{R}/logs/figures/fig3a_strategies.log",
-    benchmark:
-        f"{R}/benchmarks/figures/fig3a_strategies.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
-    script:
-        "../scripts/fig_strategies.py"
+        "../scripts/cell_figure.py"
 
 
 rule fig3b_certificate:
@@ -82,7 +67,7 @@ rule fig3b_certificate:
     params:
         policy=ENSEMBLE_MAIN,
         n_cert=config["certify"]["n_cert"],
-        code=library_code("hjcp.jobs:certificate_figure_job"),
+        code=library_code("hjcp.pipeline.report_jobs:certificate_figure_job"),
     log:
         f"{R}/logs/figures/fig3b_certificate.log",
     benchmark:
@@ -107,7 +92,7 @@ rule fig4_env:
         env=ENV,
         figure_seed=config["figures"]["env_seed"],
         device=DEVICE,
-        code=library_code("hjcp.jobs:environment_figure_job"),
+        code=library_code("hjcp.pipeline.report_jobs:environment_figure_job"),
     log:
         f"{R}/logs/figures/fig4_env.log",
     benchmark:
@@ -134,7 +119,7 @@ rule member_figures:
         scores=figure_files(f"{R}/figures/member{{seed}}_scores", category="Members",
                       subcategory="Calibration", caption="../report/member_scores.rst"),
     params:
-        code=library_code("hjcp.jobs:member_figures_job"),
+        code=library_code("hjcp.pipeline.report_jobs:member_figures_job"),
     log:
         f"{R}/logs/figures/member{{seed}}.log",
     benchmark:

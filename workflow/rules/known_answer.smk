@@ -24,7 +24,7 @@ rule known_answer:
         evaluation_seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:known_answer_job"),
+        code=library_code("hjcp.pipeline.jobs:known_answer_job"),
     log:
         f"{R}/logs/known_answer.log",
     benchmark:

@@ -7,7 +7,7 @@ rule quantile:
     params:
         alpha=lambda wc: float(wc.alpha),
         n_cal=config["calibration"]["n_cal"],
-        code=library_code("hjcp.jobs:quantile_job"),
+        code=library_code("hjcp.pipeline.jobs:quantile_job"),
     log:
         f"{R}/logs/quantiles/seed{{seed}}_alpha{{alpha}}.log",
     benchmark:
@@ -26,7 +26,7 @@ rule quantiles:
     output:
         f"{R}/quantiles/seed{{seed}}.json",
     params:
-        code=library_code("hjcp.jobs:quantiles_job"),
+        code=library_code("hjcp.pipeline.jobs:quantiles_job"),
     log:
         f"{R}/logs/quantiles/seed{{seed}}.log",
     benchmark:
@@ -51,7 +51,7 @@ rule ensemble_quantiles:
     params:
         seeds=lambda wc: list(parse_subset(wc.subset)),
         n_cal=config["calibration"]["n_cal"],
-        code=library_code("hjcp.jobs:ensemble_quantiles_job"),
+        code=library_code("hjcp.pipeline.jobs:ensemble_quantiles_job"),
     log:
         f"{R}/logs/quantiles/ensemble{{subset}}_{{mode}}_alpha{{alpha}}.log",
     benchmark:

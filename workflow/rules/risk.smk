@@ -1,4 +1,4 @@
-# Risk-controlled alpha (hjcp.risk): Learn then Test picks alpha for a trial-level violation target on the
+# Risk-controlled alpha (hjcp.evaluate.risk): Learn then Test picks alpha for a trial-level violation target on the
 # evaluation cells (trials independent of the calibration and of the certificate's), and Phase 2 certifies that
 # filter on a fresh stream; for every member, and the full ensemble under every configured strategy and
 # calibration mode.
@@ -13,14 +13,13 @@ rule risk:
         [f"{R}/risk/{policy}.csv" for policy in RISK_POLICIES],
     params:
         plan=risk_plan,
-        alphas=[float(a) for a in ALPHAS],
         epsilon=config["risk"]["epsilon"],
         delta=config["risk"]["delta"],
         n_cert=config["risk"]["n_cert"],
         trials=TRIALS,
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:risk_jobs"),
+        code=library_code("hjcp.pipeline.jobs:risk_jobs"),
     log:
         f"{R}/logs/risk/risk.log",
     benchmark:
@@ -39,7 +38,7 @@ rule risk_table:
     output:
         report(multiext(f"{R}/tables/risk", ".csv", ".md"), category="Tables", caption="../report/risk.rst"),
     params:
-        code=library_code("hjcp.jobs:risk_table_job"),
+        code=library_code("hjcp.pipeline.report_jobs:risk_table_job"),
     log:
         f"{R}/logs/tables/risk.log",
     benchmark:

@@ -23,7 +23,7 @@ rule subset_cells:
         n_cal=config["calibration"]["n_cal"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.jobs:subset_cells_job"),
+        code=library_code("hjcp.pipeline.jobs:subset_cells_job"),
     log:
         f"{R}/logs/subsets/size{{size}}_last{{last}}.log",
     benchmark:
@@ -47,7 +47,7 @@ rule subsets_table:
     params:
         max_violation=config["quality"]["max_violation"],
         trials=TRIALS,
-        code=library_code("hjcp.jobs:subsets_table_job"),
+        code=library_code("hjcp.pipeline.report_jobs:subsets_table_job"),
     log:
         f"{R}/logs/tables/subsets.log",
     benchmark:

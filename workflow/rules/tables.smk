@@ -15,7 +15,7 @@ rule table1:
         trials=TRIALS,
         paper=PAPER_SYSTEM,
         configurations=CONFIGURATIONS,
-        code=library_code("hjcp.jobs:table1_job"),
+        code=library_code("hjcp.pipeline.report_jobs:table1_job"),
     log:
         f"{R}/logs/tables/table1.log",
     benchmark:
@@ -45,7 +45,7 @@ rule table2:
         trials=TRIALS,
         paper=PAPER_SYSTEM,
         configurations=TABLE_STRATEGIES,  # the paper's mode; every mode per subset: the subsets table
-        code=library_code("hjcp.jobs:table2_job"),
+        code=library_code("hjcp.pipeline.report_jobs:table2_job"),
     log:
         f"{R}/logs/tables/table2.log",
     benchmark:

@@ -5,9 +5,10 @@ rule train:
         curve=f"{R}/members/seed{{seed}}.train.csv",
     params:
         train=TRAIN,
+        selection=SELECTION,
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.training"),
+        code=library_code("hjcp.pipeline.jobs:train_job"),
     log:
         f"{R}/logs/train/seed{{seed}}.log",
     benchmark:

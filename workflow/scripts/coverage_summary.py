@@ -1,4 +1,5 @@
-from hjcp.jobs import coverage_summary_job, job, stem
+from hjcp.pipeline.jobs import job, stem
+from hjcp.pipeline.report_jobs import coverage_summary_job
 
 with job(snakemake):
     coverage_summary_job(list(snakemake.input), stem(snakemake.output[0]), alpha=snakemake.params.alpha)

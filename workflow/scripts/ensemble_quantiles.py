@@ -1,4 +1,4 @@
-from hjcp.jobs import ensemble_quantiles_job, job
+from hjcp.pipeline.jobs import ensemble_quantiles_job, job
 
 with job(snakemake):
     p = snakemake.params

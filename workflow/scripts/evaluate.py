@@ -1,6 +1,6 @@
-from hjcp.jobs import evaluate_job, job
+from hjcp.pipeline.jobs import evaluate_job, job
 
-with job(snakemake):
+with job(snakemake, uses_torch=True):
     wc, p = snakemake.wildcards, snakemake.params
     controller = wc.get("controller", "nominal")
     alpha = float(wc.alpha) if "alpha" in wc.keys() else None

@@ -1,4 +1,5 @@
-from hjcp.jobs import stem, certificate_figure_job, job
+from hjcp.pipeline.jobs import stem, job
+from hjcp.pipeline.report_jobs import certificate_figure_job
 
 with job(snakemake):
     certificate_figure_job(snakemake.input[0], stem(snakemake.output[0]), policy=snakemake.params.policy,

@@ -1,4 +1,5 @@
-from hjcp.jobs import stem, job, member_figures_job
+from hjcp.pipeline.jobs import stem, job
+from hjcp.pipeline.report_jobs import member_figures_job
 
 with job(snakemake):
     i, o = snakemake.input, snakemake.output

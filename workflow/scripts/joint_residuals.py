@@ -1,6 +1,6 @@
-from hjcp.jobs import job, joint_residuals_job
+from hjcp.pipeline.jobs import job, joint_residuals_job
 
-with job(snakemake):
+with job(snakemake, uses_torch=True):
     p = snakemake.params
     joint_residuals_job(list(snakemake.input), snakemake.output[0], seeds=p.seeds, n_cal=p.n_cal,
                         n_fresh=p.n_fresh, env=p.env, device=p.device)

@@ -1,4 +1,4 @@
-from hjcp.jobs import job, quantile_job
+from hjcp.pipeline.jobs import job, quantile_job
 
 with job(snakemake):
     quantile_job(snakemake.input[0], snakemake.output[0], seed=int(snakemake.wildcards.seed),

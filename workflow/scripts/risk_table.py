@@ -1,4 +1,5 @@
-from hjcp.jobs import job, risk_table_job, stem
+from hjcp.pipeline.jobs import job, stem
+from hjcp.pipeline.report_jobs import risk_table_job
 
 with job(snakemake):
     risk_table_job(list(snakemake.input), stem(snakemake.output[0]))

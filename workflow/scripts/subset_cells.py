@@ -1,6 +1,6 @@
-from hjcp.jobs import job, subset_cells_job
+from hjcp.pipeline.jobs import job, subset_cells_job
 
-with job(snakemake):
+with job(snakemake, uses_torch=True):
     i, p = snakemake.input, snakemake.params
     subset_cells_job(i.members, i.calibrations, snakemake.output[0], seeds=p.seeds, size=int(snakemake.wildcards.size),
                      last=int(snakemake.wildcards.last), alpha=p.alpha, trials=p.trials,

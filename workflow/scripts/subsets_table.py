@@ -1,4 +1,5 @@
-from hjcp.jobs import job, stem, subsets_table_job
+from hjcp.pipeline.jobs import job, stem
+from hjcp.pipeline.report_jobs import subsets_table_job
 
 with job(snakemake):
     i, p = snakemake.input, snakemake.params

@@ -1,4 +1,5 @@
-from hjcp.jobs import stem, job, table2_job
+from hjcp.pipeline.jobs import stem, job
+from hjcp.pipeline.report_jobs import table2_job
 
 with job(snakemake):
     p = snakemake.params

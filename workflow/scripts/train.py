@@ -1,11 +1,6 @@
-from hjcp.config import training_recipe
-from hjcp.jobs import job
-from hjcp.provenance import logging_only
-from hjcp.training import train_member
+from hjcp.pipeline.jobs import job, train_job
 
-with job(snakemake):
-    # Logging-only keys are no rule parameter (changing them reruns nothing), so they come from the config.
-    train = {**snakemake.params.train, **logging_only("train", training_recipe(snakemake.config)),
-             "threads": snakemake.threads, "device": snakemake.params.device}
-    train_member(int(snakemake.wildcards.seed), train, snakemake.output.member, csv=snakemake.output.curve,
-                 env_options=snakemake.params.env)
+with job(snakemake, uses_torch=True):
+    p, out = snakemake.params, snakemake.output
+    train_job(snakemake.wildcards.seed, p.train, snakemake.config, out.member, out.curve, threads=snakemake.threads,
+              device=p.device, env=p.env, selection=p.selection)

@@ -100,7 +100,7 @@ properties:
       eval_alpha: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
       eval_calibration: {type: integer, minimum: 1}
       select_after: {type: number, minimum: 0, maximum: 1}
-      select_by: {description: "hjcp.training.SELECTORS", enum: [success, curve]}
+      select_by: {description: "hjcp.pipeline.train_member.SELECTORS", enum: [success, curve]}
       log_every: {description: "logging only, not a parameter; changing it reruns nothing", type: integer, minimum: 1}
       probe_states: {type: integer, minimum: 1}
   calibration:
@@ -131,7 +131,7 @@ properties:
         uniqueItems: true
         default: ["1-2", "1-3", "1-4", "1-5"]
       strategies:
-        description: names in hjcp.strategies.STRATEGIES, which checks them (so a new strategy is one entry there)
+        description: names in hjcp.safety.strategies.STRATEGIES, which checks them (so a new strategy is one entry there)
         type: array
         items: {type: string}
         minItems: 1
@@ -139,7 +139,7 @@ properties:
         default: [single, multiple]
       modes:
         description: >-
-          calibration modes in hjcp.ensemble_calibration.MODES, which checks them (a new mode is one entry there).
+          calibration modes in hjcp.safety.modes.MODES, which checks them (a new mode is one entry there).
           per_member (the paper's) is evaluated for every subset at every alpha; each other mode for the full
           ensemble at every alpha and for every subset at tables.alpha
         type: array
@@ -148,14 +148,14 @@ properties:
         uniqueItems: true
         default: [per_member, bonferroni, joint]
   coverage:
-    description: the coverage audit (hjcp.coverage); its (b) states come from the evaluation trials (evaluation.trials)
+    description: the coverage audit (hjcp.evaluate.coverage); its (b) states come from the evaluation trials (evaluation.trials)
     type: object
     additionalProperties: false
     default: {}
     properties:
       n_fresh: {description: fresh calibration-like states per member and for the ensemble, type: integer, minimum: 1, default: 2000}
   risk:
-    description: risk-controlled alpha (hjcp.risk) for a trial-level violation target, selected on the evaluation cells
+    description: risk-controlled alpha (hjcp.evaluate.risk) for a trial-level violation target, selected on the evaluation cells
     type: object
     additionalProperties: false
     default: {}
@@ -164,7 +164,7 @@ properties:
       delta: {description: the guarantee fails with probability at most delta, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
       n_cert: {description: fresh trials of the certificate at the chosen alpha, type: integer, minimum: 1, default: 1000}
   subsets:
-    description: every ensemble of two or more members at tables.alpha, in every mode and strategy (hjcp.subsets)
+    description: every ensemble of two or more members at tables.alpha, in every mode and strategy (hjcp.evaluate.subsets)
     type: object
     additionalProperties: false
     default: {}

@@ -1,0 +1,79 @@
+"""The whole-config checks that the Snakefile and the CLI share: the schema, then what the schema cannot say.
+
+Apart from ``hjcp.pipeline.config`` because these checks read the registries of
+strategies, modes and controller names: the learner, which checks its own
+``train:`` keys against the schema there, must not depend on them.
+"""
+
+from __future__ import annotations
+
+import os
+
+from hjcp.core.schema import ConfigError
+from hjcp.pipeline.config import training_recipe
+
+
+def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
+    """Check ``config`` against the workflow's schema and fill in its defaults, as the Snakefile does.
+
+    The same schema and the same validator (Snakemake's) serve the workflow and
+    the CLI, so a value one accepts the other accepts too. A failure is a
+    ConfigError naming ``source``, the key and the schema rule it broke.
+    """
+    from snakemake.exceptions import WorkflowError
+    from snakemake.utils import validate
+
+    from hjcp.core.schema import SCHEMA
+
+    try:
+        validate(config, str(SCHEMA), set_default=True)
+    except WorkflowError as exc:
+        detail = " ".join(str(exc).split())
+        raise ConfigError(f"{source}: {detail}") from None
+    problems = config_problems(config)
+    if problems:
+        raise ConfigError(f"{source}: " + "; ".join(problems))
+    return config
+
+
+def config_problems(config: dict) -> list[str]:
+    """What in a schema-valid config cannot run, one message per problem: the checks beyond the schema.
+
+    The Snakefile and the CLI both run this one list, so that neither accepts a
+    config the other refuses: unknown strategies and calibration modes, ``env:``
+    options the system does not take, the system's recipe
+    (``training_recipe``), the tables' and certificate's alphas, and seeds that
+    subsets and policies name but ``seeds`` lacks.
+    """
+    from hjcp.safety.modes import config_problems as mode_problems
+    from hjcp.evaluate.names import alpha_label, parse_controller, parse_subset
+    from hjcp.safety.strategies import config_problems as strategy_problems
+    from hjcp.systems import check_options
+
+    problems = strategy_problems(config) + mode_problems(config)
+    for check in (lambda: check_options(config["env"]), lambda: training_recipe(config)):
+        try:
+            check()
+        except ValueError as exc:
+            problems.append(str(exc))
+    alphas = [alpha_label(a) for a in config["alphas"]]
+    for name in ("tables", "certify"):
+        alpha = alpha_label(config[name]["alpha"])
+        if alpha not in alphas:
+            problems.append(f"{name}.alpha = {alpha} is not in alphas {alphas}")
+    seeds = [int(s) for s in config["seeds"]]
+    for label in config["evaluation"]["subsets"]:
+        unknown = sorted(set(parse_subset(label)) - set(seeds))
+        if unknown:
+            problems.append(f"evaluation.subsets entry {label!r} names seeds {unknown} that are not in seeds {seeds}")
+    for policy in config["certify"]["policies"]:
+        if policy == "members" or any(policy in p for p in problems):  # an unknown strategy, reported above
+            continue
+        try:
+            unknown = sorted(set(parse_controller(policy).members) - set(seeds))
+        except ValueError as exc:
+            problems.append(f"certify.policies entry {policy!r}: {exc}")
+            continue
+        if unknown:
+            problems.append(f"certify.policies entry {policy!r} names seeds {unknown} that are not in seeds {seeds}")
+    return problems

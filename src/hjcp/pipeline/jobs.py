@@ -1,0 +1,387 @@
+"""What each workflow job runs, given paths and parameters (the scripts only unpack ``snakemake``).
+
+Imports happen inside the jobs: a quantile or table job should not pay for
+importing torch, and every job is a fresh process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from hjcp.core.device import pin_torch
+from hjcp.artifacts import (artifact_error, read_cells, read_joint_residuals, read_certificate, read_quantile, read_scores, read_table, write_csv,
+                     write_csv_markdown, write_json)
+
+
+@contextlib.contextmanager
+def job(snakemake, *, uses_torch: bool = False):
+    """Send the job's output to its log; a job that ``uses_torch`` runs pinned to its rule's threads."""
+    log_path = Path(snakemake.log[0])
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "w") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+        if uses_torch:
+            pin_torch(int(snakemake.threads))
+        try:
+            yield
+        except BaseException:
+            traceback.print_exc()
+            raise
+
+
+def train_job(seed: int, recipe: dict, config: dict, member_out, curve_out, *, threads: int, device: str,
+              env: dict, selection: dict) -> None:
+    """One member: ``recipe`` (the rule's tracked ``train`` parameter) with the config's logging-only keys, which
+    are no parameter so that changing them reruns nothing, and the job's threads and device."""
+    from hjcp.pipeline.config import training_recipe
+    from hjcp.pipeline.provenance import logging_only
+    from hjcp.pipeline.train_member import train_member
+
+    train = {**recipe, **logging_only("train", training_recipe(config)), "threads": threads, "device": device}
+    train_member(int(seed), train, member_out, csv=curve_out, env_options=env, selection=selection)
+
+
+def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int | None, env: dict, device: str,
+                  fresh_csv=None, n_fresh: int | None = None) -> None:
+    """Phase 1's calibration set of one member; with ``fresh_csv``, also its ``n_fresh`` fresh calibration-like
+    states for the coverage audit's kind (a), so that the workflow loads torch and the member once for both."""
+    from hjcp.safety.calibration import calibrate_seeded
+    from hjcp.core.device import resolve_device
+    from hjcp.learn.member import load_member
+    from hjcp.systems import make_env
+
+    if (fresh_csv is None) != (n_fresh is None):
+        raise ValueError("fresh_csv and n_fresh go together: the fresh states' file and their number")
+    member = load_member(member_path, resolve_device(device))
+    table = calibrate_seeded(make_env(env), member, n_cal, seed, horizon=horizon)
+    write_csv(out_csv, table)
+    print(f"member {seed}: {len(table)} calibration states, mean score {table.score.mean():.4f}")
+    if fresh_csv is not None:
+        _write_fresh(member, fresh_csv, seed=seed, n_fresh=n_fresh, env=env)
+
+
+def quantile_job(calibration_csv, out_json, *, seed: int, alpha: float, n_cal: int | None = None) -> None:
+    from hjcp.artifacts import quantile_record
+
+    scores = read_scores(calibration_csv, n_cal)
+    record = quantile_record(scores, alpha, seed)
+    write_json(out_json, record)
+    print(json.dumps(record))
+
+
+def quantiles_job(inputs: Sequence[str], out_json, *, seed: int) -> None:
+    """Gather one member's per-alpha quantiles, adding Lemma 1's Beta law of the conditional coverage."""
+    from hjcp.artifacts import quantile_entry
+    from hjcp.evaluate.names import alpha_label
+
+    quantiles = {}
+    for path in inputs:
+        read_quantile(path)  # checks q_hat before it is gathered
+        record = json.loads(Path(path).read_text())
+        quantiles[alpha_label(record["alpha"])] = quantile_entry(record)
+        n_cal = record["n_cal"]
+    write_json(out_json, {"seed": int(seed), "n_cal": n_cal, "quantiles": quantiles})
+
+
+def _seeded(controller: str, paths: Sequence[str]) -> dict[int, str]:
+    from hjcp.evaluate.names import parse_controller
+
+    seeds = parse_controller(controller).members
+    if len(seeds) != len(paths):
+        raise ValueError(f"{controller}: {len(seeds)} members but {len(paths)} files")
+    return dict(zip(seeds, paths))
+
+
+def _quantile_source(controller: str, paths: Sequence[str]):
+    """A controller's quantile files as ``load_controller`` takes them: seed -> file in the paper's mode, else
+    the one file of the ensemble and its mode."""
+    from hjcp.evaluate.names import parse_controller
+
+    if parse_controller(controller).quantiles_per_member:
+        return _seeded(controller, paths)
+    if len(paths) != 1:
+        raise ValueError(f"{controller}: one ensemble quantile file expected, got {len(paths)}")
+    return paths[0]
+
+
+def ensemble_quantiles_job(calibrations: Sequence[str], joint_csv, out_json, *, seeds, mode: str, alpha: float,
+                           n_cal=None) -> None:
+    """One ensemble's quantiles in one calibration mode at one alpha (``hjcp.safety.modes``)."""
+    from hjcp.safety.modes import quantile_record
+
+    scores = [read_scores(p, n_cal) for p in calibrations]
+    record = quantile_record(mode, seeds, scores, _joint_calibration_for(mode, joint_csv, seeds), alpha)
+    write_json(out_json, record)
+    print(json.dumps(record))
+
+
+def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed, env, device,
+                 stream_name="evaluation") -> None:
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.cells import run_cell
+    from hjcp.evaluate.trials import TrialSet
+
+    frame = run_cell(controller, _seeded(controller, members), _quantile_source(controller, quantiles),
+                     trials=TrialSet(stream_name, trials, (seed,)), alpha=alpha, env_options=env,
+                     device=resolve_device(device))
+    _write_cell(out_csv, controller, alpha, frame)
+
+
+def _write_cell(out_csv, controller, alpha, frame) -> None:
+    write_csv(out_csv, frame)
+    print(f"{controller} alpha={alpha}: {int(frame.violated.sum())} violations, {int(frame.success.sum())} "
+          f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
+
+
+def check_declared(paths, declared, job: str) -> None:
+    """Refuse a planned file that is not among the files a job declares, so that no job reads or writes a file
+    that the workflow does not track; ``declared`` None checks nothing (a job run by hand)."""
+    if declared is None:
+        return
+    undeclared = sorted({str(p) for p in paths} - {str(p) for p in declared})
+    if undeclared:
+        raise ValueError(f"{job} plans files that are not among its declared inputs and outputs: {undeclared}")
+
+
+def _same_alphas(controller: str, **by_alpha) -> list[float]:
+    """The alphas of mappings that must cover the same alphas, in the first one's order."""
+    (first, firsts), *others = by_alpha.items()
+    alphas = [float(a) for a in firsts]
+    for name, mapping in others:
+        if mapping is not None and sorted(float(a) for a in mapping) != sorted(alphas):
+            raise ValueError(f"{controller}: {name} covers alphas {sorted(map(float, mapping))} but {first} "
+                             f"covers {sorted(alphas)}")
+    return alphas
+
+
+def evaluate_controller_job(controller, members, quantiles, cells, *, trials, seed, env, device, deployed=None,
+                            declared=None) -> None:
+    """One controller's cells at every alpha: ``quantiles`` maps each alpha to its quantile files (as
+    ``evaluate_job`` takes them at one alpha), ``cells`` each alpha to its output cell, and ``deployed`` (if
+    given) each alpha to the file of that cell's coverage (b) states (``hjcp.evaluate.cells.run_cells``)."""
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.cells import run_cells
+    from hjcp.evaluate.trials import TrialSet
+
+    alphas = _same_alphas(controller, quantiles=quantiles, cells=cells, deployed=deployed)
+    check_declared([*members, *(q for qs in quantiles.values() for q in qs), *cells.values(),
+                    *(deployed or {}).values()], declared, f"evaluate {controller}")
+    sources = {alpha: _quantile_source(controller, quantiles[alpha]) for alpha in alphas}
+    items = run_cells(controller, _seeded(controller, members), sources, trials=TrialSet.evaluation(seed, trials),
+                      env_options=env, device=resolve_device(device), deployed=deployed is not None)
+    for alpha, item in zip(alphas, items):
+        frame = item
+        if deployed is not None:
+            frame, states = item
+            write_csv(deployed[alpha], states)
+        _write_cell(cells[alpha], controller, alpha, frame)
+
+
+def summary_job(cells: Sequence[str], out_csv, *, trials: int | None = None) -> None:
+    from hjcp.evaluate.cells import summarize
+
+    write_csv(out_csv, summarize(read_cells(cells, trials)))
+
+
+def certify_job(controller, members, quantiles, out_csv, *, alpha, n_cert, delta, seed, env, device) -> None:
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.certification import run_certification
+
+    frame = run_certification(controller, _seeded(controller, members), _quantile_source(controller, quantiles),
+                              alpha=alpha, n_cert=n_cert, delta=delta, seed=seed, env_options=env,
+                              device=resolve_device(device))
+    write_csv(out_csv, frame)
+    print(frame.to_string(index=False))
+
+
+def certify_summary_job(inputs: Sequence[str], out_csv, *, n_cert: Sequence[int] | None = None) -> None:
+    write_csv(out_csv, pd.concat([read_certificate(p, n_cert) for p in inputs], ignore_index=True))
+
+
+def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], nominal_cell, out_stem,
+                     figure_stem, *, seeds, alpha, n_cal, horizon, trials, evaluation_seed, env, device) -> None:
+    """The members against their system's known answer (``hjcp.evaluate.known_answer``): csv and md at ``out_stem``,
+    and the safe sets' figure (``hjcp.report.figures.safe_sets``) at ``figure_stem``, from the same grid values;
+    ``n_cal`` calibration states, their V* rolled out over ``horizon`` steps, stand behind each quantile."""
+    from hjcp.report import figures
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.known_answer import grid_values, report, report_markdown, safe_set_slices
+    from hjcp.learn.member import load_member
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
+    read = {int(s): read_cells([p], trials) for s, p in zip(seeds, cells)}
+    grids = grid_values(environment, loaded)
+    table = report(environment, loaded, qs, read, read_cells([nominal_cell], trials), alpha=alpha, n_cal=n_cal,
+                   horizon=horizon, trials=trials, evaluation_seed=evaluation_seed, grids=grids)
+    markdown = report_markdown(table)
+    write_csv_markdown(out_stem, table, markdown)
+    print(markdown)
+    slices = safe_set_slices(environment, loaded, grids)
+    ious = dict(zip(table.member, table.iou_true))
+    members_drawn = {s: (value, qs[s], ious[s]) for s, value in slices["values"].items()}
+    figures.save(figures.safe_sets(slices["p"], slices["v"], slices["truth"], slices["grid_value"], members_drawn,
+                                   alpha), figure_stem)
+
+
+# -- coverage audit ------------------------------------------------------------------------------
+
+def _write_fresh(member, out_csv, *, seed: int, n_fresh: int, env: dict) -> None:
+    """Fresh calibration-like states of one member (their own streams) and their scores: coverage kind (a)."""
+    from hjcp.safety.calibration import COVERAGE_STREAMS, calibrate_seeded
+    from hjcp.systems import make_env
+
+    table = calibrate_seeded(make_env(env), member, n_fresh, seed, streams=COVERAGE_STREAMS)
+    write_csv(out_csv, table)
+    print(f"member {seed}: {len(table)} fresh calibration-like states")
+
+
+def joint_residuals_job(members: Sequence[str], out_csv, *, seeds, n_cal: int, n_fresh: int, env: dict,
+                        device: str) -> None:
+    """An ensemble's residuals ``V_j - V*_j`` at its own q = 0 switching states: ``n_cal`` for the joint
+    calibration mode and ``n_fresh`` fresh ones for its coverage (a); one column ``r<seed>`` per member."""
+    from hjcp.core.device import resolve_device
+    from hjcp.learn.member import load_member
+    from hjcp.safety.modes import residual_table
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    loaded = [load_member(p, device) for p in members]
+    write_csv(out_csv, residual_table(make_env(env), loaded, seeds, n_cal, n_fresh, device))
+
+
+def _joint_calibration_for(mode: str, joint_csv, seeds):
+    """The JointCalibration that ``mode`` calibrates on, from a ``joint_residuals`` file; None if it needs none."""
+    from hjcp.safety.modes import joint_calibration
+    from hjcp.safety.modes import mode as calibration_mode
+
+    if not calibration_mode(mode).needs_joint:
+        return None
+    return joint_calibration(read_joint_residuals(joint_csv, seeds)["calibration"])
+
+
+def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
+                       deployed, outs, *, seeds, strategies, modes=None, n_cal=None, env: dict, device: str,
+                       declared=None) -> None:
+    """The coverage audit at every alpha of ``outs`` (alpha -> its output file; ``hjcp.evaluate.coverage.audit``):
+    members, and the full ensemble in every mode. ``deployed`` maps each alpha to policy -> the (b) states that
+    the policy's evaluate job wrote, for every policy of ``hjcp.evaluate.coverage.audit_policies``. One
+    ``SafeReturns`` serves every alpha, so each member's V* of a state is computed once."""
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.coverage import SafeReturns, audit, audit_policies, deployment_columns, deployment_from_frame
+    from hjcp.safety.modes import joint_calibration
+    from hjcp.learn.member import load_member
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    policies = audit_policies(seeds, strategies, modes)
+    alphas = _same_alphas("the coverage audit", outs=outs, deployed=deployed)
+    missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas if set(policies) - set(deployed[a])}
+    if missing:
+        raise ValueError(f"the coverage audit has no deployment states of {missing} (alpha -> policies)")
+    check_declared([*members, *calibrations, *fresh, joint_csv, *outs.values(),
+                    *(deployed[a][p] for a in alphas for p in policies)], declared, "the coverage audit")
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
+    fresh_scores = {int(s): read_scores(p, rule="calibrate") for s, p in zip(seeds, fresh)}
+    parts = read_joint_residuals(joint_csv, seeds)
+    joint = joint_calibration(parts["calibration"])
+    v_star = SafeReturns(environment)
+    for alpha in alphas:
+        paths, out_csv = deployed[alpha], outs[alpha]
+
+        def states_of(name, paths=paths):
+            frame = read_table(paths[name], deployment_columns(environment.state_dim), "evaluate")
+            try:
+                return deployment_from_frame(frame, environment.state_dim, device)
+            except ValueError as exc:  # a value that is not a number
+                raise artifact_error(paths[name], str(exc), "evaluate") from exc
+
+        rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
+                     fresh_residuals=parts["fresh"], strategies=strategies, modes=modes, v_star=v_star)
+        write_csv(out_csv, pd.DataFrame(rows))
+        print(f"alpha {alpha:g}:")
+        print(pd.DataFrame(rows).round(4).to_string(index=False))
+    print(f"V* of {v_star.computed} states for {v_star.asked} (b) states")
+
+
+# -- risk-controlled alpha -----------------------------------------------------------------------
+
+def risk_job(controller: str, members: Sequence[str], quantiles, cells, out_csv, *, epsilon, delta, n_cert,
+             trials=None, env: dict, device: str) -> None:
+    """Learn then Test for one policy on its evaluation cells (``cells``: alpha -> cell), then Phase 2 at the
+    chosen alpha (``hjcp.evaluate.risk.policy_risk``). ``quantiles`` maps each alpha to its quantile files, as
+    the evaluate job takes them."""
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.cells import summarize
+    from hjcp.evaluate.controllers import load_controller
+    from hjcp.evaluate.names import parse_controller
+    from hjcp.evaluate.risk import policy_risk
+    from hjcp.systems import make_env
+
+    spec = parse_controller(controller)
+    alphas = _same_alphas(controller, cells=cells, quantiles=quantiles)
+    device = resolve_device(device)
+
+    def controller_at(alpha):  # called once, at the chosen alpha
+        return load_controller(spec, _seeded(controller, members), _quantile_source(controller, quantiles[alpha]),
+                               env, device, alpha)[1]
+
+    row = policy_risk(make_env(env), spec, summarize(read_cells([cells[a] for a in alphas], trials)), alphas,
+                      controller_at, epsilon=epsilon, delta=delta, n_cert=n_cert, device=device)
+    write_csv(out_csv, pd.DataFrame([row]))
+    print(row)
+
+
+def risk_jobs(plan: dict, outs: Sequence[str], *, inputs: Sequence[str] | None = None, **options) -> None:
+    """``risk_job`` for each policy of ``plan`` (policy -> its ``members``, ``quantiles`` and ``cells``), written
+    to ``outs`` in the plan's order. With ``inputs``, the files the job declares: each planned file must be one,
+    so that no file is read that the workflow does not track."""
+    outs = list(outs)
+    if len(outs) != len(plan):
+        raise ValueError(f"risk control plans {len(plan)} policies ({', '.join(plan)}) but writes {len(outs)} files")
+    check_declared([p for entry in plan.values()
+                    for p in [*entry["members"], *entry["cells"].values(), *(q for qs in entry["quantiles"].values()
+                                                                           for q in qs)]], inputs, "risk control")
+    for (policy, entry), out_csv in zip(plan.items(), outs):
+        risk_job(policy, entry["members"], entry["quantiles"], entry["cells"], out_csv, **options)
+
+
+# -- every subset ----------------------------------------------------------------------------------
+
+def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, last: int,
+                     alpha: float, trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None,
+                     n_cal=None, env: dict, device: str) -> None:
+    """Algorithm 2 for every subset of ``size`` of the members ``seeds`` whose highest seed is ``last``
+    (``hjcp.evaluate.subsets.subsets_of_job``), in every mode and strategy, on the evaluation trials."""
+    from hjcp.core.device import resolve_device
+    from hjcp.safety.modes import MODES
+    from hjcp.evaluate.trials import TrialSet
+    from hjcp.learn.member import load_member
+    from hjcp.evaluate.subsets import evaluate_subsets, subsets_of_job
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
+    chosen = subsets_of_job(seeds, size, last)
+    x0 = TrialSet.evaluation(evaluation_seed, trials).initial_states(environment, device)
+    table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
+                             modes=list(modes or MODES), n_joint=n_joint)
+    write_csv(out_csv, table)
+    print(table.round(4).to_string(index=False))
+
+
+def stem(path: str) -> str:
+    """``results/tables/table1.csv`` -> ``results/tables/table1``: the files of one output share a stem."""
+    return str(Path(path).with_suffix(""))

@@ -1,0 +1,145 @@
+"""The jobs that write the paper's tables, our tables and every figure, from the files the stages wrote."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from hjcp.artifacts import read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv_markdown
+
+
+# -- our tables -------------------------------------------------------------------------------
+
+def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> None:
+    from hjcp.evaluate.coverage import AUDIT_COLUMNS, audit_markdown
+
+    table = pd.concat([read_table(p, AUDIT_COLUMNS, "coverage_audit") for p in inputs], ignore_index=True)
+    table = table.sort_values(["alpha", "kind", "policy", "mode"], kind="stable", ignore_index=True)
+    markdown = audit_markdown(table, alpha)
+    write_csv_markdown(out_stem, table, markdown)
+    print(markdown)
+
+
+RISK_COLUMNS = ("policy", "kind", "mode", "epsilon", "delta", "alpha", "selection_violation", "fresh_violation",
+                "fresh_success", "certified_safe")
+
+
+def risk_table_job(inputs: Sequence[str], out_stem) -> None:
+    from hjcp.report.tables import risk_markdown
+
+    table = pd.concat([read_table(p, RISK_COLUMNS, "risk") for p in inputs], ignore_index=True)
+    markdown = risk_markdown(table)
+    write_csv_markdown(out_stem, table, markdown)
+    print(markdown)
+
+
+SUBSET_COLUMNS = ("subset", "size", "mode", "strategy", "alpha", "trials", "violation", "violation_low",
+                  "violation_high", "success", "success_low", "success_high")
+
+
+def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], selection_cells: Sequence[str], out_stem,
+                      figure_stem, *, max_violation: float, trials=None) -> None:
+    """All subsets against their members (csv, md) and the figure."""
+    from hjcp.report import figures
+    from hjcp.evaluate.names import parse_subset
+    from hjcp.evaluate.subsets import compare, summary_markdown
+
+    ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells") for p in inputs], ignore_index=True)
+    # The jobs split the subsets by size and highest seed; the table lists them by size, then in order.
+    def by_size_then_seeds(label):
+        seeds = parse_subset(label)
+        return len(seeds), seeds
+
+    ensembles = ensembles.sort_values("subset", key=lambda labels: labels.map(by_size_then_seeds), kind="stable",
+                                      ignore_index=True)
+    table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation)
+    markdown = summary_markdown(table)
+    write_csv_markdown(out_stem, table, markdown)
+    figures.save(figures.subsets(table), figure_stem)
+    print(markdown)
+
+
+# -- paper outputs ---------------------------------------------------------------------------------
+
+def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, configurations,
+               trials=None, paper=True) -> None:
+    from hjcp.report.tables import table1, table1_latex, table1_markdown, write_table
+
+    qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
+    t = table1(read_cells(cells, trials), qs, seeds, alpha, paper=paper, configurations=configurations)
+    write_table(out_stem, t, table1_markdown(t), table1_latex(t))
+    print(table1_markdown(t))
+
+
+def table2_job(cells: Sequence[str], selection: Sequence[str], out_stem, *, subsets, alpha, max_violation,
+               configurations, trials=None, paper=True) -> None:
+    from hjcp.evaluate.names import parse_subset
+    from hjcp.report.tables import table2, table2_latex, table2_markdown, write_table
+
+    t = table2(read_cells(cells, trials), read_cells(selection, trials), [parse_subset(s) for s in subsets], alpha,
+               max_violation, paper=paper, configurations=configurations)
+    write_table(out_stem, t, table2_markdown(t), table2_latex(t))
+    print(table2_markdown(t))
+
+
+def cell_figure_job(cells: Sequence[str], out_stem, *, draw: str, args: dict, trials=None) -> None:
+    """A figure of ``hjcp.report.figures.CELL_FIGURES``: ``draw``'s function on the summary of ``cells``."""
+    from hjcp.evaluate.cells import summarize
+    from hjcp.report import figures
+
+    figures.save(figures.cell_figure(draw)(summarize(read_cells(cells, trials)), **args), out_stem)
+
+
+def certificate_figure_job(cert_csv, out_stem, *, policy, n_cert=None) -> None:
+    from hjcp.report import figures
+
+    figures.save(figures.certificate(read_certificate(cert_csv, n_cert), policy), out_stem)
+
+
+def environment_figure_job(members: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha,
+                           strategy, env, figure_seed, device) -> None:
+    """Fig. 4 on the first sampled initial state where pi_nom fails (the case a filter is for)."""
+    from hjcp.report import figures
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.names import subset_label
+    from hjcp.safety.filters import EnsembleFilter
+    from hjcp.learn.member import load_member
+    from hjcp.core.nominal import NominalController
+    from hjcp.core.seeding import stream
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = [load_member(p, device) for p in members]
+    filt = EnsembleFilter(loaded, [read_quantile(p, alpha) for p in quantiles], strategy, env=environment)
+    candidates = environment.sample_initial(256, generator=stream("figure", figure_seed, device=device))
+    x0, runs = figures.scene_runs(environment, {r"$\pi^{nom}$ only": NominalController(environment),
+                                                f"ensemble {subset_label(seeds)} ({strategy}), α={alpha:g}": filt},
+                                  candidates)
+    figures.save(figures.environment(x0, runs, environment.road, environment.goal_y), out_stem)
+
+
+def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json, training_stem, scores_stem,
+                       *, seed) -> None:
+    from hjcp.report import figures
+    from hjcp.learn.member import read_checkpoint
+
+    selected = int(read_checkpoint(member_path)["selected_update"])
+    history = read_table(history_csv, ("update", "critic_loss", "val_violation"), "train")
+    figures.save(figures.training_curves(history, selected, seed), training_stem)
+    record = json.loads(Path(quantiles_json).read_text())
+    qs = {a: float(v["q_hat"]) for a, v in record["quantiles"].items()}
+    scores = read_scores(calibration_csv)
+    figures.save(figures.score_histogram(scores, qs, seed), scores_stem)
+
+
+# -- figures
+
+def validity_figure_job(summary_csv, out_stem) -> None:
+    from hjcp.report import figures
+    from hjcp.evaluate.coverage import AUDIT_COLUMNS
+
+    figures.save(figures.coverage_validity(read_table(summary_csv, AUDIT_COLUMNS, "coverage_summary")), out_stem)

@@ -1,0 +1,177 @@
+"""How an ensemble's members get their quantiles: one registry entry per calibration mode.
+
+In Algorithm 2, pi_nom acts when *any* member's bound ``V_j(x_next) - q_j`` is
+positive, so the step is covered only if the releasing member's bound holds.
+Calibrated one by one at alpha (the paper's mode), each bound holds with
+probability >= 1 - alpha, and all of them together only with >= 1 - M alpha.
+
+* ``per_member``: the paper; member j at alpha on its own calibration set.
+* ``bonferroni``: member j at alpha / M on its own set: all M bounds hold
+  together with probability >= 1 - alpha (a union bound).
+* ``joint``: one set of states from the ensemble's own q = 0 switching
+  rollouts; each member's residual ``r_j = V_j - V*_j`` (V* from its own
+  pi_safe); scales ``sigma_j`` fixed on a first split; on the second, one score
+  per state ``s = max(0, max_j r_j / sigma_j)`` and one quantile q_hat at alpha.
+  Every bound ``V_j - sigma_j q_hat`` then holds simultaneously with
+  probability >= 1 - alpha for a state drawn like the calibration states.
+
+Every mode ends in one quantile per member, so Algorithm 2 runs unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hjcp.core.conformal import conformal_quantile
+
+if TYPE_CHECKING:
+    import torch
+
+# Importing this module needs no torch, so that the workflow can list the modes when it parses.
+
+
+@dataclass(frozen=True)
+class JointCalibration:
+    """The joint mode's scales (one per member) and its scores, one per state of the scoring split."""
+
+    sigma: np.ndarray
+    scores: np.ndarray
+
+    def quantiles(self, alpha: float) -> list[float]:
+        q = conformal_quantile(self.scores, alpha)
+        return [float(s * q) for s in self.sigma]
+
+
+def residuals(env, members: Sequence, n: int, *, initial_generator: torch.Generator,
+              pick_generator: torch.Generator, horizon: int | None = None) -> torch.Tensor:
+    """``(n, M)`` residuals ``V_j(x) - V*_j(x)`` at one visited state of each of ``n`` trajectories of the
+    ensemble's training-time switching rule (Algorithm 2 with every q = 0, multiple)."""
+    import torch
+
+    from hjcp.safety.calibration import safe_return, visited_states
+    from hjcp.safety.filters import EnsembleFilter
+
+    with torch.inference_mode():
+        switching = EnsembleFilter(list(members), [0.0] * len(members), "multiple", env=env)
+        x, _ = visited_states(env, switching, n, initial_generator=initial_generator, pick_generator=pick_generator)
+        return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
+
+
+def residual_table(env, members: Sequence, seeds: Sequence[int], n_cal: int, n_fresh: int, device="cpu"):
+    """An ensemble's residuals at its own q = 0 switching states, as a ``joint_residuals`` file holds them:
+    ``n_cal`` rows of split ``calibration`` (the joint mode's) and ``n_fresh`` of split ``fresh`` (coverage (a)),
+    each from streams of its own; one column ``r<seed>`` per member."""
+    import pandas as pd
+
+    from hjcp.core.seeding import stream
+
+    frames = []
+    for split, n, key in (("calibration", n_cal, "joint"), ("fresh", n_fresh, "coverage-joint")):
+        r = residuals(env, members, n, initial_generator=stream(f"{key}-calibration", 0, device=device),
+                      pick_generator=stream(f"{key}-pick", 0, device=device)).double().cpu().numpy()
+        frames.append(pd.DataFrame({"split": split, **{f"r{s}": r[:, j] for j, s in enumerate(seeds)}}))
+    return pd.concat(frames, ignore_index=True)
+
+
+def joint_calibration(r, scale_share: float = 0.5) -> JointCalibration:
+    """Scales from the first ``scale_share`` of the rows of ``r`` (``(n, M)``, a tensor or an array; their
+    standard deviation), scores from the rest."""
+    n = r.shape[0]
+    k = int(round(scale_share * n))
+    if not 0 < k < n:
+        raise ValueError(f"joint calibration needs states for both splits, got {n} states and share {scale_share}")
+    r = r.double().cpu().numpy() if hasattr(r, "cpu") else np.asarray(r, dtype=np.float64)
+    sigma = np.maximum(r[:k].std(axis=0), 1e-6)
+    scores = np.maximum(0.0, (r[k:] / sigma).max(axis=1))
+    return JointCalibration(sigma=sigma, scores=scores)
+
+
+def _joint(scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: float) -> list[float]:
+    if joint is None:
+        raise ValueError("the joint mode needs a JointCalibration of the ensemble's own states")
+    return joint.quantiles(alpha)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One calibration mode: ``quantiles(per-member scores, joint or None, alpha)`` -> one quantile per member."""
+
+    name: str
+    description: str
+    quantiles: Callable[[Sequence[np.ndarray], JointCalibration | None, float], list[float]]
+    needs_joint: bool  # calibrated on the ensemble's own states (a JointCalibration), not the members' sets
+
+    def __call__(self, scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: float) -> list[float]:
+        return self.quantiles(scores, joint, alpha)
+
+
+PAPER_MODE = "per_member"
+
+# In this order in tables and figures. Everything that names a mode follows from here: the controller names
+# (``ensemble1-5_multiple_joint``; the paper's mode has no suffix), the config check, the workflow's cells,
+# Tables 1 and 2, Fig. 3a, the coverage audit and the risk stage. Adding a mode is one entry.
+MODES: Mapping[str, Mode] = {m.name: m for m in (
+    Mode(PAPER_MODE, "the paper: each member at alpha on its own calibration set",
+         lambda scores, joint, alpha: [conformal_quantile(s, alpha) for s in scores], False),
+    Mode("bonferroni", "each member at alpha / M on its own set: all M bounds hold together w.p. >= 1 - alpha",
+         lambda scores, joint, alpha: [conformal_quantile(s, alpha / len(scores)) for s in scores], False),
+    Mode("joint", "one max-of-scaled-residuals score on the ensemble's own switching states, one quantile",
+         _joint, True),
+)}
+
+
+def mode(name: str) -> Mode:
+    if name not in MODES:
+        raise ValueError(f"unknown calibration mode {name!r}; known modes: {list(MODES)}")
+    return MODES[name]
+
+
+def ordered(names) -> list[str]:
+    """``names`` in the registry's order."""
+    return [name for name in MODES if name in set(names)]
+
+
+def suffix(name: str) -> str:
+    """What a mode adds to an ensemble's controller name and table key: nothing for the paper's mode."""
+    mode(name)
+    return "" if name == PAPER_MODE else f"_{name}"
+
+
+def suffix_pattern() -> str:
+    """The alternatives of the mode suffixes in a controller-name regex (the paper's mode has none)."""
+    return "|".join(name for name in MODES if name != PAPER_MODE)
+
+
+def config_problems(config: dict) -> list[str]:
+    """What in a validated config names a mode this registry lacks, one message per problem."""
+    modes = config["evaluation"].get("modes", [PAPER_MODE])
+    problems = [f"evaluation.modes: unknown calibration mode {name!r}; known modes: {list(MODES)}"
+                for name in modes if name not in MODES]
+    if PAPER_MODE not in modes:
+        problems.append(f"evaluation.modes must keep the paper's mode {PAPER_MODE!r}: Tables 1 and 2 set the "
+                        "paper's numbers beside it")
+    return problems
+
+
+def quantile_record(name: str, seeds: Sequence[int], scores: Sequence[np.ndarray], joint: JointCalibration | None,
+                    alpha: float) -> dict:
+    """One ensemble's quantiles in mode ``name`` at ``alpha``, as its quantile file stores them: one q_hat per
+    member (``"inf"`` where none is finite), read back by ``hjcp.artifacts.read_ensemble_quantiles``."""
+    from hjcp.artifacts import q_hat_json
+
+    m = mode(name)
+    if len(scores) != len(seeds):
+        raise ValueError(f"{len(seeds)} seeds but {len(scores)} score sets")
+    qs = m(scores, joint, float(alpha))  # a mode that needs a JointCalibration refuses None itself
+    record = {"mode": name, "alpha": float(alpha), "seeds": [int(s) for s in seeds],
+              "q_hat": {str(int(s)): q_hat_json(q) for s, q in zip(seeds, qs)}}
+    if m.needs_joint:
+        record["joint"] = {"sigma": [float(x) for x in joint.sigma], "n_scores": int(len(joint.scores))}
+    else:
+        record["n_cal"] = [int(len(s)) for s in scores]
+    return record
