@@ -127,7 +127,9 @@ BAD_CONFIGS = [
     ({"evaluation": {"modes": ["joint"]}}, ["evaluation.modes", "keep the paper's mode 'per_member'"]),
     ({"certify": {"policies": ["ensemble1-5_multiple_median"]}}, ["certify.policies", "multiple_median"]),
     ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
-    ({"env": {"system": "pendulum"}}, ["system", "enum"]),
+    ({"env": {"system": "pendulum"}}, ["env.system", "unknown system 'pendulum'"]),
+    ({"env": {"horizon": 0}}, ["env.horizon", "minimum"]),
+    ({"recipes": {"pendulum": {}}}, ["recipes", "['pendulum'] are no systems"]),
     # config.yaml's recipe is the highway's: switching the system alone must not train on it
     ({"env": {"system": "double_integrator"}}, ["recipes", "no training recipe for system 'double_integrator'"]),
     ({"env": {"system": "double_integrator"}, "recipes": {"double_integrator": {"progress_weight": 0.1}}},

@@ -40,9 +40,7 @@ def test_every_system_meets_the_protocol(name):
     assert type(rebuilt) is type(env) and rebuilt.options() == env.options()
 
 
-def test_registry_tables_agree_with_the_classes_and_the_schema():
-    schema = yaml.safe_load((ROOT / "src/hjcp/schemas/config.schema.yaml").read_text())
-    assert schema["properties"]["env"]["properties"]["system"]["enum"] == list(SYSTEMS)
+def test_registry_tables_agree_with_the_classes():
     for name in SYSTEMS:
         cls = system_class(name)
         keywords = [p for p in inspect.signature(cls).parameters]
@@ -52,11 +50,18 @@ def test_registry_tables_agree_with_the_classes_and_the_schema():
         assert set(env.options()) == set(keywords)
         offered = {hook_name(key) for key in RECIPE_HOOKS if callable(getattr(env, hook_name(key), None))}
         assert set(SYSTEM_HOOKS[name]) == offered, name
-    assert list(SYSTEM_HOOKS) == list(SYSTEMS)
-    assert list(schema["properties"]["recipes"]["properties"]) == list(SYSTEMS)
-    assert set(SCENE_FIGURE_SYSTEMS) <= set(SYSTEMS)
-    schema_options = set(schema["properties"]["env"]["properties"]) - {"system"}
-    assert schema_options <= {k for keys in SYSTEM_OPTIONS.values() for k in keys}
+    assert list(SYSTEM_HOOKS) == list(SYSTEMS) == list(SYSTEM_OPTIONS)
+    assert set(SCENE_FIGURE_SYSTEMS) <= set(SYSTEMS) and set(KNOWN_ANSWER_SYSTEMS) <= set(SYSTEMS)
+
+
+def test_each_options_rule_accepts_the_systems_default_and_refuses_a_wrong_type():
+    for name in SYSTEMS:
+        env = system_class(name)()
+        defaults = {k: list(v) if isinstance(v, tuple) else v for k, v in env.options().items()}
+        check_options({"system": name, **defaults})  # the class's own defaults pass their rules
+        for key in defaults:
+            with pytest.raises(ValueError, match=rf"env\.{key}: .* \(schema rule"):
+                check_options({"system": name, key: "not a value"})
 
 
 def test_every_stage_that_builds_a_system_depends_on_every_systems_code():

@@ -201,12 +201,9 @@ def figure_names():
     ]
 
 
-def known_answer_outputs():
-    """The known-answer report, for a system whose true safe set and grid value are known."""
-    if SYSTEM not in KNOWN_ANSWER_SYSTEMS:
-        return []
-    return [f"{R}/known_answer/summary.{ext}" for ext in ("csv", "md")] + [
-        f"{R}/known_answer/safe_sets.{ext}" for ext in ("pdf", "png")]
+# What `all` builds beyond the core outputs below: each stage's file adds its own, beside its rules, so that a
+# new stage is its rule file, its script and its library code.
+STAGE_OUTPUTS = []
 
 
 def all_outputs():
@@ -215,11 +212,7 @@ def all_outputs():
         + [f"{R}/eval/summary.csv", f"{R}/certify/summary.csv"]
         + [f"{R}/tables/{t}.{ext}" for t in table_names() for ext in ("csv", "md", "tex")]
         + [f"{R}/figures/{f}.{ext}" for f in figure_names() for ext in ("pdf", "png")]
-        + known_answer_outputs()
-        + [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")]
-        + [f"{R}/tables/risk.{ext}" for ext in ("csv", "md")]
-        + ([f"{R}/tables/subsets.{ext}" for ext in ("csv", "md")] + [f"{R}/figures/subsets.{ext}" for ext in
-                                                                     ("pdf", "png")] if SUBSET_JOBS else [])
+        + STAGE_OUTPUTS
     )
 
 

@@ -1,6 +1,7 @@
 # The coverage audit (hjcp.evaluate.coverage): how often the bound that released pi_nom held, on fresh
 # calibration-like states (a) and at deployment (b), for members and the full ensemble per mode.
 
+STAGE_OUTPUTS += [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")]
 
 rule joint_residuals:
     """An ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set, and fresh

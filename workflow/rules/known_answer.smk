@@ -1,3 +1,9 @@
+# A system whose true safe set and grid value are known gets the known-answer report.
+if SYSTEM in KNOWN_ANSWER_SYSTEMS:
+    STAGE_OUTPUTS += [f"{R}/known_answer/summary.{ext}" for ext in ("csv", "md")] + [
+        f"{R}/known_answer/safe_sets.{ext}" for ext in ("pdf", "png")]
+
+
 rule known_answer:
     """The members against the system's known answer: IoU with the true safe set, coverage against the
     grid value, and Algorithm 1's violation beside the unavoidable share (only for such systems); and a

@@ -3,6 +3,7 @@
 # filter on a fresh stream; for every member, and the full ensemble under every configured strategy and
 # calibration mode.
 
+STAGE_OUTPUTS += [f"{R}/tables/risk.{ext}" for ext in ("csv", "md")]
 
 rule risk:
     """Every policy's risk-controlled alpha and its certificate, one file each. One job: each policy's part

@@ -1,6 +1,9 @@
 # Every ensemble of two or more members (26 for five seeds) at tables.alpha, in every calibration mode and
 # strategy, on the member cells' evaluation trials; set against each subset's mean and best member.
 
+if SUBSET_JOBS:
+    STAGE_OUTPUTS += [f"{R}/tables/subsets.{ext}" for ext in ("csv", "md")] + [
+        f"{R}/figures/subsets.{ext}" for ext in ("pdf", "png")]
 
 rule subset_cells:
     """Algorithm 2 for every subset of one size whose highest seed is ``last``."""

@@ -48,9 +48,12 @@ def config_problems(config: dict) -> list[str]:
     from hjcp.safety.modes import config_problems as mode_problems
     from hjcp.evaluate.names import alpha_label, parse_controller, parse_subset
     from hjcp.safety.strategies import config_problems as strategy_problems
-    from hjcp.systems import check_options
+    from hjcp.systems import SYSTEMS, check_options
 
     problems = strategy_problems(config) + mode_problems(config)
+    strangers = sorted(set(config.get("recipes") or {}) - set(SYSTEMS))
+    if strangers:
+        problems.append(f"recipes: {strangers} are no systems; the systems are {sorted(SYSTEMS)}")
     for check in (lambda: check_options(config["env"]), lambda: training_recipe(config)):
         try:
             check()

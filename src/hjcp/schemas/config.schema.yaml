@@ -27,37 +27,24 @@ properties:
     uniqueItems: true
     default: [1, 2, 3, 4, 5]
   env:
-    description: the system (hjcp.systems.SYSTEMS) and its options; the other keys go to its constructor
+    description: >
+      the system (hjcp.systems.SYSTEMS) and its options; the other keys go to its constructor. The registry
+      checks the system's name and each option's type and bounds (hjcp.systems.SYSTEM_OPTIONS), so a new
+      system needs no entry here
     type: object
-    additionalProperties: false
     default: {}
     properties:
       system:
-        description: which hjcp.systems entry to run; a test keeps this enum equal to SYSTEMS
+        description: which hjcp.systems entry to run
         type: string
-        enum: [highway, double_integrator]
         default: highway
-      oncoming:
-        description: "highway only: front follows the public code (the default); lateral follows the paper's prose"
-        type: string
-        enum: [front, lateral]
-      wall: {description: "double_integrator only: position of the wall", type: number}
-      a_max: {description: "double_integrator only: largest braking or acceleration", type: number, exclusiveMinimum: 0}
-      goal: {description: "double_integrator only: docking position (before the wall)", type: number}
-      goal_speed: {description: "double_integrator only: docking speed limit", type: number, exclusiveMinimum: 0}
-      margin_cap: {description: "double_integrator only: cap of the margin h", type: number, exclusiveMinimum: 0}
-      v_cruise: {description: "double_integrator only: pi_nom's cruise speed", type: number, exclusiveMinimum: 0}
-      crash_margin: {description: "double_integrator only: how far the margin steps down at the wall (0: the plain signed distance)", type: number, minimum: 0}
   recipes:
     description: >
-      each system's training recipe (hjcp.DDPGConfig fields); a run takes its env.system's only, so one
-      system's tuning never reaches another. A test keeps the keys equal to SYSTEMS
+      each system's training recipe (hjcp.DDPGConfig fields) by system name; a run takes its env.system's
+      only, so one system's tuning never reaches another. A name that is no system is an error
     type: object
-    additionalProperties: false
     default: {}
-    properties:
-      highway: {$ref: "#/properties/train"}
-      double_integrator: {$ref: "#/properties/train"}
+    additionalProperties: {$ref: "#/properties/train"}
   train:
     description: >
       overrides of the running system's recipe (recipes.<system>), key by key; fields set in neither take

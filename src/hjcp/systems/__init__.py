@@ -4,8 +4,9 @@ A system is one module holding its dynamics, failure margin, nominal
 controller, network features and training reset box. The learner, the
 calibration, the filters, the rollouts and the workflow reach it only through
 ``Env``, and build it from a config's ``env:`` mapping with ``make_env``.
-Adding a system is one module plus one ``SYSTEMS`` entry (and the schema's
-``env.system`` enum, which a test keeps equal to ``SYSTEMS``).
+Adding a system is one module plus its entries here (``SYSTEMS``,
+``SYSTEM_OPTIONS``, ``SYSTEM_HOOKS``); the config schema names no system, so
+the registry checks a config's ``env:`` before any job runs.
 """
 
 from __future__ import annotations
@@ -26,11 +27,29 @@ DEFAULT_SYSTEM = "highway"
 # fig4_env draws highway scenes only.
 KNOWN_ANSWER_SYSTEMS = ("double_integrator",)
 SCENE_FIGURE_SYSTEMS = ("highway",)
-# Each system's constructor keywords, so that a config's env: section is checked before any job runs.
+# Each system's constructor keywords, with the JSON-schema rule of each value, so that a config's env: section is
+# checked before any job runs and without importing the system (a test keeps the keywords true to the classes).
+_POSITIVE = {"type": "number", "exclusiveMinimum": 0}
 SYSTEM_OPTIONS = {
-    "highway": ("oncoming", "dt", "horizon", "goal_y", "collision_radius", "road"),
-    "double_integrator": ("dt", "horizon", "wall", "a_max", "goal", "goal_speed", "margin_cap", "v_cruise",
-                          "crash_margin"),
+    "highway": {
+        "oncoming": {"type": "string", "enum": ["front", "lateral"]},  # front: the public code; lateral: the prose
+        "dt": _POSITIVE,
+        "horizon": {"type": "integer", "minimum": 1},
+        "goal_y": {"type": "number"},
+        "collision_radius": _POSITIVE,
+        "road": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2},
+    },
+    "double_integrator": {
+        "dt": _POSITIVE,
+        "horizon": {"type": "integer", "minimum": 1},
+        "wall": {"type": "number"},  # position of the wall
+        "a_max": _POSITIVE,  # largest braking or acceleration
+        "goal": {"type": "number"},  # docking position, before the wall
+        "goal_speed": _POSITIVE,  # docking speed limit
+        "margin_cap": _POSITIVE,  # cap of the margin h
+        "v_cruise": _POSITIVE,  # pi_nom's cruise speed
+        "crash_margin": {"type": "number", "minimum": 0},  # how far the margin steps down at the wall
+    },
 }
 # The optional Env methods each system offers (a test keeps this true to the classes), and the training key
 # that needs each: a recipe that sets the key for a system without the method stops before any job runs.
@@ -42,15 +61,25 @@ RECIPE_HOOKS = {"progress_weight": "progress(x, u)", "hard_reset_fraction": "har
 
 
 def check_options(options: Mapping | None) -> None:
-    """Raise a ValueError naming any ``env:`` key that the named system does not take (no import needed)."""
+    """Raise a ValueError naming the ``env:`` key that the named system does not take, or whose value breaks
+    its rule in ``SYSTEM_OPTIONS`` (no import of the system needed)."""
+    from jsonschema import Draft202012Validator
+
     options = dict(options or {})
     name = options.pop("system", DEFAULT_SYSTEM)
     if name not in SYSTEMS:
         raise ValueError(f"env.system: unknown system {name!r}; known systems: {sorted(SYSTEMS)}")
+    if name not in SYSTEM_OPTIONS:
+        raise ValueError(f"env.system: system {name!r} has no SYSTEM_OPTIONS entry in hjcp.systems; add its "
+                         "constructor keywords there")
     foreign = sorted(set(options) - set(SYSTEM_OPTIONS[name]))
     if foreign:
         raise ValueError(f"env: {foreign} are not options of system {name!r}; its options are "
                          f"{list(SYSTEM_OPTIONS[name])}")
+    for key, value in options.items():
+        error = next(iter(Draft202012Validator(SYSTEM_OPTIONS[name][key]).iter_errors(value)), None)
+        if error is not None:
+            raise ValueError(f"env.{key}: {error.message} (schema rule {error.validator!r}, system {name!r})")
 
 
 def hook_name(key: str) -> str:
