@@ -62,7 +62,7 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
     print(markdown)
 
 
-# -- paper outputs ---------------------------------------------------------------------------------
+# -- the paper's tables, and the figures ---------------------------------------------------------
 
 def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, configurations,
                trials=None, paper=True) -> None:
@@ -135,8 +135,6 @@ def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json
     scores = read_scores(calibration_csv)
     figures.save(figures.score_histogram(scores, qs, seed), scores_stem)
 
-
-# -- figures
 
 def validity_figure_job(summary_csv, out_stem) -> None:
     from hjcp.report import figures
