@@ -263,10 +263,11 @@ def test_validations_do_not_touch_training_so_eval_every_leaves_the_last_checkpo
     cfg = DDPGConfig(**{**TINY, "total_updates": 150, "eval_every": 50, "eval_calibration": 30, "eval_trials": 20,
                         "select_after": 0.0, "select_by": select_by})
     once_cfg = DDPGConfig(**{**dataclasses.asdict(cfg), "eval_every": cfg.total_updates})
-    validate, _ = SELECTORS[select_by](env, cfg, 3)
+    curve = {"alphas": (0.06, 0.2), "max_violation": 0.05}  # what select_by: curve judges (success ignores it)
+    validate, _ = SELECTORS[select_by](env, cfg, 3, **curve)
     often = train(cfg, 3, env=env, log=lambda line: None, validate=validate, rank=_latest)
-    once = train(once_cfg, 3, env=env, log=lambda line: None, validate=SELECTORS[select_by](env, once_cfg, 3)[0],
-                 rank=_latest)
+    once = train(once_cfg, 3, env=env, log=lambda line: None,
+                 validate=SELECTORS[select_by](env, once_cfg, 3, **curve)[0], rank=_latest)
     columns = list(validate.columns)
     assert often.history.dropna(subset=columns[:1])["update"].tolist() == [50, 100, 150]
     assert once.history.dropna(subset=columns[:1])["update"].tolist() == [150]
