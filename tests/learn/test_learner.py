@@ -230,7 +230,8 @@ def test_train_member_writes_checkpoint_and_log_with_auto_device(tmp_path):
 def test_injected_validator_chooses_the_checkpoint_and_the_learner_stands_alone():
     from hjcp.pipeline.provenance import reached_modules
 
-    assert not {"hjcp.safety.calibration", "hjcp.safety.filters", "hjcp.core.rollout"} & set(reached_modules("hjcp.learn.ddpg"))
+    learner = set(reached_modules("hjcp.learn.ddpg"))
+    assert not {"hjcp.safety.calibration", "hjcp.safety.filters", "hjcp.core.rollout"} & learner
 
     class SecondIsBest:
         columns = ("val_success", "val_violation")

@@ -1,4 +1,4 @@
-"""Evaluation cells (alpha x controller) and their interval summaries; Phase 2 runs are in ``hjcp.evaluate.certification``.
+"""Evaluation cells (alpha x controller) and their interval summaries; Phase 2 is ``hjcp.evaluate.certification``.
 
 Controllers are named by the grammar of ``hjcp.evaluate.names``, so that a
 file name says what ran, and built by ``hjcp.evaluate.controllers``.
@@ -20,7 +20,7 @@ from hjcp.evaluate.trials import TrialSet
 # import it when called.
 
 
-# -- controllers and cells ---------------------------------------------------------------------
+# -- cells -------------------------------------------------------------------------------------------
 
 def run_named(spec: ControllerSpec, simulate, *args, **kwargs):
     """``simulate(*args, **kwargs)``, with the controller's workflow name in a non-finite-state error."""
@@ -67,11 +67,10 @@ def run_cells(
     With ``deployed=True`` each item is ``(frame, states)`` instead, ``states`` being the cell's coverage (b)
     states (``hjcp.evaluate.coverage.pick_deployment_states``, one fresh pick stream per cell) as a frame; recording
     the rollout changes none of its outcomes."""
-    from hjcp.evaluate.coverage import PICK_STREAM, pick_deployment_states
     from hjcp.core.rollout import simulate
     from hjcp.core.seeding import stream
-
     from hjcp.evaluate.controllers import build_controller, load_members, read_quantiles
+    from hjcp.evaluate.coverage import PICK_STREAM, pick_deployment_states
 
     spec = parse_controller(controller_name)
     if deployed and spec.kind == "nominal":

@@ -16,6 +16,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from hjcp.core.device import pin_torch
+from hjcp.lab import run_command, subcommands
 from hjcp.core.rollout import simulate
 from hjcp.core.seeding import stream
 from hjcp.learn.member import DDPGMember, build_networks
@@ -240,15 +241,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.set_defaults(run=bench_train)
     return parser
 
+
 def commands() -> list[str]:
-    """The subcommands, for ``hjcp --help``."""
-    action = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return list(action.choices)
+    return subcommands(build_parser())
 
 
 def main(argv=None) -> None:
-    args = build_parser().parse_args(argv)
-    args.run(args)
+    run_command(build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import sys
 import torch
 
 from hjcp.core.device import pin_torch
+from hjcp.lab import run_command, subcommands
 from hjcp.core.paper import PAPER_ALPHA
 from hjcp.core.rollout import simulate
 from hjcp.core.seeding import stream
@@ -280,15 +281,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(run=probe_time_to_quality)
     return parser
 
+
 def commands() -> list[str]:
-    """The subcommands, for ``hjcp --help``."""
-    action = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return list(action.choices)
+    return subcommands(build_parser())
 
 
 def main(argv=None) -> None:
-    args = build_parser().parse_args(argv)
-    args.run(args)
+    run_command(build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -32,7 +32,8 @@ from torch import nn
 
 from hjcp.learn.config import DDPGConfig
 from hjcp.learn.replay import Collector
-from hjcp.learn.ddpg import (_descend, _gamma, actor_objective, actor_steps, adamw_fused, backup_target, set_learning_rates)
+from hjcp.learn.ddpg import (_descend, _gamma, actor_objective, actor_steps, adamw_fused, backup_target,
+                             set_learning_rates)
 from hjcp.learn.member import DDPGMember, build_networks
 from hjcp.learn.networks import Normalizer
 from hjcp.core.seeding import stream

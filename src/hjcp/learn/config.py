@@ -65,8 +65,9 @@ class DDPGConfig:
     eval_alpha: float | None = PAPER_ALPHA  # if set, validate at the calibrated q_hat(eval_alpha) instead
     eval_calibration: int = 1_000  # calibration trajectories behind that q_hat
     select_after: float = 0.3  # fraction of training before a checkpoint can be chosen
-    # How a validation ranks checkpoints (hjcp.pipeline.train_member.SELECTORS): "success" of Algorithm 1 at q_hat(eval_alpha),
-    # or "curve", the member's quality on its alpha curve (best success among alphas with violation <= 0.05).
+    # How a validation ranks checkpoints (hjcp.pipeline.train_member.SELECTORS): "success" of Algorithm 1 at
+    # q_hat(eval_alpha), or "curve", the member's quality on its alpha curve (best success among the config's
+    # alphas with violation <= quality.max_violation).
     select_by: str = "success"
     log_every: int = 500  # updates between CSV log rows (logging only: hjcp.pipeline.provenance.LOGGING_ONLY)
     probe_states: int = 1_000  # fixed states whose mean V is logged and whose |V| the guard bounds

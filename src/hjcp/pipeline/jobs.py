@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pandas as pd
 
+from hjcp.artifacts import (artifact_error, read_cells, read_certificate, read_joint_residuals, read_quantile,
+                            read_scores, read_table, write_csv, write_csv_markdown, write_json)
 from hjcp.core.device import pin_torch
-from hjcp.artifacts import (artifact_error, read_cells, read_joint_residuals, read_certificate, read_quantile, read_scores, read_table, write_csv,
-                     write_csv_markdown, write_json)
 
 
 @contextlib.contextmanager
@@ -285,7 +285,8 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     environment = make_env(env)
     policies = audit_policies(seeds, strategies, modes)
     alphas = _same_alphas("the coverage audit", outs=outs, deployed=deployed)
-    missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas if set(policies) - set(deployed[a])}
+    missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas}
+    missing = {a: names for a, names in missing.items() if names}
     if missing:
         raise ValueError(f"the coverage audit has no deployment states of {missing} (alpha -> policies)")
     check_declared([*members, *calibrations, *fresh, joint_csv, *outs.values(),

@@ -192,7 +192,8 @@ def _reached_parts(entries: tuple[str, ...]) -> dict[str, tuple[tuple[ast.stmt, 
 
 @functools.cache
 def code_digest(*entries: str) -> str:
-    """A hash of the ``hjcp`` code reachable from ``entries``: ``"hjcp.pipeline.train_member"``, ``"hjcp.pipeline.jobs:calibrate_job"``.
+    """A hash of the ``hjcp`` code reachable from ``entries``: ``"hjcp.pipeline.train_member"``,
+    ``"hjcp.pipeline.jobs:calibrate_job"``.
 
     A module entry covers the whole module; a ``module:function`` entry covers
     that function and the module-level definitions it uses. Both follow every

@@ -57,7 +57,8 @@ def _every_member(bounds):
 
 
 # In the paper's order, then ours, which the tables and figures follow. Ours are measured hypotheses, not
-# defaults: on the EPYC's draw each did worse than multiple (docs/measurements.md, "Which of Algorithm 2's choices fails").
+# defaults: on the EPYC's draw each did worse than multiple (docs/measurements.md, "Which of Algorithm 2's
+# choices fails").
 STRATEGIES = {s.name: s for s in (
     Strategy("multiple", "the member with the largest calibrated bound acts, re-chosen every step", _multiple, False),
     Strategy("single", "the member chosen at the first unsafe step acts until pi_nom is released", _single, True),
