@@ -35,8 +35,18 @@ calibration:
   n_cal: 10000          # |D_cal| of the paper
   horizon: null         # H of the V* rollout; null is the system's trial length (200 steps here)
 
-# Down to 0.001, which n_cal = 10,000 still supports (the conformal rank stays <= n_cal).
-alphas: [0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20]
+# The closed_loop mode (hjcp.safety.closed_loop): q_0 is the open-loop quantile; each iteration deploys the filter
+# at q_k on `trials` fresh trials and takes q_{k+1} from one release state per trial; a fixed point is a move of
+# at most `tolerance` of q_k; q_hat comes from `final_trials` fresh trials at the converged threshold.
+closed_loop:
+  trials: 1000
+  max_iterations: 4
+  tolerance: 0.02
+  final_trials: 2000
+
+# Down to 0.001, which n_cal = 10,000 still supports (the conformal rank stays <= n_cal); up to 0.4, so that the
+# risk-controlled alpha (results/tables/risk.md) is limited by epsilon rather than by the top of the grid.
+alphas: [0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.10, 0.15, 0.20, 0.30, 0.40]
 
 quality:
   max_violation: 0.05   # a member's quality: its best success among alphas with violation <= this
@@ -46,7 +56,10 @@ evaluation:
   seed: 0
   subsets: ["1-2", "1-3", "1-4", "1-5"]
   strategies: [single, multiple]
-  modes: [per_member, bonferroni, joint]   # hjcp.safety.modes.MODES; per_member is the paper's
+  modes: [per_member, bonferroni, joint, closed_loop]   # hjcp.safety.modes.MODES; per_member is the paper's
+
+subsets:
+  margins: {violation: 0.005, success: 0.01}   # an ensemble's non-inferiority to its best member (paired tests)
 
 tables:
   alpha: 0.06

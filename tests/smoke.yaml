@@ -33,3 +33,7 @@ risk:
   n_cert: 40
 subsets:
   n_joint: 40
+closed_loop:
+  trials: 40
+  max_iterations: 2
+  final_trials: 60

@@ -8,7 +8,8 @@ sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 from hjcp.evaluate.names import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
                         parse_subset, subset_label)
 from hjcp.evaluate.coverage import audit_policies
-from hjcp.safety.modes import MODES, PAPER_MODE, ordered as in_mode_order, suffix_pattern
+from hjcp.safety.modes import (MODES, PAPER_MODE, member_modes, ordered as in_mode_order, score_modes,
+                               suffix_pattern)
 from hjcp.pipeline.provenance import code_digest, tracked
 from hjcp.safety.strategies import ordered as in_registry_order
 from hjcp.evaluate.subsets import subset_jobs
@@ -26,10 +27,16 @@ STRATEGIES = list(config["evaluation"]["strategies"])
 TABLE_STRATEGIES = in_registry_order(STRATEGIES)  # tables and figures list strategies in the registry's order
 EVAL_MODES = in_mode_order(config["evaluation"]["modes"])
 OTHER_MODES = [m for m in EVAL_MODES if m != PAPER_MODE]
+# The modes computed from calibration scores alone; the others calibrate by rollouts of the deployed filter, one
+# job per member or ensemble (rule closed_loop_quantiles), and are too dear for every subset.
+SCORE_MODES = score_modes(EVAL_MODES)
+ROLLOUT_MODES = [m for m in EVAL_MODES if MODES[m].closed_loop]
 # Each ensemble configuration (a strategy in a mode) as tables and figures name it, mode by mode.
 CONFIGURATIONS = [configuration(st, m) for m in EVAL_MODES for st in TABLE_STRATEGIES]
 SUBSET_PATTERN = r"\d+(?:(?:-|\+)\d+)*"
 MODE_SUFFIX_PATTERN = suffix_pattern()
+SCORE_MODE_PATTERN = "|".join(m for m in score_modes(MODES) if m != PAPER_MODE) or "(?!)"
+ROLLOUT_MODE_PATTERN = "|".join(m for m in MODES if MODES[m].closed_loop) or "(?!)"
 FULL = subset_label(SEEDS)
 TRIALS = config["evaluation"]["trials"]
 # Sorted, so that reordering keys in a config file does not count as a parameter change;
@@ -58,6 +65,8 @@ TRAIN = tracked("train", training_recipe(config))
 SELECTION = checkpoint_selection(config)
 
 MEMBER_CONTROLLERS = [f"member{s}" for s in SEEDS]
+# Each member in every mode besides the paper's that calibrates one member (member3_closed_loop).
+MEMBER_MODE_CONTROLLERS = [f"member{s}_{m}" for m in member_modes(EVAL_MODES) for s in SEEDS]
 # The paper's mode for every subset, the other modes for the full ensemble, each at every alpha. Every
 # subset in every mode is in the subsets stage (at tables.alpha), so Table 2 keeps the paper's mode.
 ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES] + [
@@ -116,7 +125,23 @@ def _quantiles_at(spec, alpha):
     file in its mode."""
     if spec.quantiles_per_member:
         return [quantile_file(s, alpha) for s in spec.members]
-    return [ensemble_quantile_file(spec.members_label, spec.mode, alpha)]
+    return [owner_quantile_file(spec.quantile_owner, alpha)]
+
+
+def owner_quantile_file(owner, alpha):
+    """The quantile file of a member or ensemble in a mode other than the paper's (``ControllerSpec.quantile_owner``)."""
+    return f"{R}/quantiles/{owner}/alpha{alpha}.json"
+
+
+def rollout_quantile_owners():
+    """Every member and the full ensemble in each mode calibrated by rollouts, as ``quantile_owner`` names them."""
+    owners = [f"member{s}_{m}" for m in ROLLOUT_MODES if MODES[m].for_members for s in SEEDS]
+    return owners + ([f"ensemble{FULL}_{m}" for m in ROLLOUT_MODES] if len(SEEDS) > 1 else [])
+
+
+def audit_stored():
+    """alpha -> owner -> the quantile file that the coverage audit reads for a mode calibrated by rollouts."""
+    return {float(alpha): {o: owner_quantile_file(o, alpha) for o in rollout_quantile_owners()} for alpha in ALPHAS}
 
 
 def policy_inputs(wildcards):
@@ -156,10 +181,22 @@ def ensemble_quantile_inputs(wildcards):
     }
 
 
+def rollout_quantile_inputs(wildcards):
+    """A closed-loop calibration's inputs: a member's file and calibration set (its q_0), or an ensemble's
+    members and joint residuals (its scales and q_0)."""
+    if wildcards.owner.startswith("member"):
+        seeds = controller_seeds(wildcards.owner)
+        return {"members": [member_file(s) for s in seeds],
+                "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds], "joint": []}
+    seeds = parse_subset(wildcards.owner[len("ensemble"):])
+    return {"members": [member_file(s) for s in seeds], "calibrations": [],
+            "joint": [joint_residuals_file(subset_label(seeds))]}
+
+
 def evaluation_cells():
     cells = [cell_file("nominal", None)]
     for alpha in ALPHAS:
-        cells += [cell_file(c, alpha) for c in MEMBER_CONTROLLERS + ENSEMBLE_CONTROLLERS]
+        cells += [cell_file(c, alpha) for c in MEMBER_CONTROLLERS + MEMBER_MODE_CONTROLLERS + ENSEMBLE_CONTROLLERS]
     return cells
 
 
@@ -229,6 +266,16 @@ def subset_job_file(size, last):
 def subset_job_seeds(wildcards):
     """The members a subsets job loads: every seed up to its highest."""
     return [s for s in SEEDS if s <= int(wildcards.last)]
+
+
+def subset_job_joints(wildcards):
+    """The joint residuals a subsets job reads: the full ensemble's, in the job that holds it (every other
+    subset is calibrated jointly on states of its own)."""
+    full = tuple(SEEDS)
+    if int(wildcards.size) == len(full) and int(wildcards.last) == max(full) and any(
+            MODES[m].needs_joint for m in SCORE_MODES):
+        return {FULL: joint_residuals_file(FULL)}
+    return {}
 
 
 def risk_plan(wildcards=None):

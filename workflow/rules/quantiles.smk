@@ -47,7 +47,7 @@ rule ensemble_quantiles:
         ensemble_quantile_file("{subset}", "{mode}", "{alpha}"),
     wildcard_constraints:
         subset=SUBSET_PATTERN,
-        mode=MODE_SUFFIX_PATTERN,
+        mode=SCORE_MODE_PATTERN,
     params:
         seeds=lambda wc: list(parse_subset(wc.subset)),
         n_cal=config["calibration"]["n_cal"],
@@ -61,3 +61,34 @@ rule ensemble_quantiles:
         "../envs/hjcp.yaml"
     script:
         "../scripts/ensemble_quantiles.py"
+
+
+rule closed_loop_quantiles:
+    """One member's or the full ensemble's quantiles in a mode calibrated by rollouts of the deployed filter
+    (hjcp.safety.closed_loop), at every alpha: one job, so that torch and the members load once."""
+    input:
+        unpack(rollout_quantile_inputs),
+    output:
+        [owner_quantile_file("{owner}_{mode}", alpha) for alpha in ALPHAS],
+    wildcard_constraints:
+        owner=rf"member\d+|ensemble{SUBSET_PATTERN}",
+        mode=ROLLOUT_MODE_PATTERN,
+    params:
+        seeds=lambda wc: controller_seeds(wc.owner) if wc.owner.startswith("member") else list(parse_subset(
+            wc.owner[len("ensemble"):])),
+        outs=lambda wc: {float(a): owner_quantile_file(f"{wc.owner}_{wc.mode}", a) for a in ALPHAS},
+        settings=config["closed_loop"],
+        horizon=config["calibration"]["horizon"],
+        n_cal=config["calibration"]["n_cal"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.pipeline.ensemble_jobs:closed_loop_job"),
+    log:
+        f"{R}/logs/quantiles/{{owner}}_{{mode}}.log",
+    benchmark:
+        f"{R}/benchmarks/quantiles/{{owner}}_{{mode}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/closed_loop_quantiles.py"

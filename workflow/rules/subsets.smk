@@ -10,6 +10,7 @@ rule subset_cells:
     input:
         members=lambda wc: [member_file(s) for s in subset_job_seeds(wc)],
         calibrations=lambda wc: [f"{R}/calibration/seed{s}.csv" for s in subset_job_seeds(wc)],
+        joint=lambda wc: list(subset_job_joints(wc).values()),
     output:
         subset_job_file("{size}", "{last}"),
     wildcard_constraints:
@@ -21,12 +22,14 @@ rule subset_cells:
         trials=TRIALS,
         evaluation_seed=config["evaluation"]["seed"],
         strategies=TABLE_STRATEGIES,
-        modes=EVAL_MODES,
+        modes=SCORE_MODES,
         n_joint=config["subsets"]["n_joint"],
+        joint_csvs=subset_job_joints,
+        horizon=config["calibration"]["horizon"],
         n_cal=config["calibration"]["n_cal"],
         env=ENV,
         device=DEVICE,
-        code=library_code("hjcp.pipeline.jobs:subset_cells_job"),
+        code=library_code("hjcp.pipeline.ensemble_jobs:subset_cells_job"),
     log:
         f"{R}/logs/subsets/size{{size}}_last{{last}}.log",
     benchmark:
@@ -49,6 +52,7 @@ rule subsets_table:
         figure_files(f"{R}/figures/subsets", category="Figures", caption="../report/subsets.rst"),
     params:
         max_violation=config["quality"]["max_violation"],
+        margins=config["subsets"]["margins"],
         trials=TRIALS,
         code=library_code("hjcp.pipeline.report_jobs:subsets_table_job"),
     log:

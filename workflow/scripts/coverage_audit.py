@@ -1,7 +1,8 @@
-from hjcp.pipeline.jobs import coverage_audit_job, job
+from hjcp.pipeline.ensemble_jobs import coverage_audit_job
+from hjcp.pipeline.jobs import job
 
 with job(snakemake, uses_torch=True):
     i, p = snakemake.input, snakemake.params
     coverage_audit_job(i.members, i.calibrations, i.fresh, i.joint, p.deployed, p.outs, seeds=p.seeds,
                        strategies=p.strategies, modes=p.modes, n_cal=p.n_cal, env=p.env, device=p.device,
-                       declared=[*i, *snakemake.output])
+                       stored=p.stored, horizon=p.horizon, declared=[*i, *snakemake.output])

@@ -4,4 +4,4 @@ from hjcp.pipeline.report_jobs import subsets_table_job
 with job(snakemake):
     i, p = snakemake.input, snakemake.params
     subsets_table_job(i.cells, i.members, i.selection, stem(snakemake.output[0]), stem(snakemake.output[3]),
-                      max_violation=p.max_violation, trials=p.trials)
+                      max_violation=p.max_violation, margins=p.margins, trials=p.trials)

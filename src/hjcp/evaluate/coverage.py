@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from hjcp.safety.filters import EnsembleFilter
 
 
-AUDIT_COLUMNS = ("policy", "kind", "mode", "strategy", "alpha", "target", "q_hat", "fresh", "fresh_low",
+AUDIT_COLUMNS = ("policy", "kind", "mode", "strategy", "alpha", "target", "q_hat", "n_cal", "fresh", "fresh_low",
                  "fresh_high", "fresh_n", "deployed", "deployed_low", "deployed_high", "deployed_n")
 
 
@@ -115,18 +115,12 @@ def pick_deployment_states(filt: EnsembleFilter, out, generator: torch.Generator
     """(b)'s states from a rollout of ``filt`` recorded with ``simulate(..., record=True)``."""
     import torch
 
-    from hjcp.core.protocols import NOMINAL
-
     if out.states is None or out.sources is None:
         raise ValueError("the coverage audit needs a rollout recorded with simulate(..., record=True)")
+    from hjcp.safety.closed_loop import pick_release_steps
+
     with torch.inference_mode():
-        nominal = (out.sources == NOMINAL)  # (horizon, n); ENDED steps are not NOMINAL
-        counts = nominal.sum(0)
-        trials = (counts > 0).nonzero().squeeze(1)
-        u = torch.rand(trials.numel(), generator=generator, device=generator.device, dtype=torch.float64)
-        pick = (u * counts[trials].double().to(u.device)).long().to(out.states.device)  # the pick-th nominal step
-        rank = nominal[:, trials].long().cumsum(0) - 1
-        t = ((rank == pick[None]) & nominal[:, trials]).float().argmax(0)
+        trials, t = pick_release_steps(out.sources, generator)
         x_next = out.states[t + 1, trials]
         member = filt.lower_bounds(x_next).argmax(0)
     return DeploymentStates(x_next, member, trials, t)
@@ -220,7 +214,7 @@ def ensemble_fresh_coverage(fresh_residuals, quantiles) -> Coverage:
 
 def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, deployed, *,
           joint=None, fresh_residuals=None, strategies=("multiple",), modes=None,
-          v_star: SafeReturns | None = None) -> list[dict]:
+          v_star: SafeReturns | None = None, stored=None) -> list[dict]:
     """Coverage at one alpha, (a) and (b), for every member (Algorithm 1) and the ensemble of all of
     ``members`` under every calibration mode of ``modes`` (default: all of ``hjcp.safety.modes.MODES``)
     and strategy.
@@ -231,6 +225,9 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
     controller of that workflow name (``member3``, ``ensemble1-5_multiple_joint``) as ``(x_next, seed)``: each
     state and the seed of the member whose bound released pi_nom there, as the evaluate stage writes them.
     ``v_star`` gives the V* of (b)'s states; pass one ``SafeReturns`` to audits that share states.
+    ``stored(spec, alpha) -> (quantiles, n)`` reads the quantiles of a mode calibrated by rollouts (its file)
+    and the number of states behind them; without it such modes are left out. Each row's ``n_cal`` is the
+    size of the calibration set behind its quantiles, which the summary's exact tests take.
     """
     import torch
 
@@ -241,7 +238,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
     rows = []
     v_star = v_star or SafeReturns(env)
 
-    def row(spec, quantiles, fresh: Coverage | None):
+    def row(spec, quantiles, fresh: Coverage | None, n_cal: int):
         x_next, releasing = deployed(spec.name)
         index = {int(s): j for j, s in enumerate(spec.members)}
         unknown = sorted(set(int(s) for s in releasing) - set(index))
@@ -252,53 +249,132 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
         policy = replace(spec, mode=PAPER_MODE).name  # the mode has a column of its own
         out = {"policy": policy, "kind": spec.kind, "mode": spec.mode, "strategy": spec.strategy,
                "alpha": float(alpha), "target": 1 - float(alpha),
-               "q_hat": quantiles[0] if len(quantiles) == 1 else float("nan")}
+               "q_hat": quantiles[0] if len(quantiles) == 1 else float("nan"), "n_cal": int(n_cal)}
         for name, c in (("fresh", fresh), ("deployed", b)):
             low, high = c.interval if c is not None else (float("nan"), float("nan"))
             out.update({name: c.rate if c is not None else float("nan"), f"{name}_low": low, f"{name}_high": high,
                         f"{name}_n": c.n if c is not None else 0})
         rows.append(out)
 
+    modes = list(modes or MODES)
     for s in seeds:
         q = conformal_quantile(scores[s], alpha)
-        row(ControllerSpec("member", (s,)), [q], fresh_coverage(fresh_scores[s], q))
+        row(ControllerSpec("member", (s,)), [q], fresh_coverage(fresh_scores[s], q), len(scores[s]))
+    for mode in modes:
+        if mode == PAPER_MODE or not MODES[mode].for_members or stored is None:
+            continue
+        for s in seeds:
+            spec = ControllerSpec("member", (s,), mode=mode)
+            (q,), n = stored(spec, alpha)
+            row(spec, [q], fresh_coverage(fresh_scores[s], q), n)
     if len(seeds) > 1:
-        for mode in modes or MODES:
-            if MODES[mode].needs_joint and joint is None:
+        for mode in modes:
+            m = MODES[mode]
+            if (m.needs_joint and joint is None) or (m.closed_loop and stored is None):
                 continue
-            qs = MODES[mode]([scores[s] for s in seeds], joint, alpha)
+            if m.closed_loop:
+                qs, n = stored(ControllerSpec("ensemble", tuple(seeds), strategies[0], mode), alpha)
+            else:
+                qs = m([scores[s] for s in seeds], joint, alpha)
+                n = m.calibration_size([scores[s] for s in seeds], joint)
             fresh = ensemble_fresh_coverage(fresh_residuals, qs) if fresh_residuals is not None else None
             for strategy in strategies:
-                row(ControllerSpec("ensemble", tuple(seeds), strategy, mode), qs, fresh)
+                row(ControllerSpec("ensemble", tuple(seeds), strategy, mode), qs, fresh, n)
     return rows
 
 
 def audit_policies(seeds, strategies, modes) -> list[str]:
     """The workflow names of the controllers that ``audit`` reads (b) states of, in its order."""
-    from hjcp.safety.modes import MODES
+    from hjcp.safety.modes import MODES, PAPER_MODE
     from hjcp.evaluate.names import ControllerSpec
 
     names = [ControllerSpec("member", (int(s),)).name for s in seeds]
+    names += [ControllerSpec("member", (int(s),), mode=m).name for m in (modes or MODES)
+              if m != PAPER_MODE and MODES[m].for_members for s in seeds]
     if len(seeds) > 1:
         names += [ControllerSpec("ensemble", tuple(int(s) for s in seeds), st, m).name
                   for m in (modes or MODES) for st in strategies]
     return names
 
 
+TEST_LEVEL = 0.05  # family-wise, over one policy's alphas (Holm)
+TEST_POWER = 0.8
+TEST_COLUMNS = ("fresh_p", "fresh_p_holm", "deployed_p", "deployed_p_holm", "deployed_rejected",
+                "deployed_detectable")
+
+
+def coverage_tests(table, level: float = TEST_LEVEL, power: float = TEST_POWER):
+    """``table`` (audit rows, every alpha) with the exact one-sided tests of "coverage >= 1 - alpha".
+
+    Per row and kind, (a) and (b): the p-value of ``hjcp.core.inference.coverage_test`` under Lemma 1's law
+    for the row's calibration size ``n_cal``; Holm's adjustment over the alphas of one policy, mode and
+    strategy; whether (b) is rejected at family-wise ``level``; and the smallest shortfall of (b) below
+    1 - alpha that the test detects with probability ``power`` at its number of states, at Holm's strictest
+    step (``level`` over the number of alphas), so a row that is not rejected says what it could have seen."""
+    from hjcp.core.inference import coverage_test, detectable_shortfall, holm
+
+    def calibration_size(r):  # a quantile with no states behind it (a closed loop that never released) is fixed
+        return int(r.n_cal) if r.n_cal >= 1 else None
+
+    out = table.copy()
+    for kind in ("fresh", "deployed"):
+        out[f"{kind}_p"] = [
+            float("nan") if r[f"{kind}_n"] == 0 or np.isnan(r[kind]) else
+            coverage_test(int(round(r[kind] * r[f"{kind}_n"])), int(r[f"{kind}_n"]), float(r.alpha),
+                          calibration_size(r))
+            for _, r in out.iterrows()]
+        out[f"{kind}_p_holm"] = np.nan
+    for _, g in out.groupby(["policy", "mode", "strategy"], sort=False, dropna=False):
+        for kind in ("fresh", "deployed"):
+            tested = g[f"{kind}_p"].dropna()
+            if len(tested):
+                out.loc[tested.index, f"{kind}_p_holm"] = holm(tested.to_numpy())
+    out["deployed_rejected"] = out.deployed_p_holm <= level
+    k = out.groupby(["policy", "mode", "strategy"], sort=False, dropna=False).alpha.transform("size")
+    out["deployed_detectable"] = [
+        float("nan") if r.deployed_n == 0 else
+        detectable_shortfall(int(r.deployed_n), float(r.alpha), level / int(m), power, n_cal=calibration_size(r))
+        for (_, r), m in zip(out.iterrows(), k)]
+    return out
+
+
+def holds_everywhere(table) -> "pd.DataFrame":
+    """Per policy, mode and strategy: at how many alphas (b) was tested, and at how many it was rejected."""
+    t = table[table.deployed_n > 0]
+    return (t.groupby(["policy", "mode", "strategy"], sort=False, dropna=False)
+            .agg(alphas=("alpha", "size"), rejected=("deployed_rejected", "sum"))
+            .reset_index())
+
+
 def audit_markdown(table, alpha: float) -> str:
-    """The audit at one alpha: (a) and (b) with intervals, and whether each interval reaches 1 - alpha."""
+    """The audit at one alpha: (a) and (b) with intervals and their exact tests, and per policy how many
+    alphas' (b) tests reject after Holm."""
     rows = table[np.isclose(table.alpha, alpha)]
+    n_alphas = table.alpha.nunique()
     lines = [f"Coverage of the bound that released pi_nom, alpha = {alpha:g} (target {1 - alpha:g}); 95% Wilson "
              "intervals. (a) fresh calibration-like states (an ensemble's: its own q = 0 rollouts, every bound at "
-             "once); (b) one deployed x_next per trial where pi_nom acted, the releasing member's bound.", "",
-             "| policy | mode | (a) fresh | (b) deployed | (b) states | (b) reaches 1 - alpha |",
-             "|---|---|---|---|---|---|"]
+             "once); (b) one deployed x_next per trial where pi_nom acted, the releasing member's bound. p: the "
+             "one-sided exact test of coverage >= 1 - alpha (Lemma 1's beta-binomial law for the calibration set "
+             f"of n_cal states), Holm-adjusted over the {n_alphas} alphas of each policy; rejected at "
+             f"family-wise {TEST_LEVEL:g}. Detectable: the shortfall of (b) that the test finds with "
+             f"{TEST_POWER:.0%} power at Holm's strictest step.", "",
+             "| policy | mode | (a) fresh | (a) p (Holm) | (b) deployed | (b) states | (b) p (Holm) | (b) verdict "
+             "| detectable |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows.itertuples():
         fresh = "-" if np.isnan(r.fresh) else f"{r.fresh:.3f} [{r.fresh_low:.3f}, {r.fresh_high:.3f}]"
+        fresh_p = "-" if np.isnan(r.fresh_p_holm) else f"{r.fresh_p_holm:.3g}"
         if r.deployed_n == 0:  # pi_nom never acted: no bound released it, so there is nothing to audit
-            deployed, reaches = "-", "no nominal step"
+            deployed, p, verdict, detectable = "-", "-", "no nominal step", "-"
         else:
             deployed = f"{r.deployed:.3f} [{r.deployed_low:.3f}, {r.deployed_high:.3f}]"
-            reaches = "yes" if r.deployed_high >= r.target else f"no (by {r.target - r.deployed_high:.3f})"
-        lines.append(f"| {r.policy} | {r.mode} | {fresh} | {deployed} | {int(r.deployed_n)} | {reaches} |")
+            p = f"{r.deployed_p_holm:.3g}"
+            verdict = "rejected" if r.deployed_rejected else "not rejected"
+            detectable = "-" if np.isnan(r.deployed_detectable) else f"{r.deployed_detectable:.3f}"
+        lines.append(f"| {r.policy} | {r.mode} | {fresh} | {fresh_p} | {deployed} | {int(r.deployed_n)} | {p} "
+                     f"| {verdict} | {detectable} |")
+    lines += ["", "Over every alpha: the alphas at which (b)'s test rejects coverage >= 1 - alpha after Holm.", "",
+              "| policy | mode | strategy | alphas tested | rejected |", "|---|---|---|---|---|"]
+    for r in holds_everywhere(table).itertuples():
+        strategy = r.strategy if isinstance(r.strategy, str) and r.strategy else "-"
+        lines.append(f"| {r.policy} | {r.mode} | {strategy} | {int(r.alphas)} | {int(r.rejected)} |")
     return "\n".join(lines) + "\n"

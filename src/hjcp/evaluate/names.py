@@ -2,6 +2,8 @@
 
 * ``nominal``: pi_nom alone;
 * ``member3``: Algorithm 1 with the member of seed 3;
+* ``member3_closed_loop``: the same in a calibration mode that also
+  calibrates one member (``Mode.for_members``);
 * ``ensemble1-5_multiple``: Algorithm 2 over seeds 1..5 (``1+3+5`` for a
   subset that is not a range) with the ``multiple`` strategy, each member
   calibrated on its own (the paper's ``per_member`` mode);
@@ -18,11 +20,11 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from hjcp.safety.modes import MODES, PAPER_MODE, suffix, suffix_pattern
+from hjcp.safety.modes import MODES, PAPER_MODE, member_suffix_pattern, suffix, suffix_pattern
 from hjcp.safety.strategies import pattern as strategy_pattern
 
-CONTROLLER_PATTERN = (rf"nominal|member\d+|ensemble\d+(?:(?:-|\+)\d+)*_(?:{strategy_pattern()})"
-                      rf"(?:_(?:{suffix_pattern()}))?")
+CONTROLLER_PATTERN = (rf"nominal|member\d+(?:_(?:{member_suffix_pattern()}))?"
+                      rf"|ensemble\d+(?:(?:-|\+)\d+)*_(?:{strategy_pattern()})(?:_(?:{suffix_pattern()}))?")
 
 
 def _ensemble_name(name: str):
@@ -43,7 +45,7 @@ class ControllerSpec:
         if self.kind == "nominal":
             return "nominal"
         if self.kind == "member":
-            return f"member{self.members[0]}"
+            return f"member{self.members[0]}{suffix(self.mode)}"
         return f"ensemble{subset_label(self.members)}_{self.configuration}"
 
     @property
@@ -54,6 +56,15 @@ class ControllerSpec:
     @property
     def members_label(self) -> str:
         return subset_label(self.members) if self.members else ""
+
+    @property
+    def quantile_owner(self) -> str:
+        """The name under which a mode other than the paper's keeps this controller's quantiles, one file per
+        alpha: ``member3_closed_loop``, ``ensemble1-5_joint`` (an ensemble's serve every strategy)."""
+        if self.mode == PAPER_MODE:
+            raise ValueError(f"{self.name}: the paper's mode keeps one quantile file per member")
+        what = f"member{self.members[0]}" if self.kind == "member" else f"ensemble{self.members_label}"
+        return f"{what}_{self.mode}"
 
     @property
     def quantiles_per_member(self) -> bool:
@@ -103,13 +114,15 @@ def parse_subset(label: str | Sequence[int]) -> tuple[int, ...]:
 def parse_controller(name: str) -> ControllerSpec:
     if name == "nominal":
         return ControllerSpec("nominal")
-    if re.fullmatch(r"member\d+", name):
-        return ControllerSpec("member", (int(name[len("member"):]),))
+    member = re.fullmatch(rf"member(?P<seed>\d+)(?:_(?P<mode>{member_suffix_pattern()}))?", name)
+    if member:
+        return ControllerSpec("member", (int(member["seed"]),), mode=member["mode"] or PAPER_MODE)
     match = _ensemble_name(name)
     if match:
         return ControllerSpec("ensemble", parse_subset(match["subset"]), match["strategy"],
                               match["mode"] or PAPER_MODE)
-    raise ValueError(f"controller {name!r}: expected 'nominal', 'member<seed>', 'ensemble<subset>_<strategy>' or "
+    raise ValueError(f"controller {name!r}: expected 'nominal', 'member<seed>', 'member<seed>_<mode>', "
+                     f"'ensemble<subset>_<strategy>' or "
                      f"'ensemble<subset>_<strategy>_<mode>' (modes: {suffix_pattern().replace('|', ', ')})")
 
 

@@ -1,10 +1,13 @@
-"""Every ensemble of two or more members against its own members, at one alpha (issue: all 26 subsets).
+"""Every ensemble of two or more members against its own members, at one alpha (all 26 subsets of five).
 
-For each subset, each calibration mode (``hjcp.safety.modes.MODES``) and each strategy, Algorithm 2
-runs on the evaluation trials that the member cells use (common random numbers). ``compare`` then sets each
-ensemble against its members' mean and against its best member, chosen by Table 2's rule on the disjoint
-selection stream, and marks it *no worse* when its violation's upper 95% bound is at most the best member's
-and its success is at least the best member's less ``SUCCESS_SLACK``.
+For each subset, each calibration mode computed from scores (``hjcp.safety.modes.score_modes``) and each
+strategy, Algorithm 2 runs on the evaluation trials that the member cells use (common random numbers), and
+each trial's outcome is kept. ``compare`` then sets each ensemble against its members' mean and against its
+best member, chosen by Table 2's rule on the disjoint selection stream, with a paired test on the shared
+trials: the ensemble is *non-inferior* when both exact tests of ``hjcp.core.inference.paired_noninferiority``
+reject "worse by the margin or more" (its violation rate against the member's plus ``margins["violation"]``,
+its failure to succeed against the member's plus ``margins["success"]``), after Holm's adjustment over every
+subset, mode and strategy of the table.
 """
 
 from __future__ import annotations
@@ -17,7 +20,8 @@ import pandas as pd
 
 from hjcp.core.conformal import wilson_interval
 
-SUCCESS_SLACK = 0.02
+MARGINS = {"violation": 0.005, "success": 0.01}  # the config's subsets.margins by default
+FAMILY_LEVEL = 0.05
 
 
 def all_subsets(seeds: Sequence[int], min_size: int = 2) -> list[tuple[int, ...]]:
@@ -49,9 +53,24 @@ def _rates(prefix: str, k_violated: int, k_success: int, n: int) -> dict:
             f"{prefix}success": k_success / n, f"{prefix}success_low": s_lo, f"{prefix}success_high": s_hi}
 
 
+def trial_bits(flags) -> str:
+    """Per-trial booleans as one string of 0s and 1s, trial 0 first: how a subsets row keeps its outcomes."""
+    return "".join("1" if bool(f) else "0" for f in flags)
+
+
+def read_bits(text: str) -> np.ndarray:
+    if not isinstance(text, str) or set(text) - {"0", "1"}:
+        raise ValueError(f"per-trial outcomes must be a string of 0s and 1s, got {str(text)[:40]!r}")
+    return np.frombuffer(text.encode(), dtype=np.uint8) == ord("1")
+
+
 def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0, *, strategies, modes,
-                     n_joint: int, joint_seed: int = 0) -> pd.DataFrame:
-    """One row per (subset, mode, strategy): Algorithm 2's violation and success on the trials ``x0``."""
+                     n_joint: int, joint_seed: int = 0, joints: dict | None = None, horizon: int | None = None
+                     ) -> pd.DataFrame:
+    """One row per (subset, mode, strategy): Algorithm 2's violation and success on the trials ``x0``, and
+    each trial's outcome (``violated_trials``, ``success_trials``: ``trial_bits``). ``joints`` gives the
+    JointCalibration of a subset (by its tuple of seeds) that has one already, so that an ensemble is
+    calibrated jointly once in a run; the others get ``n_joint`` states of their own."""
     import torch
 
     from hjcp.safety.modes import MODES, joint_calibration, residuals
@@ -64,14 +83,14 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
     device = x0.device
     for subset in subsets:
         ensemble = [members[s] for s in subset]
-        joint = None
-        if any(MODES[mode].needs_joint for mode in modes):  # the registry says which modes need it
+        joint = (joints or {}).get(tuple(subset))
+        if joint is None and any(MODES[mode].needs_joint for mode in modes):  # the registry says which need it
             label_key = sum(1 << int(s) for s in subset)  # one joint-calibration stream per subset
             joint = joint_calibration(residuals(env, ensemble, n_joint,
                                                 initial_generator=stream("subset-joint", joint_seed, label_key,
                                                                          device=device),
                                                 pick_generator=stream("subset-joint-pick", joint_seed, label_key,
-                                                                      device=device)))
+                                                                      device=device), horizon=horizon))
         for mode in modes:
             qs = MODES[mode]([scores[s] for s in subset], joint, alpha)
             for strategy in strategies:
@@ -80,53 +99,86 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
                 n = len(out)
                 rows.append({"subset": subset_label(subset), "size": len(subset), "mode": mode, "strategy": strategy,
                              "alpha": float(alpha), "trials": n,
-                             **_rates("", int(out.violated.sum()), int(out.success.sum()), n)})
+                             **_rates("", int(out.violated.sum()), int(out.success.sum()), n),
+                             "violated_trials": trial_bits(out.violated.tolist()),
+                             "success_trials": trial_bits(out.success.tolist())})
     return pd.DataFrame(rows)
 
 
 def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells: pd.DataFrame,
-            max_violation: float) -> pd.DataFrame:
+            max_violation: float, margins: dict | None = None, level: float = FAMILY_LEVEL) -> pd.DataFrame:
     """Each ensemble row with its members' mean, its best member (Table 2's rule on the selection stream, both
-    rates read from the evaluation cells) and whether it is no worse than that member."""
-    from hjcp.evaluate.names import parse_subset
+    rates read from the evaluation cells) and the paired non-inferiority tests against that member."""
+    from hjcp.core.inference import holm, noninferiority_p_value, paired_noninferiority
     from hjcp.evaluate.cells import summarize
+    from hjcp.evaluate.names import parse_subset
     from hjcp.evaluate.quality import best_member
 
+    margins = {**MARGINS, **(margins or {})}
     members = {r.controller: r for r in summarize(member_cells).itertuples()}
+    per_trial = {name: cell.sort_values("trial") for name, cell in member_cells.groupby("controller")}
     chosen_on = summarize(selection_cells).set_index("controller")
     out = []
     for r in ensembles.itertuples(index=False):
         names = [f"member{s}" for s in parse_subset(r.subset)]
         best = members[best_member(chosen_on.loc[names].reset_index(), max_violation)]
-        row = r._asdict()
+        trials = per_trial[best.controller]
+        if len(trials) != r.trials or list(trials.trial) != list(range(int(r.trials))):
+            raise ValueError(f"{r.subset}: its {r.trials} trials are not the best member's "
+                             f"{len(trials)} trials 0..{len(trials) - 1}")
+        row = {k: v for k, v in r._asdict().items() if k not in ("violated_trials", "success_trials")}
         row["mean_violation"] = float(np.mean([members[n].violation_rate for n in names]))
         row["mean_success"] = float(np.mean([members[n].success_rate for n in names]))
         row["best_member"] = best.controller
         row.update({f"best_{k}": getattr(best, f"{k}_rate") for k in ("violation", "success")})
         row.update(best_violation_low=best.violation_low, best_violation_high=best.violation_high,
                    best_success_low=best.success_low, best_success_high=best.success_high)
-        row["no_worse"] = bool(r.violation_high <= best.violation_high and r.success >= best.success_rate - SUCCESS_SLACK)
+        tests = {"violation": paired_noninferiority(read_bits(r.violated_trials), trials.violated.to_numpy(bool),
+                                                    margins["violation"]),
+                 "success": paired_noninferiority(~read_bits(r.success_trials), ~trials.success.to_numpy(bool),
+                                                  margins["success"])}
+        for event, t in tests.items():
+            sign = 1 if event == "violation" else -1  # success differences as ensemble - member, not failures
+            low, high = sorted((sign * t.low, sign * t.high))
+            row.update({f"{event}_difference": sign * t.difference, f"{event}_difference_low": low,
+                        f"{event}_difference_high": high, f"{event}_margin": t.margin,
+                        f"{event}_discordant": f"{t.worse}/{t.better}", f"{event}_p": t.p_value})
+        row["noninferiority_p"] = noninferiority_p_value(list(tests.values()))
         out.append(row)
-    return pd.DataFrame(out)
+    table = pd.DataFrame(out)
+    table["noninferiority_p_holm"] = holm(table.noninferiority_p.to_numpy()) if len(table) else []
+    table["non_inferior"] = table.noninferiority_p_holm <= level
+    return table
 
 
 def summary_markdown(table: pd.DataFrame) -> str:
-    """Per mode and strategy: how many subsets are no worse than their best member, and the rows."""
+    """Per mode and strategy: how many subsets are non-inferior to their best member after Holm, and the rows
+    with each difference's exact 95% interval and p-value."""
     first = table.iloc[0]
+    v_margin, s_margin = float(first.violation_margin), float(first.success_margin)
     lines = [f"All {table.subset.nunique()} ensembles of two or more members at alpha = {first.alpha:g}, "
-             f"{int(first.trials)} trials each (95% Wilson intervals). No worse: violation's upper bound <= the best "
-             f"member's and success >= the best member's - {SUCCESS_SLACK:g}; the best member is chosen by Table 2's "
-             "rule on the selection stream.", "",
-             "| mode | strategy | no worse than the best member | lower violation than the member mean |",
-             "|---|---|---|---|"]
+             f"{int(first.trials)} trials each, paired with their best member on the same trials (the best member "
+             "chosen by Table 2's rule on the selection stream). Differences are ensemble minus member with exact "
+             "95% intervals; discordant: trials bad for the ensemble only / for the member only. Non-inferior: the "
+             f"exact paired tests reject a violation rate higher by {v_margin:g} or more and a success rate lower "
+             f"by {s_margin:g} or more (intersection-union: p is the larger of the two), at family-wise "
+             f"{FAMILY_LEVEL:g} after Holm over all {len(table)} rows.", "",
+             "| mode | strategy | non-inferior after Holm | smallest Holm p | violation below the best member's "
+             "| lower violation than the member mean |", "|---|---|---|---|---|---|"]
     for (mode, strategy), g in table.groupby(["mode", "strategy"], sort=False):
-        lines.append(f"| {mode} | {strategy} | {int(g.no_worse.sum())} of {len(g)} "
+        lines.append(f"| {mode} | {strategy} | {int(g.non_inferior.sum())} of {len(g)} "
+                     f"| {g.noninferiority_p_holm.min():.3g} "
+                     f"| {int((g.violation < g.best_violation).sum())} of {len(g)} "
                      f"| {int((g.violation < g.mean_violation).sum())} of {len(g)} |")
-    lines += ["", "| subset | mode | strategy | violation | success | best member | its violation | its success "
-              "| no worse |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += ["", "| subset | mode | strategy | violation | best member | its violation | violation difference "
+              "(discordant) | p | success | its success | success difference (discordant) | p | Holm p "
+              "| non-inferior |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table.itertuples():
-        lines.append(f"| {r.subset} | {r.mode} | {r.strategy} | {r.violation:.3f} [{r.violation_low:.3f}, "
-                     f"{r.violation_high:.3f}] | {r.success:.3f} | {r.best_member} | {r.best_violation:.3f} "
-                     f"[{r.best_violation_low:.3f}, {r.best_violation_high:.3f}] | {r.best_success:.3f} "
-                     f"| {'yes' if r.no_worse else 'no'} |")
+        lines.append(
+            f"| {r.subset} | {r.mode} | {r.strategy} | {r.violation:.3f} | {r.best_member} | {r.best_violation:.3f} "
+            f"| {r.violation_difference:+.3f} [{r.violation_difference_low:+.3f}, {r.violation_difference_high:+.3f}] "
+            f"({r.violation_discordant}) | {r.violation_p:.3g} | {r.success:.3f} | {r.best_success:.3f} "
+            f"| {r.success_difference:+.3f} [{r.success_difference_low:+.3f}, {r.success_difference_high:+.3f}] "
+            f"({r.success_discordant}) | {r.success_p:.3g} | {r.noninferiority_p_holm:.3g} "
+            f"| {'yes' if r.non_inferior else 'no'} |")
     return "\n".join(lines) + "\n"

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from hjcp.artifacts import (artifact_error, read_cells, read_certificate, read_joint_residuals, read_quantile,
-                            read_scores, read_table, write_csv, write_csv_markdown, write_json)
+from hjcp.artifacts import (read_cells, read_certificate, read_joint_residuals,
+                            read_quantile, read_scores, write_csv, write_csv_markdown, write_json)
 from hjcp.core.device import pin_torch
 
 
@@ -62,7 +62,7 @@ def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int |
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} calibration states, mean score {table.score.mean():.4f}")
     if fresh_csv is not None:
-        _write_fresh(member, fresh_csv, seed=seed, n_fresh=n_fresh, env=env)
+        _write_fresh(member, fresh_csv, seed=seed, n_fresh=n_fresh, env=env, horizon=horizon)
 
 
 def quantile_job(calibration_csv, out_json, *, seed: int, alpha: float, n_cal: int | None = None) -> None:
@@ -234,18 +234,18 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
 
 # -- coverage audit ------------------------------------------------------------------------------
 
-def _write_fresh(member, out_csv, *, seed: int, n_fresh: int, env: dict) -> None:
+def _write_fresh(member, out_csv, *, seed: int, n_fresh: int, env: dict, horizon: int | None = None) -> None:
     """Fresh calibration-like states of one member (their own streams) and their scores: coverage kind (a)."""
     from hjcp.safety.calibration import COVERAGE_STREAMS, calibrate_seeded
     from hjcp.systems import make_env
 
-    table = calibrate_seeded(make_env(env), member, n_fresh, seed, streams=COVERAGE_STREAMS)
+    table = calibrate_seeded(make_env(env), member, n_fresh, seed, horizon=horizon, streams=COVERAGE_STREAMS)
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} fresh calibration-like states")
 
 
 def joint_residuals_job(members: Sequence[str], out_csv, *, seeds, n_cal: int, n_fresh: int, env: dict,
-                        device: str) -> None:
+                        device: str, horizon: int | None = None) -> None:
     """An ensemble's residuals ``V_j - V*_j`` at its own q = 0 switching states: ``n_cal`` for the joint
     calibration mode and ``n_fresh`` fresh ones for its coverage (a); one column ``r<seed>`` per member."""
     from hjcp.core.device import resolve_device
@@ -255,7 +255,7 @@ def joint_residuals_job(members: Sequence[str], out_csv, *, seeds, n_cal: int, n
 
     device = resolve_device(device)
     loaded = [load_member(p, device) for p in members]
-    write_csv(out_csv, residual_table(make_env(env), loaded, seeds, n_cal, n_fresh, device))
+    write_csv(out_csv, residual_table(make_env(env), loaded, seeds, n_cal, n_fresh, device, horizon=horizon))
 
 
 def _joint_calibration_for(mode: str, joint_csv, seeds):
@@ -266,53 +266,6 @@ def _joint_calibration_for(mode: str, joint_csv, seeds):
     if not calibration_mode(mode).needs_joint:
         return None
     return joint_calibration(read_joint_residuals(joint_csv, seeds)["calibration"])
-
-
-def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
-                       deployed, outs, *, seeds, strategies, modes=None, n_cal=None, env: dict, device: str,
-                       declared=None) -> None:
-    """The coverage audit at every alpha of ``outs`` (alpha -> its output file; ``hjcp.evaluate.coverage.audit``):
-    members, and the full ensemble in every mode. ``deployed`` maps each alpha to policy -> the (b) states that
-    the policy's evaluate job wrote, for every policy of ``hjcp.evaluate.coverage.audit_policies``. One
-    ``SafeReturns`` serves every alpha, so each member's V* of a state is computed once."""
-    from hjcp.core.device import resolve_device
-    from hjcp.evaluate.coverage import SafeReturns, audit, audit_policies, deployment_columns, deployment_from_frame
-    from hjcp.safety.modes import joint_calibration
-    from hjcp.learn.member import load_member
-    from hjcp.systems import make_env
-
-    device = resolve_device(device)
-    environment = make_env(env)
-    policies = audit_policies(seeds, strategies, modes)
-    alphas = _same_alphas("the coverage audit", outs=outs, deployed=deployed)
-    missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas}
-    missing = {a: names for a, names in missing.items() if names}
-    if missing:
-        raise ValueError(f"the coverage audit has no deployment states of {missing} (alpha -> policies)")
-    check_declared([*members, *calibrations, *fresh, joint_csv, *outs.values(),
-                    *(deployed[a][p] for a in alphas for p in policies)], declared, "the coverage audit")
-    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
-    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
-    fresh_scores = {int(s): read_scores(p, rule="calibrate") for s, p in zip(seeds, fresh)}
-    parts = read_joint_residuals(joint_csv, seeds)
-    joint = joint_calibration(parts["calibration"])
-    v_star = SafeReturns(environment)
-    for alpha in alphas:
-        paths, out_csv = deployed[alpha], outs[alpha]
-
-        def states_of(name, paths=paths):
-            frame = read_table(paths[name], deployment_columns(environment.state_dim), "evaluate")
-            try:
-                return deployment_from_frame(frame, environment.state_dim, device)
-            except ValueError as exc:  # a value that is not a number
-                raise artifact_error(paths[name], str(exc), "evaluate") from exc
-
-        rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
-                     fresh_residuals=parts["fresh"], strategies=strategies, modes=modes, v_star=v_star)
-        write_csv(out_csv, pd.DataFrame(rows))
-        print(f"alpha {alpha:g}:")
-        print(pd.DataFrame(rows).round(4).to_string(index=False))
-    print(f"V* of {v_star.computed} states for {v_star.asked} (b) states")
 
 
 # -- risk-controlled alpha -----------------------------------------------------------------------
@@ -355,32 +308,6 @@ def risk_jobs(plan: dict, outs: Sequence[str], *, inputs: Sequence[str] | None =
                                                                            for q in qs)]], inputs, "risk control")
     for (policy, entry), out_csv in zip(plan.items(), outs):
         risk_job(policy, entry["members"], entry["quantiles"], entry["cells"], out_csv, **options)
-
-
-# -- every subset ----------------------------------------------------------------------------------
-
-def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, last: int,
-                     alpha: float, trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None,
-                     n_cal=None, env: dict, device: str) -> None:
-    """Algorithm 2 for every subset of ``size`` of the members ``seeds`` whose highest seed is ``last``
-    (``hjcp.evaluate.subsets.subsets_of_job``), in every mode and strategy, on the evaluation trials."""
-    from hjcp.core.device import resolve_device
-    from hjcp.safety.modes import MODES
-    from hjcp.evaluate.trials import TrialSet
-    from hjcp.learn.member import load_member
-    from hjcp.evaluate.subsets import evaluate_subsets, subsets_of_job
-    from hjcp.systems import make_env
-
-    device = resolve_device(device)
-    environment = make_env(env)
-    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
-    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
-    chosen = subsets_of_job(seeds, size, last)
-    x0 = TrialSet.evaluation(evaluation_seed, trials).initial_states(environment, device)
-    table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
-                             modes=list(modes or MODES), n_joint=n_joint)
-    write_csv(out_csv, table)
-    print(table.round(4).to_string(index=False))
 
 
 def stem(path: str) -> str:

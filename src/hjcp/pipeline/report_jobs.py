@@ -14,11 +14,25 @@ from hjcp.artifacts import read_cells, read_certificate, read_quantile, read_sco
 # -- our tables -------------------------------------------------------------------------------
 
 def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> None:
-    from hjcp.evaluate.coverage import AUDIT_COLUMNS, audit_markdown
+    from hjcp.evaluate.coverage import AUDIT_COLUMNS, audit_markdown, coverage_tests
 
     table = pd.concat([read_table(p, AUDIT_COLUMNS, "coverage_audit") for p in inputs], ignore_index=True)
     table = table.sort_values(["alpha", "kind", "policy", "mode"], kind="stable", ignore_index=True)
+    table = coverage_tests(table)
     markdown = audit_markdown(table, alpha)
+    write_csv_markdown(out_stem, table, markdown)
+    print(markdown)
+
+
+def deployment_table_job(cells: Sequence[str], coverage_csv, out_stem, *, alpha: float, margins: dict,
+                         trials=None) -> None:
+    """Every member and the full ensemble in every mode at one alpha (``hjcp.report.deployment``)."""
+    from hjcp.evaluate.coverage import AUDIT_COLUMNS, TEST_COLUMNS
+    from hjcp.report.deployment import deployment_markdown, deployment_table
+
+    coverage = read_table(coverage_csv, (*AUDIT_COLUMNS, *TEST_COLUMNS), "coverage_summary")
+    table = deployment_table(read_cells(cells, trials), coverage, alpha, margins)
+    markdown = deployment_markdown(table, margins)
     write_csv_markdown(out_stem, table, markdown)
     print(markdown)
 
@@ -37,17 +51,19 @@ def risk_table_job(inputs: Sequence[str], out_stem) -> None:
 
 
 SUBSET_COLUMNS = ("subset", "size", "mode", "strategy", "alpha", "trials", "violation", "violation_low",
-                  "violation_high", "success", "success_low", "success_high")
+                  "violation_high", "success", "success_low", "success_high", "violated_trials", "success_trials")
 
 
 def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], selection_cells: Sequence[str], out_stem,
-                      figure_stem, *, max_violation: float, trials=None) -> None:
+                      figure_stem, *, max_violation: float, margins=None, trials=None) -> None:
     """All subsets against their members (csv, md) and the figure."""
     from hjcp.report import figures
     from hjcp.evaluate.names import parse_subset
     from hjcp.evaluate.subsets import compare, summary_markdown
 
-    ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells") for p in inputs], ignore_index=True)
+    ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells", dtype={"violated_trials": str,
+                                                                                "success_trials": str})
+                           for p in inputs], ignore_index=True)
     # The jobs split the subsets by size and highest seed; the table lists them by size, then in order.
     def by_size_then_seeds(label):
         seeds = parse_subset(label)
@@ -55,7 +71,8 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
 
     ensembles = ensembles.sort_values("subset", key=lambda labels: labels.map(by_size_then_seeds), kind="stable",
                                       ignore_index=True)
-    table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation)
+    table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation,
+                    margins)
     markdown = summary_markdown(table)
     write_csv_markdown(out_stem, table, markdown)
     figures.save(figures.subsets(table), figure_stem)

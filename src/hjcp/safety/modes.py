@@ -6,14 +6,22 @@ Calibrated one by one at alpha (the paper's mode), each bound holds with
 probability >= 1 - alpha, and all of them together only with >= 1 - M alpha.
 
 * ``per_member``: the paper; member j at alpha on its own calibration set.
-* ``bonferroni``: member j at alpha / M on its own set: all M bounds hold
-  together with probability >= 1 - alpha (a union bound).
+* ``bonferroni``: member j at alpha / M on the ensemble's own q = 0 switching
+  states (the joint mode's calibration split, every state of it): all M bounds
+  hold together with probability >= 1 - alpha there (a union bound, which needs
+  the M bounds to be calibrated on one distribution; each member's own set
+  would give M distributions and no joint statement).
 * ``joint``: one set of states from the ensemble's own q = 0 switching
   rollouts; each member's residual ``r_j = V_j - V*_j`` (V* from its own
   pi_safe); scales ``sigma_j`` fixed on a first split; on the second, one score
   per state ``s = max(0, max_j r_j / sigma_j)`` and one quantile q_hat at alpha.
   Every bound ``V_j - sigma_j q_hat`` then holds simultaneously with
   probability >= 1 - alpha for a state drawn like the calibration states.
+* ``closed_loop``: calibrated on the states at which the deployed filter itself
+  releases pi_nom, by a fixed-point iteration (``hjcp.safety.closed_loop``);
+  for one member (Algorithm 1) and for the ensemble, whose multiplier scales
+  the joint mode's sigma_j. Its quantiles come from rollouts, so a job of
+  their own computes them (``closed_loop_record``) and the others read them.
 
 Every mode ends in one quantile per member, so Algorithm 2 runs unchanged.
 """
@@ -41,6 +49,14 @@ class JointCalibration:
 
     sigma: np.ndarray
     scores: np.ndarray
+    residuals: np.ndarray | None = None  # (n, M) V_j - V*_j at every state of the calibration split
+
+    def bonferroni(self, alpha: float) -> list[float]:
+        """Each member at alpha / M on the calibration split's states: ``max(0, r_j)``'s conformal quantile."""
+        if self.residuals is None:
+            raise ValueError("this JointCalibration keeps no residuals; build it with joint_calibration")
+        m = self.residuals.shape[1]
+        return [float(conformal_quantile(np.maximum(0.0, self.residuals[:, j]), alpha / m)) for j in range(m)]
 
     def quantiles(self, alpha: float) -> list[float]:
         q = conformal_quantile(self.scores, alpha)
@@ -62,7 +78,8 @@ def residuals(env, members: Sequence, n: int, *, initial_generator: torch.Genera
         return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
 
 
-def residual_table(env, members: Sequence, seeds: Sequence[int], n_cal: int, n_fresh: int, device="cpu"):
+def residual_table(env, members: Sequence, seeds: Sequence[int], n_cal: int, n_fresh: int, device="cpu",
+                   horizon: int | None = None):
     """An ensemble's residuals at its own q = 0 switching states, as a ``joint_residuals`` file holds them:
     ``n_cal`` rows of split ``calibration`` (the joint mode's) and ``n_fresh`` of split ``fresh`` (coverage (a)),
     each from streams of its own; one column ``r<seed>`` per member."""
@@ -73,7 +90,7 @@ def residual_table(env, members: Sequence, seeds: Sequence[int], n_cal: int, n_f
     frames = []
     for split, n, key in (("calibration", n_cal, "joint"), ("fresh", n_fresh, "coverage-joint")):
         r = residuals(env, members, n, initial_generator=stream(f"{key}-calibration", 0, device=device),
-                      pick_generator=stream(f"{key}-pick", 0, device=device)).double().cpu().numpy()
+                      pick_generator=stream(f"{key}-pick", 0, device=device), horizon=horizon).double().cpu().numpy()
         frames.append(pd.DataFrame({"split": split, **{f"r{s}": r[:, j] for j, s in enumerate(seeds)}}))
     return pd.concat(frames, ignore_index=True)
 
@@ -88,13 +105,26 @@ def joint_calibration(r, scale_share: float = 0.5) -> JointCalibration:
     r = r.double().cpu().numpy() if hasattr(r, "cpu") else np.asarray(r, dtype=np.float64)
     sigma = np.maximum(r[:k].std(axis=0), 1e-6)
     scores = np.maximum(0.0, (r[k:] / sigma).max(axis=1))
-    return JointCalibration(sigma=sigma, scores=scores)
+    return JointCalibration(sigma=sigma, scores=scores, residuals=r)
 
 
 def _joint(scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: float) -> list[float]:
     if joint is None:
         raise ValueError("the joint mode needs a JointCalibration of the ensemble's own states")
     return joint.quantiles(alpha)
+
+
+def _bonferroni(scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: float) -> list[float]:
+    if joint is None:
+        raise ValueError("the bonferroni mode needs a JointCalibration of the ensemble's own states")
+    if joint.residuals.shape[1] != len(scores):
+        raise ValueError(f"the joint calibration holds {joint.residuals.shape[1]} members, not {len(scores)}")
+    return joint.bonferroni(alpha)
+
+
+def _from_rollouts(scores, joint, alpha):
+    raise ValueError("closed-loop quantiles come from rollouts of the deployed filter "
+                     "(hjcp.safety.closed_loop.closed_loop_calibration), not from scores; read its quantile file")
 
 
 @dataclass(frozen=True)
@@ -105,6 +135,11 @@ class Mode:
     description: str
     quantiles: Callable[[Sequence[np.ndarray], JointCalibration | None, float], list[float]]
     needs_joint: bool  # calibrated on the ensemble's own states (a JointCalibration), not the members' sets
+    closed_loop: bool = False  # calibrated by rollouts of the deployed filter, in a job of its own
+    for_members: bool = False  # also calibrates a single member (Algorithm 1), as ``member3_<mode>``
+    # How many exchangeable scores stand behind the quantiles (Lemma 1's n); the members' sets by default
+    calibration_size: Callable[[Sequence[np.ndarray], JointCalibration | None], int] = \
+        lambda scores, joint: len(scores[0])
 
     def __call__(self, scores: Sequence[np.ndarray], joint: JointCalibration | None, alpha: float) -> list[float]:
         return self.quantiles(scores, joint, alpha)
@@ -118,10 +153,13 @@ PAPER_MODE = "per_member"
 MODES: Mapping[str, Mode] = {m.name: m for m in (
     Mode(PAPER_MODE, "the paper: each member at alpha on its own calibration set",
          lambda scores, joint, alpha: [conformal_quantile(s, alpha) for s in scores], False),
-    Mode("bonferroni", "each member at alpha / M on its own set: all M bounds hold together w.p. >= 1 - alpha",
-         lambda scores, joint, alpha: [conformal_quantile(s, alpha / len(scores)) for s in scores], False),
+    Mode("bonferroni", "each member at alpha / M on the ensemble's own switching states: all M bounds hold "
+         "together w.p. >= 1 - alpha there", _bonferroni, True,
+         calibration_size=lambda scores, joint: len(joint.residuals)),
     Mode("joint", "one max-of-scaled-residuals score on the ensemble's own switching states, one quantile",
-         _joint, True),
+         _joint, True, calibration_size=lambda scores, joint: len(joint.scores)),
+    Mode("closed_loop", "calibrated on the states where the deployed filter releases pi_nom, at the threshold "
+         "it deploys (a fixed point)", _from_rollouts, True, closed_loop=True, for_members=True),
 )}
 
 
@@ -147,6 +185,21 @@ def suffix_pattern() -> str:
     return "|".join(name for name in MODES if name != PAPER_MODE)
 
 
+def member_suffix_pattern() -> str:
+    """The alternatives of the suffixes a single member's controller name may carry (``member3_closed_loop``)."""
+    return "|".join(name for name, m in MODES.items() if m.for_members and name != PAPER_MODE)
+
+
+def score_modes(names) -> list[str]:
+    """Of ``names``, in the registry's order, the modes computed from scores alone (no rollouts of their own)."""
+    return [name for name in ordered(names) if not MODES[name].closed_loop]
+
+
+def member_modes(names) -> list[str]:
+    """Of ``names``, the modes other than the paper's that also calibrate a single member."""
+    return [name for name in ordered(names) if MODES[name].for_members and name != PAPER_MODE]
+
+
 def config_problems(config: dict) -> list[str]:
     """What in a validated config names a mode this registry lacks, one message per problem."""
     modes = config["evaluation"].get("modes", [PAPER_MODE])
@@ -165,6 +218,8 @@ def quantile_record(name: str, seeds: Sequence[int], scores: Sequence[np.ndarray
     from hjcp.artifacts import q_hat_json
 
     m = mode(name)
+    if m.closed_loop:
+        raise ValueError(f"mode {name!r} is calibrated by rollouts: write its record with closed_loop_record")
     if len(scores) != len(seeds):
         raise ValueError(f"{len(seeds)} seeds but {len(scores)} score sets")
     qs = m(scores, joint, float(alpha))  # a mode that needs a JointCalibration refuses None itself
@@ -175,3 +230,21 @@ def quantile_record(name: str, seeds: Sequence[int], scores: Sequence[np.ndarray
     else:
         record["n_cal"] = [int(len(s)) for s in scores]
     return record
+
+
+def closed_loop_record(name: str, seeds: Sequence[int], scales: Sequence[float], calibration, alpha: float) -> dict:
+    """A closed-loop calibration (``hjcp.safety.closed_loop.ClosedLoopCalibration``) as its quantile file stores
+    it: member j's quantile is ``scales[j] * q_hat``, and the iterates that led there."""
+    from hjcp.artifacts import q_hat_json
+
+    if not mode(name).closed_loop:
+        raise ValueError(f"mode {name!r} is not calibrated by rollouts")
+    if len(scales) != len(seeds):
+        raise ValueError(f"{len(seeds)} seeds but {len(scales)} scales")
+    return {"mode": name, "alpha": float(alpha), "seeds": [int(s) for s in seeds],
+            "q_hat": {str(int(s)): q_hat_json(float(c) * calibration.q_hat) for s, c in zip(seeds, scales)},
+            "closed_loop": {"multiplier": q_hat_json(calibration.q_hat), "scales": [float(c) for c in scales],
+                            "converged": bool(calibration.converged), "final_q": q_hat_json(calibration.final_q),
+                            "final_states": int(calibration.final_states),
+                            "iterates": [{"q": q_hat_json(i.q), "states": int(i.states), "next_q": q_hat_json(i.next_q)}
+                                         for i in calibration.iterates]}}

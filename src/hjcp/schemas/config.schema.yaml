@@ -96,7 +96,17 @@ properties:
     default: {}
     properties:
       n_cal: {description: calibration trajectories per member, type: integer, minimum: 1, default: 10000}
-      horizon: {description: "H of the V* rollout; null: the system's trial length", type: [integer, "null"], minimum: 1, default: null}
+      horizon: {description: "H of every V* rollout of the run (calibration, coverage, joint and closed-loop calibration); null: the system's trial length", type: [integer, "null"], minimum: 1, default: null}
+  closed_loop:
+    description: the closed_loop mode's fixed-point calibration on the states where the deployed filter releases pi_nom (hjcp.safety.closed_loop)
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      trials: {description: trials per iteration (one release state each), type: integer, minimum: 1, default: 1000}
+      max_iterations: {description: iterations at most before the final stream, type: integer, minimum: 1, default: 4}
+      tolerance: {description: "a fixed point: the quantile moved by at most this share of itself", type: number, minimum: 0, exclusiveMaximum: 1, default: 0.02}
+      final_trials: {description: trials of the final stream at the converged threshold, whose release states give q_hat, type: integer, minimum: 1, default: 2000}
   alphas:
     description: miscoverage levels evaluated; must include tables.alpha and certify.alpha
     type: array
@@ -128,12 +138,13 @@ properties:
         description: >-
           calibration modes in hjcp.safety.modes.MODES, which checks them (a new mode is one entry there).
           per_member (the paper's) is evaluated for every subset at every alpha; each other mode for the full
-          ensemble at every alpha and for every subset at tables.alpha
+          ensemble at every alpha and, if it is computed from scores alone, for every subset at tables.alpha;
+          a mode that also calibrates one member (closed_loop) for every member at every alpha
         type: array
         items: {type: string}
         minItems: 1
         uniqueItems: true
-        default: [per_member, bonferroni, joint]
+        default: [per_member, bonferroni, joint, closed_loop]
   coverage:
     description: the coverage audit (hjcp.evaluate.coverage); its (b) states come from the evaluation trials (evaluation.trials)
     type: object
@@ -157,7 +168,15 @@ properties:
     default: {}
     properties:
       all: {description: build the stage (26 subsets for five seeds), type: boolean, default: true}
-      n_joint: {description: "states of each subset's own joint calibration", type: integer, minimum: 2, default: 2000}
+      n_joint: {description: "states of each subset's own joint calibration (the full ensemble's is the coverage stage's, of calibration.n_cal states)", type: integer, minimum: 2, default: 2000}
+      margins:
+        description: non-inferiority margins of an ensemble against its best member, paired on the same trials (hjcp.evaluate.subsets)
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          violation: {description: how much higher its violation rate may be, type: number, minimum: 0, exclusiveMaximum: 1, default: 0.005}
+          success: {description: how much lower its success rate may be, type: number, minimum: 0, exclusiveMaximum: 1, default: 0.01}
   tables:
     type: object
     additionalProperties: false

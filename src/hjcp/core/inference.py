@@ -1,0 +1,212 @@
+"""Hypothesis tests behind every "holds" and "no worse" the project reports.
+
+* ``coverage_test``: the one-sided exact test of ``coverage >= 1 - alpha`` from
+  ``covered`` of ``m`` independent states, and ``detectable_shortfall``, the
+  smallest shortfall that test finds with a given power at that ``m``, so that
+  a test that does not reject says how much it could have seen.
+* ``paired_noninferiority``: two controllers run on the same trials; is the
+  candidate's rate of a bad event (a violation, a failure to succeed) at most
+  the reference's plus a margin? An exact unconditional test on the discordant
+  pairs, with the nuisance restricted to a confidence interval (Berger and
+  Boos, 1994), and the exact interval of the difference that inverts it.
+* ``holm`` and ``benjamini_hochberg``: adjusted p-values over a family.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, stats
+
+from hjcp.core.conformal import _checked_alpha, check_trial_counts, coverage_distribution, conformal_rank
+
+
+def _level(value: float, name: str) -> float:
+    if not 0 < value < 1:
+        raise ValueError(f"{name} must be in (0, 1), got {value!r}")
+    return float(value)
+
+
+def holm(p_values: Sequence[float]) -> np.ndarray:
+    """Holm's step-down adjusted p-values: reject hypothesis i at family-wise level a when ``adjusted[i] <= a``.
+
+    Valid under any dependence between the tests (Holm, 1979)."""
+    p = np.asarray(p_values, dtype=float)
+    if p.ndim != 1 or np.isnan(p).any() or ((p < 0) | (p > 1)).any():
+        raise ValueError("p-values must be a flat sequence of numbers in [0, 1]")
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    stepped = np.maximum.accumulate((m - np.arange(m)) * p[order])
+    adjusted = np.empty(m)
+    adjusted[order] = np.minimum(stepped, 1.0)
+    return adjusted
+
+
+def benjamini_hochberg(p_values: Sequence[float]) -> np.ndarray:
+    """Benjamini-Hochberg adjusted p-values (false discovery rate; valid for independent or positively
+    dependent tests): ``scipy.stats.false_discovery_control``."""
+    p = np.asarray(p_values, dtype=float)
+    if p.ndim != 1 or np.isnan(p).any() or ((p < 0) | (p > 1)).any():
+        raise ValueError("p-values must be a flat sequence of numbers in [0, 1]")
+    return stats.false_discovery_control(p, method="bh") if p.size else p
+
+
+def _count_law(m: int, alpha, n_cal: int | None):
+    """The law of the covered count on ``m`` states at exactly the promised coverage: ``Binomial(m, 1 - alpha)``
+    for a fixed bound, or Lemma 1's ``BetaBinomial`` when the bound is a conformal quantile of ``n_cal``
+    exchangeable scores (its coverage is itself random, ``coverage_distribution(n_cal, alpha)``)."""
+    if n_cal is None:
+        return stats.binom(int(m), 1 - float(_checked_alpha(alpha)))
+    a, b = coverage_distribution(n_cal, alpha).args
+    return stats.betabinom(int(m), a, b)
+
+
+def coverage_test(covered: int, m: int, alpha, n_cal: int | None = None) -> float:
+    """The one-sided exact p-value of ``coverage >= 1 - alpha`` after ``covered`` of ``m`` states were covered:
+    ``P(X <= covered)`` under ``_count_law``. A small value says the bound covers less often than promised.
+
+    With ``n_cal`` the null is Lemma 1 itself (calibration and test states exchangeable), which a correct
+    procedure meets exactly; without it, the null is a fixed coverage of ``1 - alpha``."""
+    check_trial_counts(m, covered, "m (states)")
+    if n_cal is not None and conformal_rank(n_cal, alpha) > n_cal:
+        return 1.0  # q_hat = +inf covers everything
+    return float(_count_law(m, alpha, n_cal).cdf(int(covered)))
+
+
+def detectable_shortfall(m: int, alpha, level: float = 0.05, power: float = 0.8,
+                         n_cal: int | None = None) -> float:
+    """The smallest shortfall ``d`` such that ``coverage_test`` at ``level`` rejects with probability ``power``
+    when the coverage is ``1 - alpha - d``: the count is then ``Binomial(m, 1 - alpha - d)`` (given the
+    calibration set). NaN when even zero coverage is not detected (``m`` too small)."""
+    check_trial_counts(m, 0, "m (states)")
+    level, power = _level(level, "level"), _level(power, "power")
+    target = 1 - float(_checked_alpha(alpha))
+    law = _count_law(m, alpha, n_cal)
+    if n_cal is not None and conformal_rank(n_cal, alpha) > n_cal:
+        return float("nan")
+    critical = int(law.ppf(level))  # reject when X <= c, the largest c with P(X <= c) <= level
+    while critical >= 0 and law.cdf(critical) > level:
+        critical -= 1
+    if critical < 0:
+        return float("nan")
+
+    def rejection(coverage: float) -> float:
+        return float(stats.binom.cdf(critical, int(m), coverage)) - power
+
+    if rejection(0.0) < 0:
+        return float("nan")
+    if rejection(target) >= 0:
+        return 0.0
+    return target - float(optimize.brentq(rejection, 0.0, target, xtol=1e-10))
+
+
+@dataclass(frozen=True)
+class PairedTest:
+    """Candidate against reference on ``n`` shared trials, for one bad event (a violation, say).
+
+    ``worse`` trials were bad for the candidate only and ``better`` for the reference only; ``difference`` is
+    ``(worse - better) / n``, the candidate's rate less the reference's; ``low``, ``high`` its exact two-sided
+    ``confidence`` interval; ``p_value`` that of "the candidate is worse by ``margin`` or more"."""
+
+    n: int
+    worse: int
+    better: int
+    margin: float
+    difference: float
+    low: float
+    high: float
+    p_value: float
+
+
+# The share of the test's level spent on the nuisance's confidence interval (Berger and Boos, 1994).
+NUISANCE_GAMMA = 1e-3
+_GRID = 61
+_TAIL = 1e-12
+
+
+def _tail_sup(n: int, t: int, delta: float, lo: float, hi: float) -> float:
+    """``sup P(T <= t)`` over discordance ``p_d`` in ``[lo, hi]`` (a grid of ``_GRID`` values and both ends),
+    where ``T = N10 - N01`` for a trinomial with ``p10 - p01 = delta`` and ``p10 + p01 = p_d``."""
+    lo, hi = max(lo, abs(delta)), min(hi, 1.0)
+    if lo > hi:
+        return 0.0
+    pd = np.unique(np.concatenate([np.linspace(lo, hi, _GRID), [lo, hi]]))[:, None]
+    p10 = np.clip((pd + delta) / 2, 0.0, 1.0)
+    p01 = np.clip((pd - delta) / 2, 0.0, 1.0)
+    # N10 beyond the largest grid value's (1 - _TAIL) quantile adds at most _TAIL: cut there and count it
+    k = np.arange(int(stats.binom.isf(_TAIL, n, float(p10.max()))) + 1)[None, :]
+    share = np.where(p10 < 1, np.clip(p01 / np.maximum(1 - p10, 1e-300), 0.0, 1.0), 0.0)
+    # P(N01 >= k - t | N10 = k), N01 | N10 = k ~ Binomial(n - k, p01 / (1 - p10))
+    given = stats.binom.sf(k - t - 1, n - k, share)
+    tail = (stats.binom.pmf(k, n, p10) * given).sum(axis=1)
+    return min(float(tail.max()) + _TAIL, 1.0)
+
+
+def _p_value(n: int, worse: int, better: int, delta: float, gamma: float) -> float:
+    """The exact unconditional p-value of ``p10 - p01 >= delta`` (small ``T = worse - better`` rejects)."""
+    d = worse + better
+    ci = stats.binomtest(d, n).proportion_ci(confidence_level=1 - gamma, method="exact")
+    return min(1.0, _tail_sup(n, worse - better, delta, ci.low, ci.high) + gamma)
+
+
+def paired_noninferiority(candidate_bad, reference_bad, margin: float, confidence: float = 0.95) -> PairedTest:
+    """Is the candidate's rate of a bad event at most the reference's plus ``margin``, on shared trials?
+
+    ``candidate_bad`` and ``reference_bad`` are per-trial booleans, trial by trial the same initial state. The
+    statistic is ``N10 - N01`` (bad for the candidate only, less bad for the reference only); its exact
+    p-value maximises over the discordance ``p10 + p01`` within its ``1 - NUISANCE_GAMMA`` Clopper-Pearson
+    interval and adds ``NUISANCE_GAMMA``, so the test's level holds exactly at every nuisance value. The
+    interval of the difference inverts the same test at ``(1 - confidence) / 2`` on each side.
+    """
+    a = np.asarray(candidate_bad, dtype=bool)
+    b = np.asarray(reference_bad, dtype=bool)
+    if a.shape != b.shape or a.ndim != 1 or a.size == 0:
+        raise ValueError(f"need two equal, non-empty per-trial vectors, got shapes {a.shape} and {b.shape}")
+    if not -1 < margin < 1:
+        raise ValueError(f"margin must be in (-1, 1), got {margin!r}")
+    confidence = _level(confidence, "confidence")
+    n, worse, better = int(a.size), int((a & ~b).sum()), int((~a & b).sum())
+    gamma = NUISANCE_GAMMA
+    side = (1 - confidence) / 2
+
+    def upper(delta):  # p-value of "difference >= delta": small when the difference is clearly below delta
+        return _p_value(n, worse, better, delta, gamma)
+
+    def lower(delta):  # p-value of "difference <= delta", by symmetry (swap the two controllers)
+        return _p_value(n, better, worse, -delta, gamma)
+
+    estimate = (worse - better) / n
+
+    def crossing(pvalue, rejected: float, kept: float) -> float:
+        """Bisect between a delta the test rejects and one it keeps; the kept end, so the interval errs wide."""
+        if pvalue(rejected) > side:
+            return rejected  # even the extreme is kept: the interval reaches it
+        while abs(kept - rejected) > 1e-4:
+            mid = (rejected + kept) / 2
+            if pvalue(mid) <= side:
+                rejected = mid
+            else:
+                kept = mid
+        return kept
+
+    # upper(delta) falls as delta grows and lower(delta) rises: each has one crossing on its side of the estimate
+    high = crossing(upper, 1.0, estimate)
+    low = crossing(lower, -1.0, estimate)
+    return PairedTest(n=n, worse=worse, better=better, margin=float(margin), difference=estimate,
+                      low=float(low), high=float(high),
+                      p_value=float(upper(float(margin))))
+
+
+def noninferiority_p_value(tests: Sequence[PairedTest]) -> float:
+    """The intersection-union p-value of "non-inferior on every event": the largest of the tests' (Berger,
+    1982); the candidate is non-inferior at level a when it is at most a."""
+    if not tests:
+        raise ValueError("no tests to combine")
+    return max(t.p_value for t in tests)
+
+
+def shortfall_label(value: float) -> str:
+    return "-" if math.isnan(value) else f"{value:.3f}"

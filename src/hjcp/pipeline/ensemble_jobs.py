@@ -1,0 +1,131 @@
+"""The jobs on an ensemble's own states: closed-loop calibration, the coverage audit, and every subset.
+
+Split from ``hjcp.pipeline.jobs`` (the per-member and per-cell jobs, and ``job`` itself) by what they load:
+several members at once and their joint residuals.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from hjcp.artifacts import (artifact_error, read_ensemble_quantiles, read_joint_residuals, read_scores, read_table,
+                            write_csv, write_json)
+from hjcp.pipeline.jobs import _same_alphas, check_declared
+
+
+def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_csv, outs, *, seeds, settings: dict,
+                    mode: str = "closed_loop", horizon=None, n_cal=None, env: dict, device: str) -> None:
+    """One member's or the ensemble's closed-loop quantiles at every alpha of ``outs`` (alpha -> its file)."""
+    from hjcp.core.device import resolve_device
+    from hjcp.learn.member import load_member
+    from hjcp.safety.closed_loop import ClosedLoopSettings, closed_loop_quantiles
+    from hjcp.safety.modes import joint_calibration
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = read_scores(calibrations[0], n_cal) if len(seeds) == 1 else None
+    joint = joint_calibration(read_joint_residuals(joint_csv, seeds)["calibration"]) if len(seeds) > 1 else None
+    records = closed_loop_quantiles(make_env(env), loaded, list(outs), ClosedLoopSettings(**settings), mode=mode,
+                                    scores=scores, joint=joint, horizon=horizon, device=device)
+    for alpha, record in records.items():
+        write_json(outs[alpha], record)
+        print(json.dumps(record))
+
+
+def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
+                       deployed, outs, *, seeds, strategies, modes=None, n_cal=None, env: dict, device: str,
+                       stored=None, horizon=None, declared=None) -> None:
+    """The coverage audit at every alpha of ``outs`` (alpha -> its output file; ``hjcp.evaluate.coverage.audit``):
+    members, and the full ensemble in every mode. ``deployed`` maps each alpha to policy -> the (b) states that
+    the policy's evaluate job wrote, for every policy of ``hjcp.evaluate.coverage.audit_policies``, and
+    ``stored`` each alpha to policy -> the quantile file of a mode calibrated by rollouts. One ``SafeReturns``
+    serves every alpha, so each member's V* of a state is computed once."""
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.coverage import SafeReturns, audit, audit_policies, deployment_columns, deployment_from_frame
+    from hjcp.safety.modes import joint_calibration
+    from hjcp.learn.member import load_member
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    policies = audit_policies(seeds, strategies, modes)
+    alphas = _same_alphas("the coverage audit", outs=outs, deployed=deployed)
+    missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas}
+    missing = {a: names for a, names in missing.items() if names}
+    if missing:
+        raise ValueError(f"the coverage audit has no deployment states of {missing} (alpha -> policies)")
+    stored = stored or {}
+    check_declared([*members, *calibrations, *fresh, joint_csv, *outs.values(),
+                    *(deployed[a][p] for a in alphas for p in policies),
+                    *(f for a in stored for f in stored[a].values())], declared, "the coverage audit")
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
+    fresh_scores = {int(s): read_scores(p, rule="calibrate") for s, p in zip(seeds, fresh)}
+    parts = read_joint_residuals(joint_csv, seeds)
+    joint = joint_calibration(parts["calibration"])
+    v_star = SafeReturns(environment, horizon)
+
+    def stored_quantiles(spec, alpha):
+        files = stored.get(alpha, {})
+        name = spec.quantile_owner
+        if name not in files:
+            raise ValueError(f"the coverage audit has no quantile file of {name} at alpha {alpha:g}")
+        path = files[name]
+        qs = read_ensemble_quantiles(path, alpha, spec.members, spec.mode)
+        return [qs[s] for s in spec.members], int(json.loads(Path(path).read_text())["closed_loop"]["final_states"])
+
+    for alpha in alphas:
+        paths, out_csv = deployed[alpha], outs[alpha]
+
+        def states_of(name, paths=paths):
+            frame = read_table(paths[name], deployment_columns(environment.state_dim), "evaluate")
+            try:
+                return deployment_from_frame(frame, environment.state_dim, device)
+            except ValueError as exc:  # a value that is not a number
+                raise artifact_error(paths[name], str(exc), "evaluate") from exc
+
+        rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
+                     fresh_residuals=parts["fresh"], strategies=strategies, modes=modes, v_star=v_star,
+                     stored=stored_quantiles)
+        write_csv(out_csv, pd.DataFrame(rows))
+        print(f"alpha {alpha:g}:")
+        print(pd.DataFrame(rows).round(4).to_string(index=False))
+    print(f"V* of {v_star.computed} states for {v_star.asked} (b) states")
+
+
+def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, last: int,
+                     alpha: float, trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None,
+                     n_cal=None, env: dict, device: str, joint_csvs=None, horizon=None) -> None:
+    """Algorithm 2 for every subset of ``size`` of the members ``seeds`` whose highest seed is ``last``
+    (``hjcp.evaluate.subsets.subsets_of_job``), in every mode and strategy, on the evaluation trials.
+    ``joint_csvs`` maps a subset's label to the joint residuals it already has (the full ensemble's), so that
+    it is calibrated jointly on the same states here as everywhere else in the run."""
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.names import parse_subset
+    from hjcp.safety.modes import MODES, joint_calibration
+    from hjcp.evaluate.trials import TrialSet
+    from hjcp.learn.member import load_member
+    from hjcp.evaluate.subsets import evaluate_subsets, subsets_of_job
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
+    chosen = subsets_of_job(seeds, size, last)
+    joints = {}
+    for label, path in (joint_csvs or {}).items():
+        subset = parse_subset(label)
+        joints[subset] = joint_calibration(read_joint_residuals(path, subset)["calibration"])
+    x0 = TrialSet.evaluation(evaluation_seed, trials).initial_states(environment, device)
+    table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
+                             modes=list(modes or MODES), n_joint=n_joint, joints=joints, horizon=horizon)
+    write_csv(out_csv, table)
+    print(table.round(4).to_string(index=False))
+
+
