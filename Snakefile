@@ -26,6 +26,8 @@ include: "workflow/rules/known_answer.smk"
 include: "workflow/rules/coverage.smk"
 include: "workflow/rules/risk.smk"
 include: "workflow/rules/subsets.smk"
+include: "workflow/rules/deployment.smk"
+include: "workflow/rules/draws.smk"
 
 
 # Seconds of pandas or matplotlib each: on a cluster they run where snakemake runs, not as jobs.
@@ -45,6 +47,11 @@ localrules:
     coverage_validity,
     risk_table,
     subsets_table,
+    deployment_summary,
+    deployment_table,
+    deployment,
+    draws_table,
+    draws,
 
 
 rule all:

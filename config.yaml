@@ -35,14 +35,19 @@ calibration:
   n_cal: 10000          # |D_cal| of the paper
   horizon: null         # H of the V* rollout; null is the system's trial length (200 steps here)
 
-# The closed_loop mode (hjcp.safety.closed_loop): q_0 is the open-loop quantile; each iteration deploys the filter
-# at q_k on `trials` fresh trials and takes q_{k+1} from one release state per trial; a fixed point is a move of
-# at most `tolerance` of q_k; q_hat comes from `final_trials` fresh trials at the converged threshold.
-closed_loop:
+# `snakemake -c2 deployment` (not part of `all`: about 12 minutes on two cores): every member and the full
+# ensemble calibrated on the states where the deployed filter releases pi_nom (hjcp.safety.closed_loop).
+# closed_loop: q_0 is the open-loop quantile; each iteration deploys at q_k on `trials` fresh trials and raises q
+# to the quantile of one release state per trial, until it rises by at most `tolerance`; q_hat comes from
+# `final_trials` more. closed_loop_tested: the open-loop quantiles at alpha/8 ... 3 alpha, largest first, each
+# kept while an exact test on `trials` fresh release states shows coverage >= 1 - alpha at level `delta`.
+deployment:
+  modes: [closed_loop, closed_loop_tested]
   trials: 1000
   max_iterations: 4
   tolerance: 0.02
   final_trials: 2000
+  delta: 0.05
 
 # Down to 0.001, which n_cal = 10,000 still supports (the conformal rank stays <= n_cal); up to 0.4, so that the
 # risk-controlled alpha (results/tables/risk.md) is limited by epsilon rather than by the top of the grid.
@@ -56,7 +61,7 @@ evaluation:
   seed: 0
   subsets: ["1-2", "1-3", "1-4", "1-5"]
   strategies: [single, multiple]
-  modes: [per_member, bonferroni, joint, closed_loop]   # hjcp.safety.modes.MODES; per_member is the paper's
+  modes: [per_member, bonferroni, joint]   # hjcp.safety.modes.MODES; per_member is the paper's
 
 subsets:
   margins: {violation: 0.005, success: 0.01}   # an ensemble's non-inferiority to its best member (paired tests)

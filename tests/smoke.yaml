@@ -33,7 +33,12 @@ risk:
   n_cert: 40
 subsets:
   n_joint: 40
-closed_loop:
+deployment:
   trials: 40
   max_iterations: 2
   final_trials: 60
+draws:
+  pool: [1, 2, 3]
+  size: 2
+  count: 2
+  per_job: 1

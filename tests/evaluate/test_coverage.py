@@ -138,3 +138,49 @@ def test_safe_returns_computes_each_members_v_star_of_a_state_once():
     nudged[0, 4] = torch.nextafter(nudged[0, 4], torch.tensor(100.0, dtype=nudged.dtype))
     v_star(a, nudged)
     assert v_star.computed == 44
+
+
+def _audit_rows(policy, mode, strategy, covered_by_alpha, n=1000, n_cal=10000):
+    rows = []
+    for alpha, covered in covered_by_alpha.items():
+        rows.append({"policy": policy, "kind": "member" if policy.startswith("member") else "ensemble", "mode": mode,
+                     "strategy": strategy, "alpha": alpha, "target": 1 - alpha, "q_hat": 1.0, "n_cal": n_cal,
+                     "fresh": 0.95, "fresh_low": 0.9, "fresh_high": 0.97, "fresh_n": 2000,
+                     "deployed": covered / n if n else float("nan"), "deployed_low": 0.0, "deployed_high": 1.0,
+                     "deployed_n": n})
+    return rows
+
+
+def test_coverage_tests_are_exact_per_row_and_holm_adjusted_per_policy():
+    from hjcp.core.conformal import coverage_p_value
+    from hjcp.core.inference import detectable_shortfall, holm
+    from hjcp.evaluate.coverage import audit_markdown, coverage_tests, holds_everywhere
+
+    rows = (_audit_rows("member1", "per_member", None, {0.06: 880, 0.2: 790})
+            + _audit_rows("member1", "closed_loop", None, {0.06: 945, 0.2: 805})
+            + _audit_rows("member2", "per_member", None, {0.06: 0, 0.2: 0}, n=0))
+    t = coverage_tests(pd.DataFrame(rows))
+    first = t[(t.policy == "member1") & (t["mode"] == "per_member")]
+    p = [coverage_p_value(880, 1000, 10000, 0.06), coverage_p_value(790, 1000, 10000, 0.2)]
+    assert first.deployed_p.tolist() == p
+    assert first.deployed_p_holm.tolist() == holm(p).tolist()  # adjusted within the policy, not across policies
+    assert first.deployed_rejected.tolist() == [True, False]
+    assert first.deployed_detectable.tolist() == [detectable_shortfall(1000, a, 0.05 / 2, 0.8, n_cal=10000)
+                                                  for a in (0.06, 0.2)]
+    assert not t[t["mode"] == "closed_loop"].deployed_rejected.any()
+    silent = t[t.policy == "member2"]
+    assert silent.deployed_p.isna().all() and not silent.deployed_rejected.any()
+    held = holds_everywhere(t).set_index(["policy", "mode"])
+    assert held.loc[("member1", "per_member"), "rejected"] == 1 and held.loc[("member1", "closed_loop"), "rejected"] == 0
+    assert ("member2", "per_member") not in held.index  # pi_nom never acted: nothing was tested
+    md = audit_markdown(t, 0.06)
+    assert "| member1 | per_member |" in md and "| rejected |" in md and "no nominal step" in md
+
+
+def test_a_quantile_without_states_behind_it_is_tested_as_a_fixed_bound():
+    from scipy import stats
+
+    from hjcp.evaluate.coverage import coverage_tests
+
+    t = coverage_tests(pd.DataFrame(_audit_rows("member3", "closed_loop", None, {0.1: 880}, n_cal=0)))
+    assert t.deployed_p.iloc[0] == pytest.approx(stats.binom.cdf(880, 1000, 0.9))

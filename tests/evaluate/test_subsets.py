@@ -1,11 +1,12 @@
-"""Every subset against its members: enumeration and the no-worse rule, on hand-made cells."""
+"""Every subset against its members: enumeration and the paired non-inferiority tests, on hand-made cells."""
 
+import numpy as np
 import pandas as pd
 import pytest
 
-from hjcp.core.conformal import wilson_interval
-
-from hjcp.evaluate.subsets import SUCCESS_SLACK, all_subsets, compare, subset_jobs, subsets_of_job, summary_markdown
+from hjcp.core.inference import holm, paired_noninferiority
+from hjcp.evaluate.subsets import (all_subsets, compare, read_bits, subset_jobs, subsets_of_job, summary_markdown,
+                                   trial_bits)
 
 
 def test_five_seeds_have_26_subsets_of_two_or_more():
@@ -42,32 +43,64 @@ def _cells(counts, trials=100, stream="evaluation"):
     return pd.DataFrame(rows)
 
 
-def _ensemble(subset, violation, success, high):
-    return {"subset": subset, "size": 2, "mode": "per_member", "strategy": "multiple", "alpha": 0.06, "trials": 100,
-            "violation": violation, "violation_low": 0.0, "violation_high": high, "success": success,
-            "success_low": 0.0, "success_high": 1.0}
+def _ensemble(subset, violated, succeeded, mode="per_member", strategy="multiple"):
+    """An ensemble row with its per-trial outcomes (``violated``, ``succeeded``: booleans per trial)."""
+    n = len(violated)
+    return {"subset": subset, "size": 2, "mode": mode, "strategy": strategy, "alpha": 0.06, "trials": n,
+            "violation": float(np.mean(violated)), "violation_low": 0.0, "violation_high": 1.0,
+            "success": float(np.mean(succeeded)), "success_low": 0.0, "success_high": 1.0,
+            "violated_trials": trial_bits(violated), "success_trials": trial_bits(succeeded)}
+
+
+def _outcomes(violations, successes, trials=100):
+    t = np.arange(trials)
+    return t < violations, (violations <= t) & (t < violations + successes)
+
+
+def test_trial_bits_round_trip_and_refuse_other_text():
+    flags = [True, False, False, True]
+    assert trial_bits(flags) == "1001" and read_bits("1001").tolist() == flags
+    with pytest.raises(ValueError, match="0s and 1s"):
+        read_bits("10x1")
 
 
 def test_best_member_is_chosen_on_selection_and_read_from_evaluation():
     # On the selection stream member 2 is best; on the evaluation stream member 1 looks better.
     selection = _cells({"member1": (10, 90), "member2": (2, 98)})
     evaluation = _cells({"member1": (1, 99), "member2": (4, 90)})
-    table = compare(pd.DataFrame([_ensemble("1-2", 0.03, 0.89, 0.08)]), evaluation, selection, max_violation=0.05)
+    table = compare(pd.DataFrame([_ensemble("1-2", *_outcomes(3, 89))]), evaluation, selection, max_violation=0.05)
     r = table.iloc[0]
     assert r.best_member == "member2" and r.best_violation == pytest.approx(0.04) and r.best_success == 0.90
     assert r.mean_violation == pytest.approx(0.025) and r.mean_success == pytest.approx(0.945)
+    assert "violated_trials" not in table.columns
 
 
-@pytest.mark.parametrize("above_best_bound, success, no_worse", [
-    (0.0, 0.90 - SUCCESS_SLACK, True),         # both conditions hold at their edges
-    (0.0, 0.90 - SUCCESS_SLACK - 0.01, False),  # success too low
-    (0.01, 0.95, False),                       # violation bound above the best member's
-])
-def test_no_worse_rule(above_best_bound, success, no_worse):
+def test_paired_tests_use_the_shared_trials_and_holm_over_the_family():
+    selection = _cells({"member1": (10, 90), "member2": (2, 98)}, trials=400)
+    evaluation = _cells({"member1": (1, 399), "member2": (20, 380)}, trials=400)
+    best_violated, best_succeeded = _outcomes(20, 380, 400)
+    clear = _outcomes(0, 400, 400)  # never violates, always succeeds: better than member 2 on 20 trials
+    same = (best_violated, best_succeeded)
+    table = compare(pd.DataFrame([_ensemble("1-2", *clear), _ensemble("1-2", *same, strategy="single")]),
+                    evaluation, selection, max_violation=0.05, margins={"violation": 0.01, "success": 0.02})
+    first, second = table.iloc[0], table.iloc[1]
+    assert first.best_member == "member2" and first.violation_discordant == "0/20"
+    expected = paired_noninferiority(clear[0], best_violated, 0.01)
+    assert first.violation_p == expected.p_value and first.violation_difference == pytest.approx(-0.05)
+    assert (first.violation_difference_low, first.violation_difference_high) == (expected.low, expected.high)
+    # success differences are ensemble minus member: +0.05 here, from the failures' -0.05
+    assert first.success_difference == pytest.approx(0.05) and first.success_difference_low > 0
+    assert second.violation_discordant == "0/0" and second.violation_difference == 0
+    assert table.noninferiority_p.tolist() == [max(first.violation_p, first.success_p),
+                                               max(second.violation_p, second.success_p)]
+    assert table.noninferiority_p_holm.tolist() == holm(table.noninferiority_p.to_numpy()).tolist()
+    assert table.non_inferior.tolist() == [True, False]  # equal rates do not show non-inferiority at n = 400
+    md = summary_markdown(table)
+    assert "| per_member | multiple | 1 of 1 |" in md and "| per_member | single | 0 of 1 |" in md
+
+
+def test_outcomes_of_other_trials_are_refused():
     selection = _cells({"member1": (10, 90), "member2": (2, 98)})
     evaluation = _cells({"member1": (1, 99), "member2": (4, 90)})
-    best_high = wilson_interval(4, 100)[1]  # member2's evaluation violation bound
-    ensemble = _ensemble("1-2", 0.04, success, best_high + above_best_bound)
-    table = compare(pd.DataFrame([ensemble]), evaluation, selection, max_violation=0.05)
-    assert bool(table.no_worse.iloc[0]) is no_worse
-    assert ("1 of 1" if no_worse else "0 of 1") in summary_markdown(table)
+    with pytest.raises(ValueError, match="not the best member's"):
+        compare(pd.DataFrame([_ensemble("1-2", *_outcomes(3, 89, trials=50))]), evaluation, selection, 0.05)

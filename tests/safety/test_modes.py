@@ -22,9 +22,47 @@ def test_joint_scales_and_scores_by_hand():
 def test_modes_give_one_quantile_per_member():
     scores = [np.arange(100.0), np.arange(100.0) * 2]
     assert MODES["per_member"](scores, None, 0.1) == [conformal_quantile(s, 0.1) for s in scores]
-    assert MODES["bonferroni"](scores, None, 0.1) == [conformal_quantile(s, 0.05) for s in scores]
     with pytest.raises(ValueError, match="joint mode needs"):
         MODES["joint"](scores, None, 0.1)
+    with pytest.raises(ValueError, match="bonferroni mode needs"):
+        MODES["bonferroni"](scores, None, 0.1)
+    with pytest.raises(ValueError, match="come from rollouts"):
+        MODES["closed_loop"](scores, None, 0.1)
+
+
+def test_bonferroni_is_each_member_at_alpha_over_m_on_the_ensembles_own_states():
+    # Residuals of two members at the same 100 states: member j's quantile is its own column's at alpha / 2,
+    # rank ceil(101 * 0.95) = 96 of max(0, r_j), by hand.
+    r = np.stack([np.arange(1.0, 101.0), -np.arange(1.0, 101.0) + 50], axis=1)
+    joint = joint_calibration(r)
+    scores = [np.zeros(3), np.zeros(3)]  # the members' own sets play no part
+    # column 2 runs 49 down to -50: max(0, .) sorted is 51 zeros, then 1 to 49, so rank 96 is 45
+    assert MODES["bonferroni"](scores, joint, 0.1) == [96.0, 45.0]
+    assert MODES["bonferroni"].calibration_size(scores, joint) == 100
+    assert MODES["joint"].calibration_size(scores, joint) == 50 == len(joint.scores)
+    with pytest.raises(ValueError, match="holds 2 members, not 3"):
+        MODES["bonferroni"]([np.zeros(3)] * 3, joint, 0.1)
+
+
+def test_bonferroni_on_shared_states_holds_jointly_where_separate_sets_need_not():
+    """The union bound needs one distribution. Five members calibrated at alpha / 5 on the ensemble's own
+    states cover all five bounds at once with probability >= 1 - alpha there (by simulation); calibrated on
+    sets of their own, drawn where one member's residuals are smaller, they fall short."""
+    rng = np.random.default_rng(3)
+    alpha, n_cal, n_test, reps = 0.1, 500, 200, 200
+    shared_hits = separate_hits = 0
+    for _ in range(reps):
+        r = rng.normal(size=(n_cal, 5))
+        test = rng.normal(size=(n_test, 5))
+        shared = np.array(MODES["bonferroni"]([np.zeros(1)] * 5, joint_calibration(r), alpha))
+        own = [np.maximum(0.0, rng.normal(size=n_cal) * (0.6 if j == 0 else 1.0)) for j in range(5)]
+        separate = np.array([conformal_quantile(s, alpha / 5) for s in own])
+        shared_hits += int((test <= shared).all(axis=1).sum())
+        separate_hits += int((test <= separate).all(axis=1).sum())
+    total = reps * n_test
+    se = np.sqrt(alpha * (1 - alpha) / total)
+    assert shared_hits / total >= 1 - alpha - 3 * se
+    assert separate_hits / total < 1 - alpha - 5 * se
 
 
 def test_joint_bounds_hold_simultaneously_where_per_member_ones_do_not():
@@ -73,9 +111,18 @@ def test_controller_names_carry_the_mode_and_round_trip():
     assert parse_controller("ensemble1+3_multiple").quantiles_per_member and parse_controller("member2").quantiles_per_member
     assert not spec.quantiles_per_member
     assert configuration("multiple", "bonferroni") == "multiple_bonferroni"
-    for bad in ("ensemble1-5_multiple_per_member", "ensemble1-5_multiple_median", "ensemble1-5_joint"):
+    for bad in ("ensemble1-5_multiple_per_member", "ensemble1-5_multiple_median", "ensemble1-5_joint",
+                "member3_joint", "member3_per_member"):
         with pytest.raises(ValueError, match="ensemble<subset>_<strategy>_<mode>"):
             parse_controller(bad)
+    # A mode that calibrates one member names it too, and keeps its quantiles under its own name.
+    member = parse_controller("member3_closed_loop")
+    assert (member.kind, member.members, member.mode) == ("member", (3,), "closed_loop")
+    assert member.name == "member3_closed_loop" and member.quantile_owner == "member3_closed_loop"
+    assert not member.quantiles_per_member
+    assert parse_controller("ensemble1-5_single_closed_loop").quantile_owner == "ensemble1-5_closed_loop"
+    with pytest.raises(ValueError, match="one quantile file per member"):
+        parse_controller("member3").quantile_owner
 
 
 def test_one_registry_entry_makes_a_usable_mode(monkeypatch):
@@ -107,13 +154,16 @@ def test_ensemble_quantile_files_round_trip_and_refuse_what_does_not_match(tmp_p
     from hjcp.safety.modes import quantile_record
     from hjcp.artifacts import ArtifactError, read_ensemble_quantiles
 
-    scores = [np.arange(1.0, 101.0), np.full(5, 2.0)]  # the second set is too small for alpha / 2 = 0.05
-    record = quantile_record("bonferroni", [3, 5], scores, None, 0.1)
+    # 100 shared states; the second member's residuals are all above 1, its rank 96 of 100 is 2.0 + 95
+    r = np.stack([np.arange(1.0, 101.0), np.arange(1.0, 101.0) + 1.0], axis=1)
+    record = quantile_record("bonferroni", [3, 5], [np.zeros(2)] * 2, joint_calibration(r), 0.1)
     path = tmp_path / "alpha0.1.json"
     path.write_text(json.dumps(record))
     q = read_ensemble_quantiles(path, 0.1, [5, 3], "bonferroni")
-    assert q == {3: conformal_quantile(scores[0], 0.05), 5: float("inf")}
-    assert q[3] == 96.0  # rank ceil(101 * 0.95) = 96 of 1..100, by hand
+    assert q == {3: 96.0, 5: 97.0}  # rank ceil(101 * 0.95) = 96 of 1..100 and of 2..101, by hand
+    tiny = joint_calibration(np.ones((10, 2)))
+    assert quantile_record("bonferroni", [3, 5], [np.zeros(2)] * 2, tiny, 0.1)["q_hat"] == {"3": "inf", "5": "inf"}
+    scores = [np.arange(1.0, 101.0), np.full(5, 2.0)]
     for args, message in (((0.2, [3, 5], "bonferroni"), "alpha = 0.1"), ((0.1, [3], "bonferroni"), "seeds"),
                           ((0.1, [3, 5], "joint"), "mode 'bonferroni'")):
         with pytest.raises(ArtifactError, match=message):

@@ -12,6 +12,7 @@ from hjcp.safety.modes import (MODES, PAPER_MODE, member_modes, ordered as in_mo
                                suffix_pattern)
 from hjcp.pipeline.provenance import code_digest, tracked
 from hjcp.safety.strategies import ordered as in_registry_order
+from hjcp.evaluate.draws import choose_draws, draw_jobs
 from hjcp.evaluate.subsets import subset_jobs
 from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS
 from hjcp.pipeline.config import checkpoint_selection, training_recipe
@@ -31,6 +32,8 @@ OTHER_MODES = [m for m in EVAL_MODES if m != PAPER_MODE]
 # job per member or ensemble (rule closed_loop_quantiles), and are too dear for every subset.
 SCORE_MODES = score_modes(EVAL_MODES)
 ROLLOUT_MODES = [m for m in EVAL_MODES if MODES[m].closed_loop]
+# The deployment target's modes (rollout modes, for every member and the full ensemble; outside `all`).
+DEPLOY_MODES = [m for m in in_mode_order(config["deployment"]["modes"]) if m not in EVAL_MODES]
 # Each ensemble configuration (a strategy in a mode) as tables and figures name it, mode by mode.
 CONFIGURATIONS = [configuration(st, m) for m in EVAL_MODES for st in TABLE_STRATEGIES]
 SUBSET_PATTERN = r"\d+(?:(?:-|\+)\d+)*"
@@ -133,15 +136,19 @@ def owner_quantile_file(owner, alpha):
     return f"{R}/quantiles/{owner}/alpha{alpha}.json"
 
 
-def rollout_quantile_owners():
-    """Every member and the full ensemble in each mode calibrated by rollouts, as ``quantile_owner`` names them."""
-    owners = [f"member{s}_{m}" for m in ROLLOUT_MODES if MODES[m].for_members for s in SEEDS]
-    return owners + ([f"ensemble{FULL}_{m}" for m in ROLLOUT_MODES] if len(SEEDS) > 1 else [])
+def rollout_quantile_owners(modes):
+    """Every member and the full ensemble in each of ``modes`` calibrated by rollouts, as ``quantile_owner``
+    names them."""
+    modes = [m for m in modes if MODES[m].closed_loop]
+    owners = [f"member{s}_{m}" for m in modes if MODES[m].for_members for s in SEEDS]
+    return owners + ([f"ensemble{FULL}_{m}" for m in modes] if len(SEEDS) > 1 else [])
 
 
-def audit_stored():
-    """alpha -> owner -> the quantile file that the coverage audit reads for a mode calibrated by rollouts."""
-    return {float(alpha): {o: owner_quantile_file(o, alpha) for o in rollout_quantile_owners()} for alpha in ALPHAS}
+def audit_stored(modes):
+    """alpha -> owner -> the quantile file that a coverage audit of ``modes`` reads for a mode calibrated by
+    rollouts."""
+    return {float(alpha): {o: owner_quantile_file(o, alpha) for o in rollout_quantile_owners(modes)}
+            for alpha in ALPHAS}
 
 
 def policy_inputs(wildcards):
@@ -254,9 +261,10 @@ def all_outputs():
 
 
 def train_priority(wildcards):
-    """Above every other rule (calibrate has 1), and highest for the lowest seed."""
+    """Above every other rule (calibrate has 1), and highest for the lowest seed of ``seeds``."""
     ordered = sorted(SEEDS)
-    return 2 + len(ordered) - 1 - ordered.index(int(wildcards.seed))
+    seed = int(wildcards.seed)
+    return 2 + len(ordered) - 1 - ordered.index(seed) if seed in ordered else 2  # a draws pool's extra seeds last
 
 
 def subset_job_file(size, last):
@@ -297,6 +305,6 @@ def risk_inputs(wildcards):
     return files
 
 
-def audit_deployed():
+def audit_deployed(policies=None):
     """alpha -> policy -> the coverage (b) states that the evaluate job of each audited policy wrote."""
-    return {float(alpha): {c: deployed_file(c, alpha) for c in COVERAGE_POLICIES} for alpha in ALPHAS}
+    return {float(alpha): {c: deployed_file(c, alpha) for c in (policies or COVERAGE_POLICIES)} for alpha in ALPHAS}

@@ -1,8 +1,7 @@
 # The coverage audit (hjcp.evaluate.coverage): how often the bound that released pi_nom held, on fresh
 # calibration-like states (a) and at deployment (b), for members and the full ensemble per mode.
 
-STAGE_OUTPUTS += [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")] + [
-    f"{R}/tables/deployment.{ext}" for ext in ("csv", "md")]
+STAGE_OUTPUTS += [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")]
 
 rule joint_residuals:
     """An ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set, and fresh
@@ -43,16 +42,17 @@ rule coverage_audit:
         fresh=[f"{R}/coverage/fresh/seed{s}.csv" for s in SEEDS],
         joint=joint_residuals_file(FULL),
         deployed=[f for by_policy in audit_deployed().values() for f in by_policy.values()],
-        stored=[f for by_owner in audit_stored().values() for f in by_owner.values()],
+        stored=[f for by_owner in audit_stored(EVAL_MODES).values() for f in by_owner.values()],
     output:
         [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
     params:
         deployed=audit_deployed(),
-        stored=audit_stored(),
+        stored=audit_stored(EVAL_MODES),
         outs={float(a): f"{R}/coverage/alpha{a}.csv" for a in ALPHAS},
         seeds=SEEDS,
         strategies=TABLE_STRATEGIES,
         modes=EVAL_MODES,
+        paper_rows=True,
         n_cal=config["calibration"]["n_cal"],
         horizon=config["calibration"]["horizon"],
         env=ENV,
@@ -108,27 +108,3 @@ rule coverage_validity:
     script:
         "../scripts/fig_validity.py"
 
-
-rule deployment_table:
-    """Every member and the full ensemble in every mode at tables.alpha: trial rates, paired differences from
-    the paper's mode, and the coverage tests at deployment."""
-    input:
-        cells=[cell_file(c, TABLE_ALPHA) for c in COVERAGE_POLICIES],
-        coverage=f"{R}/coverage/summary.csv",
-    output:
-        report(multiext(f"{R}/tables/deployment", ".csv", ".md"), category="Tables",
-               caption="../report/deployment.rst"),
-    params:
-        alpha=float(TABLE_ALPHA),
-        margins=config["subsets"]["margins"],
-        trials=TRIALS,
-        code=library_code("hjcp.pipeline.report_jobs:deployment_table_job"),
-    log:
-        f"{R}/logs/tables/deployment.log",
-    benchmark:
-        f"{R}/benchmarks/tables/deployment.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
-    script:
-        "../scripts/deployment_table.py"

@@ -77,7 +77,7 @@ rule closed_loop_quantiles:
         seeds=lambda wc: controller_seeds(wc.owner) if wc.owner.startswith("member") else list(parse_subset(
             wc.owner[len("ensemble"):])),
         outs=lambda wc: {float(a): owner_quantile_file(f"{wc.owner}_{wc.mode}", a) for a in ALPHAS},
-        settings=config["closed_loop"],
+        settings=config["deployment"],
         horizon=config["calibration"]["horizon"],
         n_cal=config["calibration"]["n_cal"],
         env=ENV,

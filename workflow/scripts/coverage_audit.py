@@ -5,4 +5,5 @@ with job(snakemake, uses_torch=True):
     i, p = snakemake.input, snakemake.params
     coverage_audit_job(i.members, i.calibrations, i.fresh, i.joint, p.deployed, p.outs, seeds=p.seeds,
                        strategies=p.strategies, modes=p.modes, n_cal=p.n_cal, env=p.env, device=p.device,
-                       stored=p.stored, horizon=p.horizon, declared=[*i, *snakemake.output])
+                       stored=p.stored, horizon=p.horizon, paper_rows=p.paper_rows,
+                       declared=[*i, *snakemake.output])

@@ -214,7 +214,7 @@ def ensemble_fresh_coverage(fresh_residuals, quantiles) -> Coverage:
 
 def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, deployed, *,
           joint=None, fresh_residuals=None, strategies=("multiple",), modes=None,
-          v_star: SafeReturns | None = None, stored=None) -> list[dict]:
+          v_star: SafeReturns | None = None, stored=None, paper_rows: bool = True) -> list[dict]:
     """Coverage at one alpha, (a) and (b), for every member (Algorithm 1) and the ensemble of all of
     ``members`` under every calibration mode of ``modes`` (default: all of ``hjcp.safety.modes.MODES``)
     and strategy.
@@ -227,7 +227,8 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
     ``v_star`` gives the V* of (b)'s states; pass one ``SafeReturns`` to audits that share states.
     ``stored(spec, alpha) -> (quantiles, n)`` reads the quantiles of a mode calibrated by rollouts (its file)
     and the number of states behind them; without it such modes are left out. Each row's ``n_cal`` is the
-    size of the calibration set behind its quantiles, which the summary's exact tests take.
+    size of the calibration set behind its quantiles, which the summary's exact tests take (0: a fixed
+    bound). ``paper_rows`` False leaves out the members in the paper's mode (an audit of other modes only).
     """
     import torch
 
@@ -257,7 +258,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
         rows.append(out)
 
     modes = list(modes or MODES)
-    for s in seeds:
+    for s in seeds if paper_rows else []:
         q = conformal_quantile(scores[s], alpha)
         row(ControllerSpec("member", (s,)), [q], fresh_coverage(fresh_scores[s], q), len(scores[s]))
     for mode in modes:
@@ -283,12 +284,12 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
     return rows
 
 
-def audit_policies(seeds, strategies, modes) -> list[str]:
+def audit_policies(seeds, strategies, modes, paper_rows: bool = True) -> list[str]:
     """The workflow names of the controllers that ``audit`` reads (b) states of, in its order."""
     from hjcp.safety.modes import MODES, PAPER_MODE
     from hjcp.evaluate.names import ControllerSpec
 
-    names = [ControllerSpec("member", (int(s),)).name for s in seeds]
+    names = [ControllerSpec("member", (int(s),)).name for s in seeds] if paper_rows else []
     names += [ControllerSpec("member", (int(s),), mode=m).name for m in (modes or MODES)
               if m != PAPER_MODE and MODES[m].for_members for s in seeds]
     if len(seeds) > 1:

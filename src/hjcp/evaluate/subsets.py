@@ -65,12 +65,13 @@ def read_bits(text: str) -> np.ndarray:
 
 
 def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0, *, strategies, modes,
-                     n_joint: int, joint_seed: int = 0, joints: dict | None = None, horizon: int | None = None
-                     ) -> pd.DataFrame:
+                     n_joint: int, joint_seed: int = 0, joints: dict | None = None, horizon: int | None = None,
+                     closed_loop=None) -> pd.DataFrame:
     """One row per (subset, mode, strategy): Algorithm 2's violation and success on the trials ``x0``, and
     each trial's outcome (``violated_trials``, ``success_trials``: ``trial_bits``). ``joints`` gives the
     JointCalibration of a subset (by its tuple of seeds) that has one already, so that an ensemble is
-    calibrated jointly once in a run; the others get ``n_joint`` states of their own."""
+    calibrated jointly once in a run; the others get ``n_joint`` states of their own. A mode calibrated by
+    rollouts (``closed_loop``) needs its ``ClosedLoopSettings``; it costs a calibration per subset."""
     import torch
 
     from hjcp.safety.modes import MODES, joint_calibration, residuals
@@ -92,7 +93,16 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
                                                 pick_generator=stream("subset-joint-pick", joint_seed, label_key,
                                                                       device=device), horizon=horizon))
         for mode in modes:
-            qs = MODES[mode]([scores[s] for s in subset], joint, alpha)
+            if MODES[mode].closed_loop:
+                if closed_loop is None:
+                    raise ValueError(f"mode {mode!r} calibrates by rollouts: pass its ClosedLoopSettings")
+                from hjcp.safety.closed_loop import closed_loop_quantiles
+
+                record = closed_loop_quantiles(env, {s: members[s] for s in subset}, [alpha], closed_loop, mode=mode,
+                                               joint=joint, horizon=horizon, device=device)[float(alpha)]
+                qs = [float(record["q_hat"][str(s)]) for s in subset]
+            else:
+                qs = MODES[mode]([scores[s] for s in subset], joint, alpha)
             for strategy in strategies:
                 with torch.inference_mode():
                     out = simulate(env, EnsembleFilter(ensemble, qs, strategy, env=env), x0)
@@ -139,8 +149,8 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
                                                   margins["success"])}
         for event, t in tests.items():
             sign = 1 if event == "violation" else -1  # success differences as ensemble - member, not failures
-            low, high = sorted((sign * t.low, sign * t.high))
-            row.update({f"{event}_difference": sign * t.difference, f"{event}_difference_low": low,
+            low, high = sorted((sign * t.low + 0.0, sign * t.high + 0.0))  # + 0.0: no negative zero
+            row.update({f"{event}_difference": sign * t.difference + 0.0, f"{event}_difference_low": low,
                         f"{event}_difference_high": high, f"{event}_margin": t.margin,
                         f"{event}_discordant": f"{t.worse}/{t.better}", f"{event}_p": t.p_value})
         row["noninferiority_p"] = noninferiority_p_value(list(tests.values()))

@@ -45,7 +45,7 @@ def config_problems(config: dict) -> list[str]:
     (``training_recipe``), the tables' and certificate's alphas, and seeds that
     subsets and policies name but ``seeds`` lacks.
     """
-    from hjcp.safety.modes import config_problems as mode_problems
+    from hjcp.safety.modes import MODES, config_problems as mode_problems
     from hjcp.evaluate.names import alpha_label, parse_controller, parse_subset
     from hjcp.safety.strategies import config_problems as strategy_problems
     from hjcp.systems import SYSTEMS, check_options
@@ -64,6 +64,15 @@ def config_problems(config: dict) -> list[str]:
         alpha = alpha_label(config[name]["alpha"])
         if alpha not in alphas:
             problems.append(f"{name}.alpha = {alpha} is not in alphas {alphas}")
+    deployment = config.get("deployment") or {}
+    problems += [f"deployment.modes: {name!r} is {'no' if name not in MODES else 'not a'} mode calibrated by rollouts; "
+                 f"those are {[m for m in MODES if MODES[m].closed_loop]}"
+                 for name in deployment.get("modes", []) if name not in MODES or not MODES[name].closed_loop]
+    draws = config.get("draws") or {}
+    problems += [f"draws.modes: unknown calibration mode {name!r}; known modes: {list(MODES)}"
+                 for name in draws.get("modes", []) if name not in MODES]
+    if draws and int(draws.get("size", 5)) > len(draws.get("pool", [])):
+        problems.append(f"draws.size = {draws['size']} is larger than the pool of {len(draws['pool'])} seeds")
     seeds = [int(s) for s in config["seeds"]]
     for label in config["evaluation"]["subsets"]:
         unknown = sorted(set(parse_subset(label)) - set(seeds))

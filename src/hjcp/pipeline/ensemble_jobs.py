@@ -14,7 +14,7 @@ import pandas as pd
 
 from hjcp.artifacts import (artifact_error, read_ensemble_quantiles, read_joint_residuals, read_scores, read_table,
                             write_csv, write_json)
-from hjcp.pipeline.jobs import _same_alphas, check_declared
+from hjcp.pipeline.declared import check_declared, same_alphas as _same_alphas
 
 
 def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_csv, outs, *, seeds, settings: dict,
@@ -30,6 +30,7 @@ def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_c
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = read_scores(calibrations[0], n_cal) if len(seeds) == 1 else None
     joint = joint_calibration(read_joint_residuals(joint_csv, seeds)["calibration"]) if len(seeds) > 1 else None
+    settings = {k: v for k, v in settings.items() if k != "modes"}
     records = closed_loop_quantiles(make_env(env), loaded, list(outs), ClosedLoopSettings(**settings), mode=mode,
                                     scores=scores, joint=joint, horizon=horizon, device=device)
     for alpha, record in records.items():
@@ -39,7 +40,7 @@ def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_c
 
 def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
                        deployed, outs, *, seeds, strategies, modes=None, n_cal=None, env: dict, device: str,
-                       stored=None, horizon=None, declared=None) -> None:
+                       stored=None, horizon=None, paper_rows: bool = True, declared=None) -> None:
     """The coverage audit at every alpha of ``outs`` (alpha -> its output file; ``hjcp.evaluate.coverage.audit``):
     members, and the full ensemble in every mode. ``deployed`` maps each alpha to policy -> the (b) states that
     the policy's evaluate job wrote, for every policy of ``hjcp.evaluate.coverage.audit_policies``, and
@@ -53,7 +54,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
 
     device = resolve_device(device)
     environment = make_env(env)
-    policies = audit_policies(seeds, strategies, modes)
+    policies = audit_policies(seeds, strategies, modes, paper_rows)
     alphas = _same_alphas("the coverage audit", outs=outs, deployed=deployed)
     missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas}
     missing = {a: names for a, names in missing.items() if names}
@@ -77,7 +78,8 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
             raise ValueError(f"the coverage audit has no quantile file of {name} at alpha {alpha:g}")
         path = files[name]
         qs = read_ensemble_quantiles(path, alpha, spec.members, spec.mode)
-        return [qs[s] for s in spec.members], int(json.loads(Path(path).read_text())["closed_loop"]["final_states"])
+        states = json.loads(Path(path).read_text())["closed_loop"]["calibration_states"]
+        return [qs[s] for s in spec.members], 0 if states is None else int(states)  # 0: a fixed, tested bound
 
     for alpha in alphas:
         paths, out_csv = deployed[alpha], outs[alpha]
@@ -91,7 +93,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
 
         rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
                      fresh_residuals=parts["fresh"], strategies=strategies, modes=modes, v_star=v_star,
-                     stored=stored_quantiles)
+                     stored=stored_quantiles, paper_rows=paper_rows)
         write_csv(out_csv, pd.DataFrame(rows))
         print(f"alpha {alpha:g}:")
         print(pd.DataFrame(rows).round(4).to_string(index=False))
@@ -129,3 +131,28 @@ def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_cs
     print(table.round(4).to_string(index=False))
 
 
+
+
+def draw_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, draws, alpha: float,
+                   trials: int, evaluation_seed: int, strategies, modes, n_joint: int, closed_loop: dict,
+                   n_cal=None, horizon=None, env: dict, device: str) -> None:
+    """Algorithm 2 for each draw of ``draws`` (tuples of ``seeds``), in every mode and strategy, on the
+    evaluation trials (``hjcp.evaluate.draws``)."""
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.subsets import evaluate_subsets
+    from hjcp.evaluate.trials import TrialSet
+    from hjcp.learn.member import load_member
+    from hjcp.safety.closed_loop import ClosedLoopSettings
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
+    chosen = [tuple(int(s) for s in draw) for draw in draws]
+    x0 = TrialSet.evaluation(evaluation_seed, trials).initial_states(environment, device)
+    table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies, modes=list(modes),
+                             n_joint=n_joint, horizon=horizon,
+                             closed_loop=ClosedLoopSettings(**{k: v for k, v in closed_loop.items() if k != "modes"}))
+    write_csv(out_csv, table)
+    print(table.drop(columns=["violated_trials", "success_trials"]).round(4).to_string(index=False))

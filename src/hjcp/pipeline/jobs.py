@@ -17,6 +17,7 @@ import pandas as pd
 from hjcp.artifacts import (read_cells, read_certificate, read_joint_residuals,
                             read_quantile, read_scores, write_csv, write_csv_markdown, write_json)
 from hjcp.core.device import pin_torch
+from hjcp.pipeline.declared import check_declared, same_alphas as _same_alphas
 
 
 @contextlib.contextmanager
@@ -136,27 +137,6 @@ def _write_cell(out_csv, controller, alpha, frame) -> None:
     write_csv(out_csv, frame)
     print(f"{controller} alpha={alpha}: {int(frame.violated.sum())} violations, {int(frame.success.sum())} "
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
-
-
-def check_declared(paths, declared, job: str) -> None:
-    """Refuse a planned file that is not among the files a job declares, so that no job reads or writes a file
-    that the workflow does not track; ``declared`` None checks nothing (a job run by hand)."""
-    if declared is None:
-        return
-    undeclared = sorted({str(p) for p in paths} - {str(p) for p in declared})
-    if undeclared:
-        raise ValueError(f"{job} plans files that are not among its declared inputs and outputs: {undeclared}")
-
-
-def _same_alphas(controller: str, **by_alpha) -> list[float]:
-    """The alphas of mappings that must cover the same alphas, in the first one's order."""
-    (first, firsts), *others = by_alpha.items()
-    alphas = [float(a) for a in firsts]
-    for name, mapping in others:
-        if mapping is not None and sorted(float(a) for a in mapping) != sorted(alphas):
-            raise ValueError(f"{controller}: {name} covers alphas {sorted(map(float, mapping))} but {first} "
-                             f"covers {sorted(alphas)}")
-    return alphas
 
 
 def evaluate_controller_job(controller, members, quantiles, cells, *, trials, seed, env, device, deployed=None,

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from hjcp.artifacts import read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv_markdown
+from hjcp.artifacts import (read_cells, read_certificate, read_quantile, read_scores, read_table, write_csv,
+                            write_csv_markdown)
 
 
 # -- our tables -------------------------------------------------------------------------------
@@ -24,13 +25,15 @@ def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> No
     print(markdown)
 
 
-def deployment_table_job(cells: Sequence[str], coverage_csv, out_stem, *, alpha: float, margins: dict,
-                         trials=None) -> None:
-    """Every member and the full ensemble in every mode at one alpha (``hjcp.report.deployment``)."""
+def deployment_table_job(cells: Sequence[str], coverage_csvs: Sequence[str], out_stem, *, alpha: float,
+                         margins: dict, trials=None) -> None:
+    """Every member and the full ensemble in every mode at one alpha (``hjcp.report.deployment``), with the
+    coverage summaries of the audits that cover them."""
     from hjcp.evaluate.coverage import AUDIT_COLUMNS, TEST_COLUMNS
     from hjcp.report.deployment import deployment_markdown, deployment_table
 
-    coverage = read_table(coverage_csv, (*AUDIT_COLUMNS, *TEST_COLUMNS), "coverage_summary")
+    coverage = pd.concat([read_table(p, (*AUDIT_COLUMNS, *TEST_COLUMNS), "coverage_summary") for p in coverage_csvs],
+                         ignore_index=True)
     table = deployment_table(read_cells(cells, trials), coverage, alpha, margins)
     markdown = deployment_markdown(table, margins)
     write_csv_markdown(out_stem, table, markdown)
@@ -76,6 +79,28 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
     markdown = summary_markdown(table)
     write_csv_markdown(out_stem, table, markdown)
     figures.save(figures.subsets(table), figure_stem)
+    print(markdown)
+
+
+def draws_table_job(inputs: Sequence[str], member_cells: Sequence[str], selection_cells: Sequence[str], draws_csv,
+                    out_stem, figure_stem, *, pool, max_violation: float, margins: dict, seed: int,
+                    trials=None) -> None:
+    """Every draw against its best member (``draws_csv``), the summary over draws (csv, md) and its figure."""
+    from hjcp.evaluate.draws import across_draws, draws_markdown
+    from hjcp.evaluate.subsets import MARGINS, compare
+    from hjcp.report import figures
+
+    margins = {**MARGINS, **(margins or {})}
+    ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "draw_cells", dtype={"violated_trials": str,
+                                                                             "success_trials": str})
+                           for p in inputs], ignore_index=True)
+    table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation,
+                    margins)
+    write_csv(draws_csv, table)
+    summary = across_draws(table, margins, seed)
+    markdown = draws_markdown(summary, table, margins, pool)
+    write_csv_markdown(out_stem, summary, markdown)
+    figures.save(figures.draws(table, margins), figure_stem)
     print(markdown)
 
 

@@ -24,7 +24,7 @@ def deployment_table(cells: pd.DataFrame, coverage: pd.DataFrame, alpha: float, 
     (``margins``: the non-inferiority margins of violation and success) and its coverage tests."""
     summary = summarize(cells).set_index("controller")
     trials = {name: cell.sort_values("trial") for name, cell in cells.groupby("controller")}
-    coverage = coverage.assign(strategy=coverage.strategy.fillna(""))  # a member's strategy is empty
+    coverage = coverage.assign(strategy=coverage.strategy.astype(object).fillna(""))  # a member's is empty
     held = holds_everywhere(coverage).set_index(["policy", "mode", "strategy"])
     at_alpha = coverage[np.isclose(coverage.alpha, alpha)]
     rows = []
@@ -43,8 +43,8 @@ def deployment_table(cells: pd.DataFrame, coverage: pd.DataFrame, alpha: float, 
                 continue
             t = paired_noninferiority(bad(trials[name]), bad(twin), margins[event])
             sign = 1 if event == "violation" else -1
-            low, high = sorted((sign * t.low, sign * t.high))
-            row.update({f"{event}_difference": sign * t.difference, f"{event}_difference_low": low,
+            low, high = sorted((sign * t.low + 0.0, sign * t.high + 0.0))  # + 0.0: no negative zero
+            row.update({f"{event}_difference": sign * t.difference + 0.0, f"{event}_difference_low": low,
                         f"{event}_difference_high": high, f"{event}_p": t.p_value})
         key = (base, spec.mode, spec.strategy or "")
         audit = at_alpha[(at_alpha.policy == base) & (at_alpha["mode"] == spec.mode)

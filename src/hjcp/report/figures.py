@@ -379,3 +379,27 @@ def safe_sets(p: np.ndarray, v: np.ndarray, truth: np.ndarray, grid_value: np.nd
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     return fig
 
+
+
+def draws(table: pd.DataFrame, margins: Mapping[str, float]):
+    """Across draws of members: each draw's difference from its best member, violation (left) and success
+    (right), one row per mode and strategy, with the margins drawn."""
+    configs = list(dict.fromkeys(zip(table["mode"], table["strategy"])))
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 0.45 * len(configs) + 1.6), sharey=True)
+    labels = [f"{mode}, {strategy}" for mode, strategy in configs]
+    for ax, event, sign in ((axes[0], "violation", 1), (axes[1], "success", -1)):
+        for i, (mode, strategy) in enumerate(configs):
+            d = table[(table["mode"] == mode) & (table["strategy"] == strategy)][f"{event}_difference"].to_numpy()
+            jitter = np.linspace(-0.18, 0.18, len(d)) if len(d) > 1 else np.zeros(len(d))
+            ax.scatter(d, i + jitter, s=9, alpha=0.6, color=f"C{i % 10}")
+            ax.plot([d.mean()] * 2, [i - 0.3, i + 0.3], color="black", lw=1.5)
+        ax.axvline(0.0, color="0.6", lw=0.8)
+        ax.axvline(sign * margins[event], color="tab:red", lw=0.8, ls="--", label=f"margin {margins[event]:g}")
+        ax.set_xlabel(f"{event} rate: ensemble - best member")
+        ax.legend(fontsize=7, loc="lower right")
+    axes[0].set_yticks(range(len(configs)), labels, fontsize=7)
+    axes[0].invert_yaxis()
+    fig.suptitle(f"{table.subset.nunique()} draws of {int(table['size'].iloc[0])} members, α = "
+                 f"{table.alpha.iloc[0]:g}: each dot a draw, each bar the mean", fontsize=9)
+    fig.tight_layout()
+    return fig

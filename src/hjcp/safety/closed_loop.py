@@ -1,4 +1,4 @@
-"""Closed-loop calibration: the quantile from the states at which the deployed filter releases pi_nom.
+"""Closed-loop calibration: thresholds from the states at which the deployed filter releases pi_nom.
 
 Lemma 1 covers states drawn like the calibration set, one visited state of a
 q = 0 switching trajectory. The filter applies its bound elsewhere: at
@@ -6,28 +6,38 @@ q = 0 switching trajectory. The filter applies its bound elsewhere: at
 Write ``P_q`` for the law of that state when the filter is deployed at
 threshold ``q`` (multiplier ``q`` of the scales ``sigma_j`` for an ensemble):
 one trial from the system's initial law, one of its nominal steps drawn
-uniformly, the state after it. This module calibrates on ``P_q`` itself:
+uniformly, the state after it. The score of a state is
+``s = max(0, max_j (V_j - V*_j) / sigma_j)``, ``V*_j`` from member j's own
+pi_safe: for one member the paper's score, for an ensemble every bound at once,
+so the bound that released pi_nom holds whenever ``s <= q``. The coverage that
+matters is ``c(q) = P_{x ~ P_q}(s(x) <= q)``: the deployed bound on the deployed
+filter's own release states. Two procedures, two modes:
 
-1. ``q_0``: the open-loop quantile (the paper's, or the joint mode's multiplier);
-2. ``q_{k+1}``: the split-conformal quantile at alpha of the scores at
-   ``trials`` fresh draws from ``P_{q_k}``; stop once ``|q_{k+1} - q_k| <=
-   tolerance * q_k`` or after ``max_iterations``;
-3. the deployed ``q_hat``: the quantile at alpha of ``final_trials`` fresh
-   draws from ``P_{q_K}``, ``q_K`` the last iterate.
+**``closed_loop``, a monotone fixed point.** ``q_0`` is the open-loop quantile;
+``q_{k+1} = max(q_k, Q_k)`` with ``Q_k`` the split-conformal quantile at alpha of
+the scores of fresh draws from ``P_{q_k}``, until ``Q_k <= q_k (1 + tolerance)``
+or ``max_iterations``; then ``q_hat = max(q_K, Q)`` with ``Q`` the quantile of a
+final fresh stream from ``P_{q_K}``. Guarantee: Lemma 1 holds exactly for the
+final stream, so a fresh ``x ~ P_{q_K}`` has ``s(x) <= Q <= q_hat`` with
+probability at least ``1 - alpha``. The filter is deployed at ``q_hat >= q_K``,
+whose release law ``P_{q_hat}`` is not ``P_{q_K}`` unless ``Q <= q_K``: the
+guarantee is for the last iterate's law, and the audit's (b) measures the
+deployed one. (The plain iteration ``q_{k+1} = Q_k`` can cycle: a high q
+releases only at high-V states, whose residuals are small, and the next q is
+low; the maximum makes the sequence monotone and so convergent.)
 
-The score of a state is ``max(0, max_j (V_j - V*_j) / sigma_j)``, ``V*_j`` from
-member j's own pi_safe: for one member it is the paper's score, for an
-ensemble every member's bound at once, so the bound that released pi_nom is
-covered whenever the score is.
-
-**The guarantee.** The final scores are i.i.d. draws from ``P_{q_K}`` (the
-trials are independent, and a trial without a nominal step gives none), so
-Lemma 1 holds exactly for them: a fresh state ``x ~ P_{q_K}`` has
-``V*_j(x) >= V_j(x) - sigma_j q_hat`` for every j with probability at least
-``1 - alpha``, over the final stream and ``x``. The filter is deployed at
-``q_hat``, whose release law is ``P_{q_hat}``; the two differ by the last
-step ``q_hat - q_K``, which the fixed point makes small but not zero, and the
-coverage audit's (b) measures the deployed law directly.
+**``closed_loop_tested``, fixed-sequence tests (Learn then Test).** Candidate
+thresholds ``q_1 > q_2 > ...`` (the open-loop quantiles at ``alpha`` times
+``CANDIDATE_LEVELS``) are tested in order, each on a fresh stream of its own:
+``H_j: c(q_j) < 1 - alpha`` is rejected when the covered count ``T`` of ``n``
+release states from ``P_{q_j}`` has ``P(Binomial(n, 1 - alpha) >= T) <= delta``.
+The first candidate not rejected stops the sequence; ``q_hat`` is the last one
+rejected (``+inf``, pi_nom never released, if the first is not). Guarantee: with
+probability at least ``1 - delta`` over the calibration streams, the deployed
+threshold has ``c(q_hat) >= 1 - alpha`` on its own release law, exactly: each
+test is exact for that candidate's law, and fixed-sequence testing keeps the
+family-wise error at ``delta`` (Angelopoulos et al., 2021). The price is power:
+a candidate passes only when its coverage is clearly above ``1 - alpha``.
 """
 
 from __future__ import annotations
@@ -42,16 +52,20 @@ import torch
 from hjcp.core.conformal import conformal_quantile
 from hjcp.core.protocols import NOMINAL
 
+# closed_loop_tested's candidates: the open-loop quantiles at alpha times these, most conservative first.
+CANDIDATE_LEVELS = (1 / 8, 1 / 4, 1 / 2, 1, 3 / 2, 2, 3)
+
 
 @dataclass(frozen=True)
 class ClosedLoopSettings:
-    """How many release states each iteration draws, how many iterations at most, when the iterates count as
-    a fixed point, and how many release states the deployed quantile comes from."""
+    """Release states per iteration (or per tested candidate) and of the final stream, the iterations at most,
+    when two iterates count as a fixed point, and the tested mode's level."""
 
     trials: int = 1000
     max_iterations: int = 4
     tolerance: float = 0.02
     final_trials: int = 2000
+    delta: float = 0.05
 
     def __post_init__(self):
         for name in ("trials", "max_iterations", "final_trials"):
@@ -60,22 +74,37 @@ class ClosedLoopSettings:
                 raise ValueError(f"closed-loop {name} must be a positive integer, got {value!r}")
         if not 0 <= self.tolerance < 1:
             raise ValueError(f"closed-loop tolerance must be in [0, 1), got {self.tolerance!r}")
+        if not 0 < self.delta < 1:
+            raise ValueError(f"closed-loop delta must be in (0, 1), got {self.delta!r}")
+
+
+def conformal_trials(alpha: float) -> int:
+    """Trials for a conformal quantile at alpha to be finite with room: twice the ``1 / alpha - 1`` states
+    below which the rank ``ceil((n + 1)(1 - alpha))`` exceeds n."""
+    return int(math.ceil(2 / float(alpha)))
+
+
+def test_trials(alpha: float, delta: float) -> int:
+    """Trials for an exact test at ``delta`` to be able to show coverage >= 1 - alpha at all, with room: 1.5
+    times the ``log(delta) / log(1 - alpha)`` states that must all be covered for the smallest p-value to
+    reach delta."""
+    return int(math.ceil(1.5 * math.log(delta) / math.log1p(-float(alpha))))
 
 
 @dataclass(frozen=True)
-class Iterate:
-    q: float  # the threshold deployed on this iteration's stream
+class Step:
+    q: float  # the threshold deployed on this stream
     states: int  # release states it gave (trials with at least one nominal step)
-    next_q: float  # the quantile at alpha of their scores
+    value: float  # closed_loop: the quantile at alpha of their scores; closed_loop_tested: the test's p-value
+    covered: int = -1  # closed_loop_tested: how many of the states the bound at q covered
 
 
 @dataclass(frozen=True)
 class ClosedLoopCalibration:
     q_hat: float  # the deployed multiplier
-    iterates: tuple[Iterate, ...]
-    converged: bool
-    final_q: float  # q_K, the threshold of the final stream
-    final_states: int
+    steps: tuple[Step, ...]
+    converged: bool  # closed_loop: a fixed point was reached; closed_loop_tested: some candidate was rejected
+    calibration_states: int | None  # closed_loop: the final stream's states (Lemma 1's n); tested: None
 
 
 def pick_release_steps(sources: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
@@ -116,37 +145,73 @@ def simultaneous_scores(env, members: Sequence, scales: Sequence[float], x: torc
     return r.max(dim=1).values.clamp(min=0).double().cpu().numpy()
 
 
+Generators = Callable[[str, int], tuple[torch.Generator, torch.Generator]]
+
+
+def _scores_at(env, make_filter, members, scales, q: float, n: int, stream: tuple, horizon) -> np.ndarray:
+    initial, pick = stream
+    x = release_states(env, make_filter(q), env.sample_initial(int(n), generator=initial), pick)
+    return simultaneous_scores(env, members, scales, x, horizon)
+
+
 def closed_loop_calibration(env, make_filter: Callable[[float], object], members: Sequence, scales: Sequence[float],
-                            alpha: float, q0: float, settings: ClosedLoopSettings,
-                            generators: Callable[[str, int], tuple[torch.Generator, torch.Generator]],
+                            alpha: float, q0: float, settings: ClosedLoopSettings, generators: Generators,
                             horizon: int | None = None) -> ClosedLoopCalibration:
-    """The fixed-point iteration and the final quantile of the module docstring.
+    """``closed_loop``: the monotone fixed point and the final quantile of the module docstring.
 
     ``make_filter(q)`` is the filter deployed at multiplier ``q``; ``generators(stage, k)`` gives the
     ``(initial states, step pick)`` generators of iteration ``k`` (``stage`` ``"iterate"``) or of the final
     stream (``"final"``, ``k = 0``), every one a stream of its own."""
-    def quantile_at(q: float, stage: str, k: int, n: int) -> tuple[float, int]:
+    n = max(settings.trials, conformal_trials(alpha))
+    n_final = max(settings.final_trials, conformal_trials(alpha))
+
+    def quantile(q, stage, k, trials):
         if math.isinf(q):  # the bound is -inf everywhere: pi_nom is never released, nothing to calibrate
             return q, 0
-        initial, pick = generators(stage, k)
-        x0 = env.sample_initial(int(n), generator=initial)
-        x = release_states(env, make_filter(q), x0, pick)
-        if x.shape[0] == 0:
-            return q, 0  # no release at q: no state to cover, so q stands
-        return float(conformal_quantile(simultaneous_scores(env, members, scales, x, horizon), alpha)), int(x.shape[0])
+        scores = _scores_at(env, make_filter, members, scales, q, trials, generators(stage, k), horizon)
+        return (float(conformal_quantile(scores, alpha)) if scores.size else q), int(scores.size)
 
-    q, iterates, converged = float(q0), [], False
+    q, steps, converged = float(q0), [], False
     for k in range(settings.max_iterations):
-        next_q, n_states = quantile_at(q, "iterate", k, settings.trials)
-        iterates.append(Iterate(q=q, states=n_states, next_q=next_q))
-        step = abs(next_q - q) if not (math.isinf(next_q) and math.isinf(q)) else 0.0
-        q = next_q
-        if n_states == 0 or step <= settings.tolerance * abs(iterates[-1].q):
-            converged = True
+        found, states = quantile(q, "iterate", k, n)
+        steps.append(Step(q=q, states=states, value=found))
+        converged = states == 0 or found <= q * (1 + settings.tolerance)
+        q = max(q, found)
+        if converged:
             break
-    q_hat, final_states = quantile_at(q, "final", 0, settings.final_trials)
-    return ClosedLoopCalibration(q_hat=q_hat, iterates=tuple(iterates), converged=converged, final_q=q,
-                                 final_states=final_states)
+    final, final_states = quantile(q, "final", 0, n_final)
+    return ClosedLoopCalibration(q_hat=max(q, final), steps=tuple(steps) + (Step(q=q, states=final_states,
+                                                                                  value=final),),
+                                 converged=converged, calibration_states=final_states)
+
+
+def candidates(open_loop: Callable[[float], float], alpha: float) -> list[float]:
+    """closed_loop_tested's thresholds: the open-loop quantile at ``alpha * level`` for each of
+    ``CANDIDATE_LEVELS`` below 1, finite, distinct and most conservative (largest) first."""
+    qs = [float(open_loop(alpha * level)) for level in CANDIDATE_LEVELS if alpha * level < 1]
+    return sorted({q for q in qs if math.isfinite(q)}, reverse=True)
+
+
+def tested_calibration(env, make_filter: Callable[[float], object], members: Sequence, scales: Sequence[float],
+                       alpha: float, thresholds: Sequence[float], settings: ClosedLoopSettings,
+                       generators: Generators, horizon: int | None = None) -> ClosedLoopCalibration:
+    """``closed_loop_tested``: the fixed-sequence tests of the module docstring over ``thresholds`` (largest
+    first); ``generators("test", j)`` is candidate j's stream."""
+    from scipy import stats
+
+    n = max(settings.trials, test_trials(alpha, settings.delta))
+    q_hat, steps = float("inf"), []
+    for j, q in enumerate(thresholds):
+        scores = _scores_at(env, make_filter, members, scales, q, n, generators("test", j), horizon)
+        covered = int((scores <= q).sum())
+        # no release state: no bound is ever applied at q, so it cannot fail
+        p = float(stats.binom.sf(covered - 1, scores.size, 1 - alpha)) if scores.size else 0.0
+        steps.append(Step(q=float(q), states=int(scores.size), value=p, covered=covered))
+        if p > settings.delta:
+            break
+        q_hat = float(q)
+    return ClosedLoopCalibration(q_hat=q_hat, steps=tuple(steps), converged=math.isfinite(q_hat),
+                                 calibration_states=None)
 
 
 def alpha_key(alpha: float) -> int:
@@ -157,9 +222,10 @@ def alpha_key(alpha: float) -> int:
 def closed_loop_quantiles(env, members: dict, alphas: Sequence[float], settings: ClosedLoopSettings, *,
                           mode: str = "closed_loop", scores=None, joint=None, horizon: int | None = None,
                           device="cpu") -> dict[float, dict]:
-    """alpha -> the quantile record (``hjcp.safety.modes.closed_loop_record``) of one member (``members`` holds
-    one, with its calibration ``scores``) or of an ensemble (several, with the joint mode's ``joint``: its
-    scales, and its multiplier as ``q_0``). The ensemble is deployed with ``multiple``, the paper's strategy."""
+    """alpha -> the quantile record (``hjcp.safety.modes.closed_loop_record``) in ``mode`` (``closed_loop`` or
+    ``closed_loop_tested``) of one member (``members`` holds one, with its calibration ``scores``) or of an
+    ensemble (several, with the joint mode's ``joint``: its scales, and its multiplier's open-loop quantiles).
+    The ensemble is deployed with ``multiple``, the paper's strategy."""
     from hjcp.core.seeding import stream
     from hjcp.safety.filters import EnsembleFilter, SwitchingFilter
     from hjcp.safety.modes import closed_loop_record
@@ -171,16 +237,16 @@ def closed_loop_quantiles(env, members: dict, alphas: Sequence[float], settings:
             raise ValueError("a member's closed-loop calibration starts from its calibration scores")
         (member,) = ordered
         scales = [1.0]
-        start = lambda alpha: conformal_quantile(scores, alpha)  # noqa: E731
+        open_loop = lambda a: conformal_quantile(scores, a)  # noqa: E731
         make = lambda q: SwitchingFilter(member, q, env=env)  # noqa: E731
-        name, key = "closed-loop-member", int(seeds[0])
+        name, key = f"{mode}-member", int(seeds[0])
     else:
         if joint is None:
             raise ValueError("an ensemble's closed-loop calibration takes the joint mode's scales and multiplier")
         scales = [float(s) for s in joint.sigma]
-        start = lambda alpha: conformal_quantile(joint.scores, alpha)  # noqa: E731
+        open_loop = lambda a: conformal_quantile(joint.scores, a)  # noqa: E731
         make = lambda q: EnsembleFilter(ordered, [s * q for s in scales], "multiple", env=env)  # noqa: E731
-        name, key = "closed-loop-ensemble", sum(1 << int(s) for s in seeds)
+        name, key = f"{mode}-ensemble", sum(1 << int(s) for s in seeds)
 
     records = {}
     for alpha in alphas:
@@ -189,7 +255,11 @@ def closed_loop_quantiles(env, members: dict, alphas: Sequence[float], settings:
             return (stream(f"{name}-{stage}", *keys, device=device),
                     stream(f"{name}-{stage}-pick", *keys, device=device))
 
-        result = closed_loop_calibration(env, make, ordered, scales, alpha, float(start(alpha)), settings, generators,
-                                         horizon)
+        if mode == "closed_loop_tested":
+            result = tested_calibration(env, make, ordered, scales, alpha, candidates(open_loop, alpha), settings,
+                                        generators, horizon)
+        else:
+            result = closed_loop_calibration(env, make, ordered, scales, alpha, float(open_loop(alpha)), settings,
+                                             generators, horizon)
         records[float(alpha)] = closed_loop_record(mode, seeds, scales, result, alpha)
     return records

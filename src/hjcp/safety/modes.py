@@ -17,11 +17,13 @@ probability >= 1 - alpha, and all of them together only with >= 1 - M alpha.
   per state ``s = max(0, max_j r_j / sigma_j)`` and one quantile q_hat at alpha.
   Every bound ``V_j - sigma_j q_hat`` then holds simultaneously with
   probability >= 1 - alpha for a state drawn like the calibration states.
-* ``closed_loop``: calibrated on the states at which the deployed filter itself
-  releases pi_nom, by a fixed-point iteration (``hjcp.safety.closed_loop``);
-  for one member (Algorithm 1) and for the ensemble, whose multiplier scales
-  the joint mode's sigma_j. Its quantiles come from rollouts, so a job of
-  their own computes them (``closed_loop_record``) and the others read them.
+* ``closed_loop`` and ``closed_loop_tested``: calibrated on the states at which
+  the deployed filter itself releases pi_nom (``hjcp.safety.closed_loop``): a
+  monotone fixed point, and a fixed sequence of exact tests whose threshold
+  holds on its own release law with probability >= 1 - delta; for one member
+  (Algorithm 1) and for the ensemble, whose multiplier scales the joint mode's
+  sigma_j. Their quantiles come from rollouts, so a job of their own computes
+  them (``closed_loop_record``) and the others read them.
 
 Every mode ends in one quantile per member, so Algorithm 2 runs unchanged.
 """
@@ -158,8 +160,12 @@ MODES: Mapping[str, Mode] = {m.name: m for m in (
          calibration_size=lambda scores, joint: len(joint.residuals)),
     Mode("joint", "one max-of-scaled-residuals score on the ensemble's own switching states, one quantile",
          _joint, True, calibration_size=lambda scores, joint: len(joint.scores)),
-    Mode("closed_loop", "calibrated on the states where the deployed filter releases pi_nom, at the threshold "
-         "it deploys (a fixed point)", _from_rollouts, True, closed_loop=True, for_members=True),
+    Mode("closed_loop", "calibrated on the states where the deployed filter releases pi_nom, by a monotone "
+         "fixed point (Lemma 1 for the last iterate's release law)", _from_rollouts, True, closed_loop=True,
+         for_members=True),
+    Mode("closed_loop_tested", "the largest of a fixed sequence of thresholds whose coverage on its own release "
+         "states an exact test shows (w.p. >= 1 - delta)", _from_rollouts, True, closed_loop=True,
+         for_members=True),
 )}
 
 
@@ -234,7 +240,8 @@ def quantile_record(name: str, seeds: Sequence[int], scores: Sequence[np.ndarray
 
 def closed_loop_record(name: str, seeds: Sequence[int], scales: Sequence[float], calibration, alpha: float) -> dict:
     """A closed-loop calibration (``hjcp.safety.closed_loop.ClosedLoopCalibration``) as its quantile file stores
-    it: member j's quantile is ``scales[j] * q_hat``, and the iterates that led there."""
+    it: member j's quantile is ``scales[j] * q_hat``, the streams that led there, and ``calibration_states``,
+    the exchangeable scores behind ``q_hat`` (Lemma 1's n; null for a tested threshold, which is fixed)."""
     from hjcp.artifacts import q_hat_json
 
     if not mode(name).closed_loop:
@@ -244,7 +251,8 @@ def closed_loop_record(name: str, seeds: Sequence[int], scales: Sequence[float],
     return {"mode": name, "alpha": float(alpha), "seeds": [int(s) for s in seeds],
             "q_hat": {str(int(s)): q_hat_json(float(c) * calibration.q_hat) for s, c in zip(seeds, scales)},
             "closed_loop": {"multiplier": q_hat_json(calibration.q_hat), "scales": [float(c) for c in scales],
-                            "converged": bool(calibration.converged), "final_q": q_hat_json(calibration.final_q),
-                            "final_states": int(calibration.final_states),
-                            "iterates": [{"q": q_hat_json(i.q), "states": int(i.states), "next_q": q_hat_json(i.next_q)}
-                                         for i in calibration.iterates]}}
+                            "converged": bool(calibration.converged),
+                            "calibration_states": calibration.calibration_states,
+                            "steps": [{"q": q_hat_json(t.q), "states": int(t.states), "value": q_hat_json(t.value),
+                                       **({"covered": int(t.covered)} if t.covered >= 0 else {})}
+                                      for t in calibration.steps]}}

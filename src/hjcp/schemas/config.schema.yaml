@@ -97,16 +97,23 @@ properties:
     properties:
       n_cal: {description: calibration trajectories per member, type: integer, minimum: 1, default: 10000}
       horizon: {description: "H of every V* rollout of the run (calibration, coverage, joint and closed-loop calibration); null: the system's trial length", type: [integer, "null"], minimum: 1, default: null}
-  closed_loop:
-    description: the closed_loop mode's fixed-point calibration on the states where the deployed filter releases pi_nom (hjcp.safety.closed_loop)
+  deployment:
+    description: "the deployment target (snakemake deployment): calibration modes by rollouts of the deployed filter (hjcp.safety.closed_loop), for every member and the full ensemble, with their coverage audit and the deployment table"
     type: object
     additionalProperties: false
     default: {}
     properties:
-      trials: {description: trials per iteration (one release state each), type: integer, minimum: 1, default: 1000}
-      max_iterations: {description: iterations at most before the final stream, type: integer, minimum: 1, default: 4}
-      tolerance: {description: "a fixed point: the quantile moved by at most this share of itself", type: number, minimum: 0, exclusiveMaximum: 1, default: 0.02}
-      final_trials: {description: trials of the final stream at the converged threshold, whose release states give q_hat, type: integer, minimum: 1, default: 2000}
+      modes:
+        description: modes calibrated by rollouts (hjcp.safety.modes.MODES entries with closed_loop)
+        type: array
+        items: {type: string}
+        uniqueItems: true
+        default: [closed_loop, closed_loop_tested]
+      trials: {description: "trials per stream (one release state each): per iteration, per tested threshold; more where alpha needs them", type: integer, minimum: 1, default: 1000}
+      max_iterations: {description: closed_loop's iterations at most before the final stream, type: integer, minimum: 1, default: 4}
+      tolerance: {description: "closed_loop's fixed point: the quantile rose by at most this share of itself", type: number, minimum: 0, exclusiveMaximum: 1, default: 0.02}
+      final_trials: {description: "closed_loop's final stream at the converged threshold, whose release states give q_hat", type: integer, minimum: 1, default: 2000}
+      delta: {description: "closed_loop_tested's level: its threshold fails to cover at 1 - alpha with probability at most delta", type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
   alphas:
     description: miscoverage levels evaluated; must include tables.alpha and certify.alpha
     type: array
@@ -144,7 +151,7 @@ properties:
         items: {type: string}
         minItems: 1
         uniqueItems: true
-        default: [per_member, bonferroni, joint, closed_loop]
+        default: [per_member, bonferroni, joint]
   coverage:
     description: the coverage audit (hjcp.evaluate.coverage); its (b) states come from the evaluation trials (evaluation.trials)
     type: object
@@ -177,6 +184,24 @@ properties:
         properties:
           violation: {description: how much higher its violation rate may be, type: number, minimum: 0, exclusiveMaximum: 1, default: 0.005}
           success: {description: how much lower its success rate may be, type: number, minimum: 0, exclusiveMaximum: 1, default: 0.01}
+  draws:
+    description: "the draws target (snakemake draws), random ensembles from a pool of members, each against its best member (hjcp.evaluate.draws)"
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      pool: {description: seeds of the pool (members train as in seeds), type: array, items: {type: integer, minimum: 0}, minItems: 2, uniqueItems: true, default: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}
+      size: {description: members per draw, type: integer, minimum: 2, default: 5}
+      count: {description: "draws (every one of C(pool, size) if it is at least that)", type: integer, minimum: 1, default: 30}
+      seed: {description: seed of the draws and of their bootstrap, type: integer, minimum: 0, default: 0}
+      per_job: {description: draws per job, type: integer, minimum: 1, default: 5}
+      modes:
+        description: calibration modes of each draw (hjcp.safety.modes.MODES); one calibrated by rollouts costs a calibration per draw, with the deployment section's settings
+        type: array
+        items: {type: string}
+        minItems: 1
+        uniqueItems: true
+        default: [per_member, bonferroni, joint, closed_loop_tested]
   tables:
     type: object
     additionalProperties: false

@@ -1,0 +1,81 @@
+# Conclusions across draws of members (hjcp.evaluate.draws): random ensembles from a pool of members, each in
+# every mode and strategy at tables.alpha, against its own best member. Not part of `all` (it trains the pool's
+# extra members): `snakemake -c2 draws`.
+
+DRAW_POOL = [int(s) for s in config["draws"]["pool"]]
+DRAWS = choose_draws(DRAW_POOL, config["draws"]["size"], config["draws"]["count"], config["draws"]["seed"])
+DRAW_JOBS = draw_jobs(DRAWS, config["draws"]["per_job"])
+
+
+def draw_job_seeds(wildcards):
+    """The pool members that one draws job loads: every seed of its draws."""
+    return sorted({s for draw in DRAW_JOBS[int(wildcards.index)] for s in draw})
+
+
+rule draw_cells:
+    """One job's draws: Algorithm 2 in every mode and strategy on the evaluation trials, per-trial outcomes kept."""
+    input:
+        members=lambda wc: [member_file(s) for s in draw_job_seeds(wc)],
+        calibrations=lambda wc: [f"{R}/calibration/seed{s}.csv" for s in draw_job_seeds(wc)],
+    output:
+        f"{R}/draws/job{{index}}.csv",
+    wildcard_constraints:
+        index=r"\d+",
+    params:
+        seeds=draw_job_seeds,
+        draws=lambda wc: [list(d) for d in DRAW_JOBS[int(wc.index)]],
+        alpha=float(TABLE_ALPHA),
+        trials=TRIALS,
+        evaluation_seed=config["evaluation"]["seed"],
+        strategies=TABLE_STRATEGIES,
+        modes=in_mode_order(config["draws"]["modes"]),
+        n_joint=config["subsets"]["n_joint"],
+        closed_loop=config["deployment"],
+        horizon=config["calibration"]["horizon"],
+        n_cal=config["calibration"]["n_cal"],
+        env=ENV,
+        device=DEVICE,
+        code=library_code("hjcp.pipeline.ensemble_jobs:draw_cells_job"),
+    log:
+        f"{R}/logs/draws/job{{index}}.log",
+    benchmark:
+        f"{R}/benchmarks/draws/job{{index}}.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/draw_cells.py"
+
+
+rule draws_table:
+    """Every draw against its best member, the summary over draws and its figure."""
+    input:
+        cells=[f"{R}/draws/job{i}.csv" for i in range(len(DRAW_JOBS))],
+        members=[cell_file(f"member{s}", TABLE_ALPHA) for s in DRAW_POOL],
+        selection=[f"{R}/eval/selection/member{s}/alpha{TABLE_ALPHA}.csv" for s in DRAW_POOL],
+    output:
+        draws=f"{R}/draws/draws.csv",
+        table=multiext(f"{R}/tables/draws", ".csv", ".md"),
+        figure=multiext(f"{R}/figures/draws", ".pdf", ".png"),
+    params:
+        pool=DRAW_POOL,
+        max_violation=config["quality"]["max_violation"],
+        margins=config["subsets"]["margins"],
+        seed=config["draws"]["seed"],
+        trials=TRIALS,
+        code=library_code("hjcp.pipeline.report_jobs:draws_table_job"),
+    log:
+        f"{R}/logs/tables/draws.log",
+    benchmark:
+        f"{R}/benchmarks/tables/draws.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/draws_table.py"
+
+
+rule draws:
+    """The draws target: `snakemake -c2 draws`."""
+    input:
+        rules.draws_table.output,
