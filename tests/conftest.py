@@ -98,7 +98,8 @@ REAL_RUN_SENTINELS = {
 
 @pytest.fixture(scope="session")
 def smoke_run(tmp_path_factory):
-    """A real run of the whole DAG on the smoke config, in a fresh copy of the workflow (shared by test modules).
+    """A real run of the whole DAG on the smoke config (`all` and the `deployment` and `draws` targets), in a
+    fresh copy of the workflow (shared by test modules).
 
     The folder already holds some of a full run's files (REAL_RUN_SENTINELS), as the
     checkout of a user who ran `make run` would.
@@ -108,7 +109,7 @@ def smoke_run(tmp_path_factory):
     for relative, content in REAL_RUN_SENTINELS.items():
         (work / relative).parent.mkdir(parents=True, exist_ok=True)
         (work / relative).write_bytes(content)
-    snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work)
+    snakemake("-c2", "all", "deployment", "draws", "--configfile", "smoke.yaml", cwd=work)
     return work
 
 

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from conftest import (ROOT, SMOKE_ALPHAS, SMOKE_EVALUATE_JOBS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS,
-                      copy_workflow, snakemake)
+from conftest import (ROOT, SMOKE, SMOKE_ALPHAS, SMOKE_EVALUATE_JOBS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS,
+                      SMOKE_SUBSETS, copy_workflow, snakemake)
 from hjcp.artifacts import cell_identity
 
 
@@ -59,6 +59,20 @@ def test_default_dry_run_job_counts(fresh):
     assert counts["joint_residuals"] == 1  # the joint mode's calibration set, of the full ensemble only
     # one subsets job per size k and highest seed, which can be any of the n - k + 1 highest seeds
     assert counts["subset_cells"] == sum(n_seeds - k + 1 for k in range(2, n_seeds + 1))
+
+
+def test_the_deployment_and_draws_targets_plan_their_own_jobs(fresh):
+    config = yaml.safe_load((ROOT / "config.yaml").read_text())
+    n_seeds, n_modes = len(config["seeds"]), len(config["deployment"]["modes"])
+    counts = planned("deployment", cwd=fresh)
+    # each member and the full ensemble per rollout mode, one job for every alpha; their cells, one audit
+    assert counts["closed_loop_quantiles"] == (n_seeds + 1) * n_modes
+    assert counts["deployment_audit"] == 1 and counts["deployment_table"] == 1
+    assert counts["evaluate"] >= n_modes * (n_seeds + 2)  # the members, and the ensemble under each strategy
+    draws = planned("draws", cwd=fresh)
+    pool = len(config.get("draws", {}).get("pool", range(1, 11)))
+    assert draws["train"] == pool and draws["draw_cells"] == 6  # 30 draws, 5 a job
+    assert "deployment_audit" not in draws and "draw_cells" not in planned("all", cwd=fresh)
 
 
 def test_members_train_in_seed_order_before_anything_else(fresh):
@@ -126,6 +140,11 @@ BAD_CONFIGS = [
     ({"evaluation": {"modes": ["per_member", "median"]}}, ["evaluation.modes", "unknown calibration mode 'median'"]),
     ({"evaluation": {"modes": ["joint"]}}, ["evaluation.modes", "keep the paper's mode 'per_member'"]),
     ({"certify": {"policies": ["ensemble1-5_multiple_median"]}}, ["certify.policies", "multiple_median"]),
+    ({"deployment": {"modes": ["joint"]}}, ["deployment.modes", "'joint' is not a mode calibrated by rollouts"]),
+    ({"deployment": {"delta": 1.5}}, ["['deployment']['delta']", "maximum"]),
+    ({"draws": {"modes": ["median"]}}, ["draws.modes", "unknown calibration mode 'median'"]),
+    ({"draws": {"pool": [1, 2, 3], "size": 4}}, ["draws.size = 4", "pool of 3"]),
+    ({"subsets": {"margins": {"violation": -0.1}}}, ["violation", "minimum"]),
     ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
     ({"env": {"system": "pendulum"}}, ["env.system", "unknown system 'pendulum'"]),
     ({"env": {"horizon": 0}}, ["env.horizon", "minimum"]),
@@ -189,6 +208,17 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
     assert len(subsets) == n_subsets * 3 * 2 and subsets.subset.nunique() == n_subsets  # every mode and strategy
     risk = pd.read_csv(r / "tables/risk.csv")
     assert len(risk) == n + 2 * 3
+    # the deployment target: every member and the ensemble in each rollout mode beside the paper's mode
+    deployment = pd.read_csv(r / "tables/deployment.csv")
+    rollout = ["closed_loop", "closed_loop_tested"]
+    assert set(deployment["mode"]) == {"per_member", "bonferroni", "joint", *rollout}
+    assert len(deployment[deployment["mode"].isin(rollout)]) == 2 * (n + 2)
+    audit = pd.read_csv(r / "coverage/deployment/summary.csv")
+    assert len(audit) == len(SMOKE_ALPHAS) * 2 * (n + 2) and set(audit["mode"]) == set(rollout)
+    draws = pd.read_csv(r / "draws/draws.csv")
+    smoke = yaml.safe_load(SMOKE.read_text())
+    assert draws.subset.nunique() == smoke["draws"]["count"]
+    assert (r / "tables/draws.md").stat().st_size > 0 and (r / "figures/draws.png").stat().st_size > 1000
     assert not list(r.rglob("*.tmp"))  # nothing half-written left behind
 
 

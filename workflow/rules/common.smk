@@ -286,6 +286,17 @@ def subset_job_joints(wildcards):
     return {}
 
 
+# The draws target (draws.smk): its pool, its draws and their jobs.
+DRAW_POOL = [int(s) for s in config["draws"]["pool"]]
+DRAWS = choose_draws(DRAW_POOL, config["draws"]["size"], config["draws"]["count"], config["draws"]["seed"])
+DRAW_JOBS = draw_jobs(DRAWS, config["draws"]["per_job"])
+
+
+def draw_job_seeds(wildcards):
+    """The pool members that one draws job loads: every seed of its draws."""
+    return sorted({s for draw in DRAW_JOBS[int(wildcards.index)] for s in draw})
+
+
 def risk_plan(wildcards=None):
     """Each risk policy's files: its members, and alpha -> its quantile files and its evaluation cell, on which
     Learn then Test selects."""

@@ -2,16 +2,6 @@
 # every mode and strategy at tables.alpha, against its own best member. Not part of `all` (it trains the pool's
 # extra members): `snakemake -c2 draws`.
 
-DRAW_POOL = [int(s) for s in config["draws"]["pool"]]
-DRAWS = choose_draws(DRAW_POOL, config["draws"]["size"], config["draws"]["count"], config["draws"]["seed"])
-DRAW_JOBS = draw_jobs(DRAWS, config["draws"]["per_job"])
-
-
-def draw_job_seeds(wildcards):
-    """The pool members that one draws job loads: every seed of its draws."""
-    return sorted({s for draw in DRAW_JOBS[int(wildcards.index)] for s in draw})
-
-
 rule draw_cells:
     """One job's draws: Algorithm 2 in every mode and strategy on the evaluation trials, per-trial outcomes kept."""
     input:

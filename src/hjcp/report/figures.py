@@ -396,6 +396,7 @@ def draws(table: pd.DataFrame, margins: Mapping[str, float]):
         ax.axvline(0.0, color="0.6", lw=0.8)
         ax.axvline(sign * margins[event], color="tab:red", lw=0.8, ls="--", label=f"margin {margins[event]:g}")
         ax.set_xlabel(f"{event} rate: ensemble - best member")
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(5))
         ax.legend(fontsize=7, loc="lower right")
     axes[0].set_yticks(range(len(configs)), labels, fontsize=7)
     axes[0].invert_yaxis()
