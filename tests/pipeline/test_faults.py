@@ -443,7 +443,8 @@ def test_kill_during_evaluation_then_unlock_and_rerun_gives_the_same_bytes(smoke
     # and all that reads them; the ensembles' cells stay, which keeps the rerun short without weakening what it
     # checks. (Without the summary, Snakemake would leave the missing cells alone: everything they feed is up to
     # date.)
-    member_cells = sorted((work / SMOKE_RESULTS / "eval/cells").glob("member*/alpha*.csv"))
+    member_cells = sorted(c for c in (work / SMOKE_RESULTS / "eval/cells").glob("member*/alpha*.csv")
+                          if c.parent.name[len("member"):].isdigit())  # Algorithm 1's, not a member in another mode
     assert len(member_cells) == len(SMOKE_SEEDS) * len(SMOKE_ALPHAS)
     for cell in member_cells + [work / SMOKE_RESULTS / "eval/summary.csv"]:
         cell.unlink()
