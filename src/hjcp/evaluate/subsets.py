@@ -64,6 +64,24 @@ def read_bits(text: str) -> np.ndarray:
     return np.frombuffer(text.encode(), dtype=np.uint8) == ord("1")
 
 
+def paired_differences(candidate, reference, margins: dict) -> tuple[dict, dict]:
+    """The paired tests of a candidate against a reference on the same trials (each a frame or mapping with
+    per-trial ``violated`` and ``success`` booleans, trial by trial): per event, the test
+    (``hjcp.core.inference.paired_noninferiority`` of violations, and of failures to succeed), and the columns
+    that tables print, with success differences as candidate minus reference."""
+    from hjcp.core.inference import paired_noninferiority
+
+    bad = {"violation": lambda c: np.asarray(c["violated"], dtype=bool),
+           "success": lambda c: ~np.asarray(c["success"], dtype=bool)}
+    tests, columns = {}, {}
+    for event, sign in (("violation", 1), ("success", -1)):
+        t = tests[event] = paired_noninferiority(bad[event](candidate), bad[event](reference), margins[event])
+        low, high = sorted((sign * t.low + 0.0, sign * t.high + 0.0))  # + 0.0: no negative zero
+        columns.update({f"{event}_difference": sign * t.difference + 0.0, f"{event}_difference_low": low,
+                        f"{event}_difference_high": high, f"{event}_p": t.p_value})
+    return tests, columns
+
+
 def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0, *, strategies, modes,
                      n_joint: int, joint_seed: int = 0, joints: dict | None = None, horizon: int | None = None,
                      closed_loop=None) -> pd.DataFrame:
@@ -119,7 +137,7 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
             max_violation: float, margins: dict | None = None, level: float = FAMILY_LEVEL) -> pd.DataFrame:
     """Each ensemble row with its members' mean, its best member (Table 2's rule on the selection stream, both
     rates read from the evaluation cells) and the paired non-inferiority tests against that member."""
-    from hjcp.core.inference import holm, noninferiority_p_value, paired_noninferiority
+    from hjcp.core.inference import holm, noninferiority_p_value
     from hjcp.evaluate.cells import summarize
     from hjcp.evaluate.names import parse_subset
     from hjcp.evaluate.quality import best_member
@@ -143,15 +161,12 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
         row.update({f"best_{k}": getattr(best, f"{k}_rate") for k in ("violation", "success")})
         row.update(best_violation_low=best.violation_low, best_violation_high=best.violation_high,
                    best_success_low=best.success_low, best_success_high=best.success_high)
-        tests = {"violation": paired_noninferiority(read_bits(r.violated_trials), trials.violated.to_numpy(bool),
-                                                    margins["violation"]),
-                 "success": paired_noninferiority(~read_bits(r.success_trials), ~trials.success.to_numpy(bool),
-                                                  margins["success"])}
+        tests, columns = paired_differences({"violated": read_bits(r.violated_trials),
+                                             "success": read_bits(r.success_trials)}, trials, margins)
         for event, t in tests.items():
-            sign = 1 if event == "violation" else -1  # success differences as ensemble - member, not failures
-            low, high = sorted((sign * t.low + 0.0, sign * t.high + 0.0))  # + 0.0: no negative zero
-            row.update({f"{event}_difference": sign * t.difference + 0.0, f"{event}_difference_low": low,
-                        f"{event}_difference_high": high, f"{event}_margin": t.margin,
+            row.update({f"{event}_difference": columns[f"{event}_difference"],
+                        f"{event}_difference_low": columns[f"{event}_difference_low"],
+                        f"{event}_difference_high": columns[f"{event}_difference_high"], f"{event}_margin": t.margin,
                         f"{event}_discordant": f"{t.worse}/{t.better}", f"{event}_p": t.p_value})
         row["noninferiority_p"] = noninferiority_p_value(list(tests.values()))
         out.append(row)

@@ -30,9 +30,8 @@ def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_c
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = read_scores(calibrations[0], n_cal) if len(seeds) == 1 else None
     joint = joint_calibration(read_joint_residuals(joint_csv, seeds)["calibration"]) if len(seeds) > 1 else None
-    settings = {k: v for k, v in settings.items() if k != "modes"}
-    records = closed_loop_quantiles(make_env(env), loaded, list(outs), ClosedLoopSettings(**settings), mode=mode,
-                                    scores=scores, joint=joint, horizon=horizon, device=device)
+    records = closed_loop_quantiles(make_env(env), loaded, list(outs), ClosedLoopSettings.from_config(settings),
+                                    mode=mode, scores=scores, joint=joint, horizon=horizon, device=device)
     for alpha, record in records.items():
         write_json(outs[alpha], record)
         print(json.dumps(record))
@@ -153,6 +152,6 @@ def draw_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv,
     x0 = TrialSet.evaluation(evaluation_seed, trials).initial_states(environment, device)
     table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies, modes=list(modes),
                              n_joint=n_joint, horizon=horizon,
-                             closed_loop=ClosedLoopSettings(**{k: v for k, v in closed_loop.items() if k != "modes"}))
+                             closed_loop=ClosedLoopSettings.from_config(closed_loop))
     write_csv(out_csv, table)
     print(table.drop(columns=["violated_trials", "success_trials"]).round(4).to_string(index=False))

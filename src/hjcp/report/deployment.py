@@ -12,10 +12,10 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
-from hjcp.core.inference import paired_noninferiority
 from hjcp.evaluate.cells import summarize
 from hjcp.evaluate.coverage import holds_everywhere
 from hjcp.evaluate.names import parse_controller
+from hjcp.evaluate.subsets import paired_differences
 from hjcp.safety.modes import PAPER_MODE, ordered
 
 
@@ -35,17 +35,11 @@ def deployment_table(cells: pd.DataFrame, coverage: pd.DataFrame, alpha: float, 
         row = {"policy": base, "mode": spec.mode, "kind": spec.kind, "alpha": float(alpha), "trials": int(r.trials),
                **{f"{k}_{p}": r[f"{k}_{p}"] for k in ("violation", "success") for p in ("rate", "low", "high")}}
         twin = trials.get(base)
-        for event, bad in (("violation", lambda c: c.violated.to_numpy(bool)),
-                           ("success", lambda c: ~c.success.to_numpy(bool))):
-            if twin is None or spec.mode == PAPER_MODE:
-                row.update({f"{event}_difference": np.nan, f"{event}_difference_low": np.nan,
-                            f"{event}_difference_high": np.nan, f"{event}_p": np.nan})
-                continue
-            t = paired_noninferiority(bad(trials[name]), bad(twin), margins[event])
-            sign = 1 if event == "violation" else -1
-            low, high = sorted((sign * t.low + 0.0, sign * t.high + 0.0))  # + 0.0: no negative zero
-            row.update({f"{event}_difference": sign * t.difference + 0.0, f"{event}_difference_low": low,
-                        f"{event}_difference_high": high, f"{event}_p": t.p_value})
+        if twin is None or spec.mode == PAPER_MODE:
+            row.update({f"{event}_{column}": np.nan for event in ("violation", "success")
+                        for column in ("difference", "difference_low", "difference_high", "p")})
+        else:
+            row.update(paired_differences(trials[name], twin, margins)[1])
         key = (base, spec.mode, spec.strategy or "")
         audit = at_alpha[(at_alpha.policy == base) & (at_alpha["mode"] == spec.mode)
                          & (at_alpha.strategy == key[2])]

@@ -77,6 +77,11 @@ class ClosedLoopSettings:
         if not 0 < self.delta < 1:
             raise ValueError(f"closed-loop delta must be in (0, 1), got {self.delta!r}")
 
+    @classmethod
+    def from_config(cls, section: dict) -> ClosedLoopSettings:
+        """The settings of a config's ``deployment`` section, whose ``modes`` say where they apply."""
+        return cls(**{k: v for k, v in section.items() if k != "modes"})
+
 
 def conformal_trials(alpha: float) -> int:
     """Trials for a conformal quantile at alpha to be finite with room: twice the ``1 / alpha - 1`` states
