@@ -14,19 +14,24 @@ env:
 # one system's tuning never reaches another (configs/double_integrator.yaml gives that system's).
 recipes:
   highway:
-    total_updates: 55000          # about 7 min per member on a 2-core EPYC with two members training at once
+    total_updates: 55000          # the cap, and the horizon of the cosine schedule (training stops at quality, below)
     actor_lr: 0.0002              # twice the default, because the actor steps on every second update only
     policy_delay: 2               # TD3's delayed actor; critic and soft targets step on every update
     progress_weight: 0.15         # pi_safe breaks near-ties towards progress (docs/training.md)
     hard_reset_fraction: 0.25     # a quarter of training resets from the hardest encounter (docs/training.md)
     fused_adamw: true             # torch's fused AdamW kernel: faster per update (docs/training.md)
-    # The checkpoint: of those every 5,000 updates, the one of best quality on its alpha curve (best success
-    # among the alphas below with violation <= quality.max_violation), on 1,000 held-out validation trials; the
-    # eight validations cost about 90 s a member on the EPYC. This recipe held on ten seeds on the AMD EPYC and
-    # on the Intel Xeon (docs/training.md).
+    # Train to quality (hjcp.learn.stopping): from 10,000 updates on, every 2,500 (eval_every's default), validate
+    # on the alpha curve (best success among eval_alphas with violation <= quality.max_violation, on 1,000
+    # held-out trials; about 5 s each) and stop once the quality is >= 0.97 at two validations in a row
+    # (stop_patience's default), or once a positive quality has not risen for four; the checkpoint is the
+    # validated one of best quality. Up to its stop a member's weights are those of 55,000 updates to a fixed
+    # count (docs/training.md).
     select_by: curve
-    eval_every: 5000
     eval_trials: 1000
+    select_after: 0.18
+    eval_alphas: [0.005, 0.02, 0.06, 0.1, 0.2]
+    stop_quality: 0.97
+    stop_plateau: 4
 
 # Overrides of the running system's recipe, key by key (tests/smoke.yaml shrinks the members this way).
 train: {}

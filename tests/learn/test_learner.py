@@ -330,12 +330,16 @@ def test_the_configs_alphas_and_max_violation_are_what_curve_selection_validates
     strict = strict.dropna(subset=["val_quality"])
     assert (strict.val_quality == 0).all() and strict.val_alpha.isna().all()
 
-    # The workflow config's keys are those values, for a curve recipe only, and train_member hands them on.
+    # The workflow config's keys are those values, for a curve recipe only, and train_member hands them on:
+    # the recipe's eval_alphas where it has them (config.yaml's), else the alpha grid.
     config = load_config(ROOT / "config.yaml")
-    assert checkpoint_selection(config) == {"alphas": [float(a) for a in config["alphas"]],
+    recipe_alphas = config["recipes"]["highway"]["eval_alphas"]
+    assert checkpoint_selection(config) == {"alphas": recipe_alphas,
                                             "max_violation": config["quality"]["max_violation"]}
     changed = copy.deepcopy(config)
     changed["alphas"], changed["quality"]["max_violation"] = [0.1, 0.3], 0.02
+    assert checkpoint_selection(changed) == {"alphas": recipe_alphas, "max_violation": 0.02}
+    changed["train"] = {"eval_alphas": None}
     assert checkpoint_selection(changed) == {"alphas": [0.1, 0.3], "max_violation": 0.02}
     changed["train"] = {"select_by": "success"}
     assert checkpoint_selection(changed) == {}

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from conftest import (ROOT, SMOKE, SMOKE_ALPHAS, SMOKE_EVALUATE_JOBS, SMOKE_FULL, SMOKE_RESULTS, SMOKE_SEEDS,
-                      SMOKE_SUBSETS, copy_workflow, snakemake)
+from conftest import (ROOT, SMOKE, SMOKE_ALPHAS, SMOKE_CONFIG, SMOKE_FULL, SMOKE_RESULTS,
+                      SMOKE_SEEDS, SMOKE_SUBSETS, copy_workflow, snakemake)
 from hjcp.artifacts import cell_identity
 
 
@@ -285,14 +285,59 @@ def test_smoke_rates_match_per_trial_outcomes(smoke_run):
     assert (cert.lower_bound <= cert["mean"]).all()
 
 
+def test_subsets_read_the_evaluate_stages_cells_and_those_equal_a_fresh_run(smoke_run):
+    """The subsets stage runs no cell that the evaluate stage has: its rows for those ensembles are the evaluate
+    cells' outcomes, and running them afresh here, as the subsets stage would, gives the same trials."""
+    from hjcp.artifacts import read_joint_residuals, read_scores
+    from hjcp.evaluate.subsets import evaluate_subsets, read_bits
+    from hjcp.evaluate.trials import TrialSet
+    from hjcp.learn.member import load_member
+    from hjcp.safety.modes import joint_calibration
+    from hjcp.systems import make_env
+
+    r = smoke_run / SMOKE_RESULTS
+    first = (r / "logs/subsets/size2_last2.log").read_text()
+    last = (r / f"logs/subsets/size{len(SMOKE_SEEDS)}_last{max(SMOKE_SEEDS)}.log").read_text()
+    assert "read 2 cells from the evaluate stage: ensemble1-2_multiple, ensemble1-2_single" in first
+    assert f"read 6 cells from the evaluate stage: ensemble{SMOKE_FULL}_multiple," in last
+    table = pd.concat([pd.read_csv(p) for p in sorted((r / "subsets").glob("*.csv"))])
+    full = tuple(SMOKE_SEEDS)
+    reused = [((1, 2), "per_member"), (full, "per_member"), (full, "bonferroni"), (full, "joint")]
+    env = make_env({"system": "highway"})
+    members = {s: load_member(r / f"members/seed{s}.pt") for s in SMOKE_SEEDS}
+    n_cal = SMOKE_CONFIG["calibration"]["n_cal"]
+    scores = {s: read_scores(r / f"calibration/seed{s}.csv", n_cal) for s in SMOKE_SEEDS}
+    joint = joint_calibration(read_joint_residuals(r / f"calibration/ensemble{SMOKE_FULL}_joint.csv",
+                                                   full)["calibration"])
+    trials = SMOKE_CONFIG["evaluation"]["trials"]
+    x0 = TrialSet.evaluation(0, trials).initial_states(env, "cpu")
+    for subset, mode in reused:
+        label = "-".join(map(str, (subset[0], subset[-1])))
+        fresh = evaluate_subsets(env, members, scores, [subset], 0.06, x0, strategies=["single", "multiple"],
+                                 modes=[mode], n_joint=SMOKE_CONFIG["subsets"]["n_joint"], joints={full: joint},
+                                 horizon=SMOKE_CONFIG["calibration"]["horizon"])
+        for row in fresh.itertuples():
+            stored = table[(table.subset == label) & (table["mode"] == mode) & (table.strategy == row.strategy)]
+            assert len(stored) == 1
+            suffix = "" if mode == "per_member" else f"_{mode}"
+            cell = pd.read_csv(r / f"eval/cells/ensemble{label}_{row.strategy}{suffix}/alpha0.06.csv")
+            assert stored.violated_trials.item() == row.violated_trials
+            assert stored.success_trials.item() == row.success_trials
+            assert (read_bits(row.violated_trials) == cell.sort_values("trial").violated.to_numpy()).all()
+
+
 def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
     config["alphas"] = [0.06, 0.2, 0.1]
     (smoke_run / "more_alphas.yaml").write_text(yaml.safe_dump(config))
-    # The smoke recipe chooses checkpoints on the alpha curve (select_by: curve), which is the alpha grid, so
-    # every member retrains; so does a new quality.max_violation.
+    # The smoke recipe chooses checkpoints on the alpha curve (select_by: curve) at its own eval_alphas, so a
+    # new alpha on the grid retrains no member; a grid-wide validation (eval_alphas: null) retrains every one,
+    # and so does a new quality.max_violation.
     counts = planned("all", "--configfile", "more_alphas.yaml", cwd=smoke_run)
-    assert counts["train"] == len(SMOKE_SEEDS)
+    assert "train" not in counts and counts["quantile"] == len(SMOKE_SEEDS)
+    config["train"]["eval_alphas"] = None
+    (smoke_run / "grid_validation.yaml").write_text(yaml.safe_dump(config))
+    assert planned("all", "--configfile", "grid_validation.yaml", cwd=smoke_run)["train"] == len(SMOKE_SEEDS)
     config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
     config.setdefault("quality", {})["max_violation"] = 0.1
     (smoke_run / "looser.yaml").write_text(yaml.safe_dump(config))

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import pytest
 import torch
-import yaml
 
 from hjcp.safety.calibration import calibrate_seeded, safe_return
 from hjcp.core.conformal import conformal_quantile, coverage_distribution

@@ -13,7 +13,7 @@ from hjcp.safety.modes import (MODES, PAPER_MODE, member_modes, ordered as in_mo
 from hjcp.pipeline.provenance import code_digest, tracked
 from hjcp.safety.strategies import ordered as in_registry_order
 from hjcp.evaluate.draws import choose_draws, draw_jobs
-from hjcp.evaluate.subsets import subset_jobs
+from hjcp.evaluate.subsets import subset_jobs, subsets_of_job
 from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS
 from hjcp.pipeline.config import checkpoint_selection, training_recipe
 from hjcp.pipeline.config_checks import config_problems
@@ -284,6 +284,21 @@ def subset_job_joints(wildcards):
             MODES[m].needs_joint for m in SCORE_MODES):
         return {FULL: joint_residuals_file(FULL)}
     return {}
+
+
+def subset_job_cells(wildcards):
+    """The evaluate stage's cells at tables.alpha that a subsets job reads instead of running them again: every
+    ensemble of the job that the evaluate stage has, in each mode and strategy of the subsets table."""
+    if TABLE_ALPHA not in ALPHAS:
+        return {}
+    cells = {}
+    for subset in subsets_of_job(SEEDS, int(wildcards.size), int(wildcards.last)):
+        for mode in SCORE_MODES:
+            for strategy in TABLE_STRATEGIES:
+                controller = f"ensemble{subset_label(subset)}_{configuration(strategy, mode)}"
+                if controller in ENSEMBLE_CONTROLLERS:
+                    cells[controller] = cell_file(controller, TABLE_ALPHA)
+    return cells
 
 
 # The draws target (draws.smk): its pool, its draws and their jobs.

@@ -6,11 +6,13 @@ if SUBSET_JOBS:
         f"{R}/figures/subsets.{ext}" for ext in ("pdf", "png")]
 
 rule subset_cells:
-    """Algorithm 2 for every subset of one size whose highest seed is ``last``."""
+    """Algorithm 2 for every subset of one size whose highest seed is ``last``; the ensembles that the evaluate
+    stage has at tables.alpha are read from its cells, not run again."""
     input:
         members=lambda wc: [member_file(s) for s in subset_job_seeds(wc)],
         calibrations=lambda wc: [f"{R}/calibration/seed{s}.csv" for s in subset_job_seeds(wc)],
         joint=lambda wc: list(subset_job_joints(wc).values()),
+        cells=lambda wc: list(subset_job_cells(wc).values()),
     output:
         subset_job_file("{size}", "{last}"),
     wildcard_constraints:
@@ -25,6 +27,7 @@ rule subset_cells:
         modes=SCORE_MODES,
         n_joint=config["subsets"]["n_joint"],
         joint_csvs=subset_job_joints,
+        cells=subset_job_cells,
         horizon=config["calibration"]["horizon"],
         n_cal=config["calibration"]["n_cal"],
         env=ENV,

@@ -7,4 +7,4 @@ with job(snakemake, uses_torch=True):
                      last=int(snakemake.wildcards.last), alpha=p.alpha, trials=p.trials,
                      evaluation_seed=p.evaluation_seed, strategies=p.strategies, modes=p.modes,
                      n_joint=p.n_joint, n_cal=p.n_cal, env=p.env, device=p.device, joint_csvs=p.joint_csvs,
-                     horizon=p.horizon)
+                     horizon=p.horizon, cells=p.cells)

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -145,11 +146,17 @@ def _tail_sup(n: int, t: int, delta: float, lo: float, hi: float) -> float:
     return min(float(tail.max()) + _TAIL, 1.0)
 
 
+@functools.lru_cache(maxsize=4096)
+def _discordance_interval(discordant: int, n: int, gamma: float) -> tuple[float, float]:
+    """The ``1 - gamma`` Clopper-Pearson interval of the discordance; a test's bisection asks for it ~30 times."""
+    ci = stats.binomtest(discordant, n).proportion_ci(confidence_level=1 - gamma, method="exact")
+    return float(ci.low), float(ci.high)
+
+
 def _p_value(n: int, worse: int, better: int, delta: float, gamma: float) -> float:
     """The exact unconditional p-value of ``p10 - p01 >= delta`` (small ``T = worse - better`` rejects)."""
-    d = worse + better
-    ci = stats.binomtest(d, n).proportion_ci(confidence_level=1 - gamma, method="exact")
-    return min(1.0, _tail_sup(n, worse - better, delta, ci.low, ci.high) + gamma)
+    low, high = _discordance_interval(worse + better, n, gamma)
+    return min(1.0, _tail_sup(n, worse - better, delta, low, high) + gamma)
 
 
 def paired_noninferiority(candidate_bad, reference_bad, margin: float, confidence: float = 0.95) -> PairedTest:

@@ -123,6 +123,7 @@ class CurveValidation:
     """
 
     columns = ("val_quality", "val_alpha", "val_violation")
+    quality_column = "val_quality"
 
     def __init__(self, env, seed: int, *, n_cal: int = 1000, trials: int = 500,
                  alphas: Sequence[float] = CURVE_ALPHAS, max_violation: float = MAX_VIOLATION, device="cpu"):

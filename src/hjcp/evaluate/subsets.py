@@ -82,28 +82,55 @@ def paired_differences(candidate, reference, margins: dict) -> tuple[dict, dict]
     return tests, columns
 
 
+def known_outcomes(cells: dict, alpha: float, trials: int) -> dict:
+    """The evaluate stage's cells as ``evaluate_subsets`` reuses them: ``{(subset, mode, strategy): (violated,
+    success)}``, from ``{controller: cell frame}``, each checked to hold trials ``0 .. trials - 1`` at ``alpha``."""
+    from hjcp.evaluate.names import parse_controller
+
+    known = {}
+    for controller, frame in cells.items():
+        spec = parse_controller(controller)
+        frame = frame.sort_values("trial")
+        if list(frame.trial) != list(range(int(trials))) or not np.allclose(frame.alpha, float(alpha)):
+            raise ValueError(f"{controller}: its cell does not hold trials 0..{trials - 1} at alpha {alpha:g}")
+        known[(tuple(spec.members), spec.mode, spec.strategy)] = (frame.violated.astype(bool).tolist(),
+                                                                  frame.success.astype(bool).tolist())
+    return known
+
+
+def _row(subset, mode, strategy, alpha, violated, success) -> dict:
+    from hjcp.evaluate.names import subset_label
+
+    n = len(violated)
+    return {"subset": subset_label(subset), "size": len(subset), "mode": mode, "strategy": strategy,
+            "alpha": float(alpha), "trials": n, **_rates("", int(sum(violated)), int(sum(success)), n),
+            "violated_trials": trial_bits(violated), "success_trials": trial_bits(success)}
+
+
 def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0, *, strategies, modes,
                      n_joint: int, joint_seed: int = 0, joints: dict | None = None, horizon: int | None = None,
-                     closed_loop=None) -> pd.DataFrame:
+                     closed_loop=None, known: dict | None = None) -> pd.DataFrame:
     """One row per (subset, mode, strategy): Algorithm 2's violation and success on the trials ``x0``, and
     each trial's outcome (``violated_trials``, ``success_trials``: ``trial_bits``). ``joints`` gives the
     JointCalibration of a subset (by its tuple of seeds) that has one already, so that an ensemble is
     calibrated jointly once in a run; the others get ``n_joint`` states of their own. A mode calibrated by
-    rollouts (``closed_loop``) needs its ``ClosedLoopSettings``; it costs a calibration per subset."""
+    rollouts (``closed_loop``) needs its ``ClosedLoopSettings``; it costs a calibration per subset. ``known``
+    (``known_outcomes``) holds cells computed already on the same trials: they are read, not run again."""
     import torch
 
     from hjcp.safety.modes import MODES, joint_calibration, residuals
-    from hjcp.evaluate.names import subset_label
     from hjcp.safety.filters import EnsembleFilter
     from hjcp.core.rollout import simulate
     from hjcp.core.seeding import stream
 
     rows = []
     device = x0.device
+    known = known or {}
     for subset in subsets:
         ensemble = [members[s] for s in subset]
         joint = (joints or {}).get(tuple(subset))
-        if joint is None and any(MODES[mode].needs_joint for mode in modes):  # the registry says which need it
+        missing = {mode: [st for st in strategies if (tuple(subset), mode, st) not in known] for mode in modes}
+        if joint is None and any(MODES[mode].needs_joint and missing[mode] for mode in modes):  # the registry's say
             label_key = sum(1 << int(s) for s in subset)  # one joint-calibration stream per subset
             joint = joint_calibration(residuals(env, ensemble, n_joint,
                                                 initial_generator=stream("subset-joint", joint_seed, label_key,
@@ -111,6 +138,9 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
                                                 pick_generator=stream("subset-joint-pick", joint_seed, label_key,
                                                                       device=device), horizon=horizon))
         for mode in modes:
+            if not missing[mode]:
+                rows += [_row(subset, mode, st, alpha, *known[(tuple(subset), mode, st)]) for st in strategies]
+                continue
             if MODES[mode].closed_loop:
                 if closed_loop is None:
                     raise ValueError(f"mode {mode!r} calibrates by rollouts: pass its ClosedLoopSettings")
@@ -122,14 +152,12 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
             else:
                 qs = MODES[mode]([scores[s] for s in subset], joint, alpha)
             for strategy in strategies:
+                if (tuple(subset), mode, strategy) in known:
+                    rows.append(_row(subset, mode, strategy, alpha, *known[(tuple(subset), mode, strategy)]))
+                    continue
                 with torch.inference_mode():
                     out = simulate(env, EnsembleFilter(ensemble, qs, strategy, env=env), x0)
-                n = len(out)
-                rows.append({"subset": subset_label(subset), "size": len(subset), "mode": mode, "strategy": strategy,
-                             "alpha": float(alpha), "trials": n,
-                             **_rates("", int(out.violated.sum()), int(out.success.sum()), n),
-                             "violated_trials": trial_bits(out.violated.tolist()),
-                             "success_trials": trial_bits(out.success.tolist())})
+                rows.append(_row(subset, mode, strategy, alpha, out.violated.tolist(), out.success.tolist()))
     return pd.DataFrame(rows)
 
 

@@ -190,8 +190,10 @@ def bench_train(args) -> None:
     from hjcp.pipeline.train_member import fit
 
     recipe = highway_recipe(args.config)
+    # A fixed count of updates, so that the time measures updates and the digest compares like with like: the
+    # recipe's stop rule is off.
     recipe.update(total_updates=args.updates, eval_every=max(1, args.updates // 3), eval_trials=args.trials,
-                  eval_calibration=args.trials, warmup_steps=50)
+                  eval_calibration=args.trials, warmup_steps=50, stop_quality=None, select_after=0.3)
     cfg = dataclasses.replace(DDPGConfig.from_dict(recipe), threads=args.threads)
     times, digests = [], set()
     for _ in range(args.repeats):

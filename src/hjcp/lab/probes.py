@@ -98,7 +98,9 @@ def probe_quality(args) -> None:
             member = result.member
             if args.save:
                 save_member(Path(args.save) / f"seed{seed}.pt", member)
-            row.update(train_s=result.wall_s, updates_per_s=result.updates_per_s)
+            row.update(train_s=result.wall_s, updates_per_s=result.updates_per_s,
+                       stopped_update=result.stop["stopped_update"], stop_reason=result.stop["reason"],
+                       selected_update=result.selected_update)
         else:
             member = load_member(Path(args.members) / f"seed{seed}.pt")
             timing = Path(args.members) / f"seed{seed}.json"  # written beside scratch members, if any
@@ -196,11 +198,16 @@ def probe_time_to_quality(args) -> None:
 
     import pandas as pd
 
-    try:
-        from hjcp.lab.time_to_quality import race
-        import stable_baselines3  # noqa: F401
-    except ImportError:
-        raise SystemExit("python -m hjcp.lab.bench time-to-quality needs the bench extra: pip install -e '.[bench]'")
+    import numpy as np
+
+    from hjcp.lab.time_to_quality import race
+
+    if not args.hjcp_only:
+        try:
+            import stable_baselines3  # noqa: F401
+        except ImportError:
+            raise SystemExit("hjcp probe time-to-quality needs the bench extra for SB3's side: "
+                             "pip install -e '.[bench]' (or pass --hjcp-only)")
     from hjcp.learn.config import DDPGConfig
 
     pin_torch(1)
@@ -214,12 +221,19 @@ def probe_time_to_quality(args) -> None:
           f"{args.trials} trials per alpha, quality = best success at violation <= {args.max_violation:g}; "
           f"SB3 capped at {args.cap:g}x hjcp's time", flush=True)
     pd.set_option("display.width", 200)
+    reached = {}
     for seed in args.seeds:
-        ours, theirs = race(env, cfg, seed, target=args.target, cap_factor=args.cap, validator_options=options)
+        ours, theirs = race(env, cfg, seed, target=args.target, cap_factor=args.cap, validator_options=options,
+                            against_sb3=not args.hjcp_only)
         for run in (ours, theirs):
+            if run is None:
+                continue
             print(f"\nseed {seed}, {run.learner} (training clock; validation took {run.validating_s:.0f} s more):")
             print(run.history.round(3).to_string(index=False))
         print(ours.line(args.target))
+        reached[seed] = ours.first["train_s"] if ours.first else None
+        if theirs is None:
+            continue
         print(theirs.line(args.target))
         if ours.first and theirs.first:
             print(f"time to quality: hjcp is {theirs.first['train_s'] / ours.first['train_s']:.2f}x faster")
@@ -228,6 +242,9 @@ def probe_time_to_quality(args) -> None:
                   f"so hjcp is more than {args.cap:g}x faster")
         else:
             print("time to quality: hjcp did not reach the target within its budget")
+    times = [t for t in reached.values() if t is not None]
+    print(f"\nhjcp reached quality {args.target:g} on {len(times)} of {len(reached)} seeds"
+          + (f": median {np.median(times):.1f} s, worst {max(times):.1f} s of training" if times else ""))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -272,12 +289,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", default="config.yaml",
                    help="workflow config whose highway recipe (with train:'s overrides) is the one raced")
     t.add_argument("--train", default="{}", help="JSON DDPGConfig overrides on top of it")
-    t.add_argument("--target", type=float, default=0.90, help="quality to reach (success at violation <= bound)")
+    t.add_argument("--target", type=float, default=0.95, help="quality to reach (success at violation <= bound)")
     t.add_argument("--max-violation", type=float, default=MAX_VIOLATION)
     t.add_argument("--eval-every", type=int, default=2500, help="updates between validations")
     t.add_argument("--n-cal", type=int, default=1000, help="held-out calibration trajectories per validation")
     t.add_argument("--trials", type=int, default=500, help="held-out trials per alpha per validation")
-    t.add_argument("--cap", type=float, default=3.0, help="SB3's time limit, as a multiple of hjcp's")
+    t.add_argument("--cap", type=float, default=10.0, help="SB3's time limit, as a multiple of hjcp's")
+    t.add_argument("--hjcp-only", action="store_true", help="time hjcp's learner alone, without SB3's race")
     t.set_defaults(run=probe_time_to_quality)
     return parser
 

@@ -72,7 +72,8 @@ class Run:
 
 def run_hjcp(env: Env, cfg: DDPGConfig, seed: int, validator: CurveValidation, target: float) -> Run:
     """hjcp's learner until the first validation at ``target`` or the end of its budget."""
-    cfg = dataclasses.replace(cfg, select_after=0.0)  # validate every eval_every updates from the start
+    # Validate every eval_every updates from the start; the race's own target ends the run, not the recipe's rule.
+    cfg = dataclasses.replace(cfg, select_after=0.0, stop_quality=None)
     watch = Stopwatch(validator, target)
     calls = []
 
@@ -121,14 +122,18 @@ def run_sb3(env: Env, cfg: DDPGConfig, seed: int, validator: CurveValidation, ta
                model._n_updates)
 
 
-def race(env: Env, cfg: DDPGConfig, seed: int, *, target: float = 0.90, cap_factor: float = 3.0,
-         validator_options: dict | None = None) -> tuple[Run, Run]:
-    """hjcp, then SB3 capped at ``cap_factor`` times hjcp's time to ``target`` (or its whole run, if not reached)."""
+def race(env: Env, cfg: DDPGConfig, seed: int, *, target: float = 0.95, cap_factor: float = 10.0,
+         validator_options: dict | None = None, against_sb3: bool = True) -> tuple[Run, Run | None]:
+    """hjcp, then SB3 capped at ``cap_factor`` times hjcp's time to ``target`` (or its whole run, if not reached);
+    with ``against_sb3`` False, hjcp alone (and None for SB3)."""
     from hjcp.lab.sb3_race import check_supported
 
-    check_supported(cfg)  # before hjcp's run, not after it
+    if against_sb3:
+        check_supported(cfg)  # before hjcp's run, not after it
     validator = CurveValidation(env, seed, **(validator_options or {}))  # the same held-out trials for both
     ours = run_hjcp(env, cfg, seed, validator, target)
+    if not against_sb3:
+        return ours, None
     reference_s = ours.first["train_s"] if ours.first else ours.train_s
     theirs = run_sb3(env, cfg, seed, validator, target, cap_factor * reference_s)
     return ours, theirs

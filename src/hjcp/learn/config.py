@@ -69,6 +69,16 @@ class DDPGConfig:
     # q_hat(eval_alpha), or "curve", the member's quality on its alpha curve (best success among the config's
     # alphas with violation <= quality.max_violation).
     select_by: str = "success"
+    # Train to quality: stop once the validation quality (the selector's, e.g. the curve's best success) is at
+    # least stop_quality at stop_patience consecutive validations, or once the best quality has not risen at
+    # stop_plateau consecutive validations (hjcp.learn.stopping); total_updates stays the cap and the horizon of
+    # the schedules. None trains to total_updates.
+    stop_quality: float | None = None
+    stop_patience: int = 2
+    stop_plateau: int | None = None
+    # The alphas of each curve validation (select_by: curve); null is the workflow's alpha grid. A subset is a
+    # cheaper validation whose quality can only be lower, on the same trials, than the whole grid's.
+    eval_alphas: list[float] | None = None
     log_every: int = 500  # updates between CSV log rows (logging only: hjcp.pipeline.provenance.LOGGING_ONLY)
     probe_states: int = 1_000  # fixed states whose mean V is logged and whose |V| the guard bounds
     threads: int = 1  # torch threads (runtime: set by the job, not the config)

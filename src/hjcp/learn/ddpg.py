@@ -37,6 +37,7 @@ from hjcp.learn.guard import DivergenceGuard
 from hjcp.learn.member import DDPGMember, build_networks
 from hjcp.learn.networks import Critic
 from hjcp.learn.replay import Batch, Collector, ReplayBuffer
+from hjcp.learn.stopping import StopRule
 from hjcp.systems import check_env_hooks
 
 
@@ -53,6 +54,7 @@ class TrainResult:
     selected_update: int
     wall_s: float
     updates_per_s: float
+    stop: dict  # hjcp.learn.stopping.StopRule.outcome: why and where training stopped
 
 
 def actor_objective(env: Env, cfg: DDPGConfig, x: torch.Tensor, u_safe: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
@@ -186,9 +188,11 @@ class _Learner:
 
 
 class Validator(Protocol):
-    """The injected validate step: metrics of the current networks, logged in ``columns`` of the training log."""
+    """The injected validate step: metrics of the current networks, logged in ``columns`` of the training log;
+    ``quality_column`` names the one that ``stop_quality`` is compared with."""
 
     columns: tuple[str, ...]
+    quality_column: str
 
     def __call__(self, member: DDPGMember) -> dict[str, float]: ...
 
@@ -211,7 +215,10 @@ def train(
     Every ``eval_every`` updates past ``select_after`` of the budget (and at the
     last one) ``validate`` scores the current networks, and the checkpoint that
     ``rank(metrics, update)`` orders highest becomes the member. Without a
-    validator the last checkpoint is kept. ``hjcp.pipeline.train_member.fit`` injects the
+    validator the last checkpoint is kept. With ``stop_quality`` set, training
+    ends early by ``hjcp.learn.stopping.StopRule`` on the validator's
+    ``quality_column``; the weights up to that update are those of a run
+    without the rule. ``hjcp.pipeline.train_member.fit`` injects the
     workflow's validator and ranking, ``hjcp.pipeline.train_member.SELECTORS[cfg.select_by]``.
     """
     device = torch.device(cfg.device)
@@ -235,6 +242,11 @@ def train(
 
     member = DDPGMember(learner.actor, learner.critic, env, cfg.gamma)
     columns = validate.columns if validate is not None else ()
+    stop = StopRule(cfg.stop_quality, cfg.stop_patience, cfg.stop_plateau)
+    if cfg.stop_quality is not None and getattr(validate, "quality_column", None) not in columns:
+        raise ValueError("train.stop_quality needs a validate step that reports a quality column "
+                         f"(got {type(validate).__name__})")
+    stopping = False
     rows: list[dict] = []
     best: tuple | None = None
     best_state = None
@@ -275,6 +287,8 @@ def train(
                         metrics = validate(member)
                         row.update(metrics)
                         key = rank(metrics, update)
+                        if cfg.stop_quality is not None:
+                            stopping = stop.observe(metrics[validate.quality_column], update)
                     if best is None or key > best:
                         best, best_update = key, update
                         best_state = learner.snapshot()
@@ -282,13 +296,17 @@ def train(
                 if validating:
                     now = time.perf_counter()
                     rate = (update - last_log_update) / max(now - last_log_time, 1e-9)
-                    log(f"update {update}/{cfg.total_updates}  {rate:.0f} updates/s  "
+                    log(f"update {update}/{cfg.total_updates}  {rate:.0f} updates/s  {now - start:.0f} s  "
                         + "  ".join(f"{k} {row[k]:.4g}" for k in ("critic_loss", "actor_loss", "probe_value",
                                                                   *columns)))
                     last_log_time, last_log_update = now, update
-            if update >= cfg.total_updates:
+            if update >= cfg.total_updates or stopping:
                 break
+        if stopping:
+            break
     wall = time.perf_counter() - start
+    outcome = stop.outcome(update)
+    log(StopRule.describe(outcome))
 
     # The last update is always validated and is past select_after, so a checkpoint was chosen.
     learner.restore(best_state)
@@ -299,9 +317,10 @@ def train(
         seed=int(seed),
         config=dataclasses.asdict(cfg),
         selected_update=best_update,
+        training_stop=outcome,
         history=history.to_dict(orient="list"),
     )
-    return TrainResult(member, history, best_update, wall, update / wall)
+    return TrainResult(member, history, best_update, wall, update / wall, outcome)
 
 
 def rows_at(rows: list[dict], update: int) -> dict:

@@ -57,14 +57,16 @@ def training_recipe(config: dict) -> dict:
 
 
 def checkpoint_selection(config: dict) -> dict:
-    """What a member's checkpoint choice reads beyond its recipe: under ``select_by: curve``, the alpha grid
-    (``alphas``) and ``quality.max_violation`` on which each validation judges the member's alpha curve; under
-    ``select_by: success``, nothing (it validates at ``eval_alpha`` alone). The train rule and ``hjcp train``
-    both pass this to ``train_member``, so changing either key retrains exactly the members it changes."""
+    """What a member's checkpoint choice reads beyond its recipe: under ``select_by: curve``, the alphas
+    (the recipe's ``eval_alphas``, or else the alpha grid) and ``quality.max_violation`` on which each
+    validation judges the member's alpha curve; under ``select_by: success``, nothing (it validates at
+    ``eval_alpha`` alone). The train rule and ``hjcp train`` both pass this to ``train_member``, so changing
+    either key retrains exactly the members it changes, and a recipe with ``eval_alphas`` leaves the members
+    alone when the grid changes."""
     from hjcp.learn.config import DDPGConfig
 
-    select_by = training_recipe(config).get("select_by", DDPGConfig.__dataclass_fields__["select_by"].default)
-    if select_by != "curve":
+    recipe = training_recipe(config)
+    if recipe.get("select_by", DDPGConfig.__dataclass_fields__["select_by"].default) != "curve":
         return {}
-    return {"alphas": [float(a) for a in config["alphas"]],
-            "max_violation": float(config["quality"]["max_violation"])}
+    alphas = recipe.get("eval_alphas") or config["alphas"]
+    return {"alphas": [float(a) for a in alphas], "max_violation": float(config["quality"]["max_violation"])}

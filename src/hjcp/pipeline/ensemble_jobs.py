@@ -101,17 +101,18 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
 
 def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, last: int,
                      alpha: float, trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None,
-                     n_cal=None, env: dict, device: str, joint_csvs=None, horizon=None) -> None:
+                     n_cal=None, env: dict, device: str, joint_csvs=None, horizon=None, cells=None) -> None:
     """Algorithm 2 for every subset of ``size`` of the members ``seeds`` whose highest seed is ``last``
     (``hjcp.evaluate.subsets.subsets_of_job``), in every mode and strategy, on the evaluation trials.
     ``joint_csvs`` maps a subset's label to the joint residuals it already has (the full ensemble's), so that
-    it is calibrated jointly on the same states here as everywhere else in the run."""
+    it is calibrated jointly on the same states here as everywhere else in the run. ``cells`` maps a
+    controller to the evaluate stage's cell at ``alpha``: those ensembles are read, not run again."""
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.names import parse_subset
     from hjcp.safety.modes import MODES, joint_calibration
     from hjcp.evaluate.trials import TrialSet
     from hjcp.learn.member import load_member
-    from hjcp.evaluate.subsets import evaluate_subsets, subsets_of_job
+    from hjcp.evaluate.subsets import evaluate_subsets, known_outcomes, subsets_of_job
     from hjcp.systems import make_env
 
     device = resolve_device(device)
@@ -124,8 +125,12 @@ def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_cs
         subset = parse_subset(label)
         joints[subset] = joint_calibration(read_joint_residuals(path, subset)["calibration"])
     x0 = TrialSet.evaluation(evaluation_seed, trials).initial_states(environment, device)
+    known = known_outcomes({c: read_table(p, ("trial", "alpha", "violated", "success"), "evaluate")
+                            for c, p in (cells or {}).items()}, alpha, trials)
     table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
-                             modes=list(modes or MODES), n_joint=n_joint, joints=joints, horizon=horizon)
+                             modes=list(modes or MODES), n_joint=n_joint, joints=joints, horizon=horizon,
+                             known=known)
+    print(f"read {len(known)} cells from the evaluate stage: {', '.join(sorted(cells or {}))}")
     write_csv(out_csv, table)
     print(table.round(4).to_string(index=False))
 

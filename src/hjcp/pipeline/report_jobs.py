@@ -169,9 +169,10 @@ def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json
     from hjcp.report import figures
     from hjcp.learn.member import read_checkpoint
 
-    selected = int(read_checkpoint(member_path)["selected_update"])
+    checkpoint = read_checkpoint(member_path)
     history = read_table(history_csv, ("update", "critic_loss", "val_violation"), "train")
-    figures.save(figures.training_curves(history, selected, seed), training_stem)
+    figures.save(figures.training_curves(history, int(checkpoint["selected_update"]), seed,
+                                         checkpoint.get("training_stop")), training_stem)
     record = json.loads(Path(quantiles_json).read_text())
     qs = {a: float(v["q_hat"]) for a, v in record["quantiles"].items()}
     scores = read_scores(calibration_csv)

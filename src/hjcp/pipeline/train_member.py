@@ -30,6 +30,7 @@ class ConformalValidation:
     """
 
     columns = ("val_q", "val_violation", "val_success")
+    quality_column = "val_success"
 
     def __init__(self, env: Env, cfg: DDPGConfig, seed: int):
         device = torch.device(cfg.device)
@@ -78,9 +79,11 @@ SELECTORS = {"success": _success, "curve": _curve}
 def fit(cfg: DDPGConfig, seed: int, env: Env, log=print, *, alphas=None, max_violation=None) -> TrainResult:
     """``ddpg.train`` with the workflow's checkpoint choice: ``SELECTORS[cfg.select_by]``, judging the alpha
     curve at ``alphas`` and ``max_violation`` (``hjcp.pipeline.config.checkpoint_selection``; the defaults are
-    ``hjcp.evaluate.quality``'s)."""
+    ``hjcp.evaluate.quality``'s). The recipe's ``eval_alphas``, when set, takes the place of ``alphas``."""
     from hjcp.evaluate.quality import CURVE_ALPHAS, MAX_VIOLATION
 
+    if cfg.eval_alphas is not None:
+        alphas = cfg.eval_alphas
     validate, rank = SELECTORS[cfg.select_by](
         env, cfg, seed, alphas=tuple(CURVE_ALPHAS if alphas is None else alphas),
         max_violation=MAX_VIOLATION if max_violation is None else max_violation)
@@ -119,6 +122,7 @@ def train_member(
     csv = default_log_path(out) if csv is None else Path(csv)
     atomic_write(csv, lambda tmp: result.history.to_csv(tmp, index=False, float_format="%.6g"))
     log(f"trained member {seed}: {result.wall_s:.1f} s, {result.updates_per_s:.1f} updates/s, "
-        f"selected update {result.selected_update}")
+        f"selected update {result.selected_update}, stopped at {result.stop['stopped_update']} "
+        f"({result.stop['reason']})")
     return {"wall_s": result.wall_s, "updates_per_s": result.updates_per_s,
-            "selected_update": result.selected_update}
+            "selected_update": result.selected_update, "stop": result.stop}

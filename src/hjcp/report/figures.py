@@ -232,7 +232,9 @@ def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray,
     return fig
 
 
-def training_curves(history: pd.DataFrame, selected_update: int, seed: int):
+def training_curves(history: pd.DataFrame, selected_update: int, seed: int, stop: dict | None = None):
+    """The training log of member ``seed``; ``stop`` (the checkpoint's ``training_stop``) titles it with why
+    training stopped, and says so plainly when the member stopped short of its quality target."""
     fig, axes = plt.subplots(1, 5, figsize=(16, 2.8))
     for ax, column, title in zip(axes[:3], ("critic_loss", "actor_loss", "probe_value"),
                                  ("critic loss", "actor loss", "mean V on the probe states")):
@@ -258,7 +260,12 @@ def training_curves(history: pd.DataFrame, selected_update: int, seed: int):
     if curve and (val.val_alpha > 0).any():  # NaN where no alpha kept violation within the bound
         axes[4].set_yscale("log")
     axes[4].set_xlabel("update")
-    fig.suptitle(f"Training of member {seed}", fontsize=10)
+    title = f"Training of member {seed}"
+    if stop is not None and stop.get("target") is not None:
+        title += (f": quality target {stop['target']:g} reached, stopped at update {stop['stopped_update']}"
+                  if stop["reached"] else f": BELOW its quality target {stop['target']:g} (best "
+                  f"{stop['best_quality'] or 0:.3f}), stopped at update {stop['stopped_update']} ({stop['reason']})")
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -88,6 +88,10 @@ properties:
       eval_calibration: {type: integer, minimum: 1}
       select_after: {type: number, minimum: 0, maximum: 1}
       select_by: {description: "hjcp.pipeline.train_member.SELECTORS", enum: [success, curve]}
+      stop_quality: {description: "hjcp.learn.stopping; null trains to total_updates", type: [number, "null"], minimum: 0, maximum: 1}
+      stop_patience: {type: integer, minimum: 1}
+      stop_plateau: {type: [integer, "null"], minimum: 1}
+      eval_alphas: {description: "null: the workflow's alphas", type: [array, "null"], minItems: 1, items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}}
       log_every: {description: "logging only, not a parameter; changing it reruns nothing", type: integer, minimum: 1}
       probe_states: {type: integer, minimum: 1}
   calibration:

@@ -1,0 +1,105 @@
+"""Training to quality: the stop rule on hand-made quality sequences, and the learner stopping by it."""
+
+import pytest
+import torch
+
+from hjcp.learn.config import DDPGConfig
+from hjcp.learn.ddpg import train
+from hjcp.learn.stopping import BUDGET, PLATEAU, REACHED, StopRule
+from hjcp.systems.highway import Highway
+
+TINY = dict(hidden_sizes=[32, 32], n_envs=16, batch_size=64, total_updates=400, warmup_steps=40,
+            eval_every=50, eval_trials=40, log_every=50, probe_states=64, select_after=0.0)
+
+
+def by_quality(metrics, update):
+    return (metrics["val_quality"], update)
+
+
+def run(rule: StopRule, qualities) -> int | None:
+    """The index of the validation after which ``rule`` stops, or None."""
+    for i, q in enumerate(qualities):
+        if rule.observe(q, 100 * (i + 1)):
+            return i
+    return None
+
+
+def test_the_target_must_hold_at_patience_consecutive_validations():
+    assert run(StopRule(0.97, patience=2), [0.98, 0.5, 0.97, 0.99, 0.99]) == 3
+    assert run(StopRule(0.97, patience=1), [0.5, 0.97]) == 1
+    assert run(StopRule(0.97, patience=3), [0.98, 0.98, 0.0, 0.98, 0.98, 0.98]) == 5
+    rule = StopRule(0.97, patience=2)
+    assert run(rule, [0.96, 0.969, 0.9699]) is None  # just below the target never counts
+    assert rule.outcome(300) == {"reason": BUDGET, "stopped_update": 300, "target": 0.97, "reached": False,
+                                 "best_quality": 0.9699, "validations": 3}
+
+
+def test_a_plateau_stops_when_the_best_quality_has_not_risen_for_that_many_validations():
+    # best 0.9 at validation 2; validations 3, 4, 5 do not exceed it, so the rule stops after the fifth
+    rule = StopRule(0.97, patience=2, plateau=3)
+    assert run(rule, [0.5, 0.9, 0.9, 0.8, 0.85, 0.99]) == 4
+    assert rule.outcome(500)["reason"] == PLATEAU and not rule.outcome(500)["reached"]
+    assert "BELOW its quality target 0.97" in StopRule.describe(rule.outcome(500))
+    # a new best restarts the count
+    assert run(StopRule(0.97, plateau=2), [0.5, 0.6, 0.55, 0.7, 0.65, 0.69]) == 5
+    # quality 0 (no alpha within the violation bound) is no plateau: the member is still learning to be safe
+    assert run(StopRule(0.97, plateau=2), [0.0] * 6 + [0.5, 0.4, 0.3]) == 8
+    # reaching the target is checked before the plateau
+    rule = StopRule(0.9, patience=2, plateau=1)
+    assert run(rule, [0.95, 0.95]) == 1 and rule.reason == REACHED
+
+
+def test_no_target_never_stops_early_and_bad_settings_are_named():
+    rule = StopRule(None, plateau=1)
+    assert run(rule, [0.1] * 10) is None and rule.outcome(1000)["reason"] == BUDGET
+    with pytest.raises(ValueError, match="stop_patience"):
+        StopRule(0.9, patience=0)
+    with pytest.raises(ValueError, match="stop_plateau"):
+        StopRule(0.9, plateau=0)
+
+
+class Scripted:
+    """A validator whose quality follows a script, one value per validation."""
+
+    columns = ("val_quality", "val_violation")
+    quality_column = "val_quality"
+
+    def __init__(self, qualities):
+        self.qualities, self.calls = list(qualities), 0
+
+    def __call__(self, member):
+        q = self.qualities[min(self.calls, len(self.qualities) - 1)]
+        self.calls += 1
+        return {"val_quality": q, "val_violation": 0.0}
+
+
+@pytest.mark.slow
+def test_training_stops_at_the_rule_with_the_weights_of_a_run_without_it():
+    # Stopping only truncates: the weights at the stop are those of the same run trained to that update, so
+    # the rule cannot change what a member would have been, only how long it trains.
+    env = Highway()
+    script = [0.5, 0.98, 0.6, 0.99, 0.975, 0.2, 0.2, 0.2]
+    stopped = train(DDPGConfig(**TINY, stop_quality=0.97, stop_patience=2), 3, env=env, log=lambda line: None,
+                    validate=Scripted(script), rank=by_quality)
+    assert stopped.stop == {"reason": REACHED, "stopped_update": 250, "target": 0.97, "reached": True,
+                            "best_quality": 0.99, "validations": 5}
+    assert stopped.history["update"].max() == 250 and stopped.selected_update == 200  # the best of those validated
+    assert stopped.member.info["training_stop"] == stopped.stop
+    plain = train(DDPGConfig(**{**TINY, "total_updates": 400}), 3, env=env, log=lambda line: None,
+                  validate=Scripted(script), rank=by_quality)
+    assert plain.stop["reason"] == BUDGET and plain.history["update"].max() == 400
+    assert plain.selected_update == 200  # the same script ranks update 200 first there too
+    for mod in ("actor", "critic"):
+        a, b = getattr(stopped.member, mod).state_dict(), getattr(plain.member, mod).state_dict()
+        assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_a_target_without_a_quality_column_is_refused():
+    class NoQuality:
+        columns = ("val_success",)
+
+        def __call__(self, member):
+            return {"val_success": 1.0}
+
+    with pytest.raises(ValueError, match="stop_quality needs a validate step"):
+        train(DDPGConfig(**TINY, stop_quality=0.9), 3, env=Highway(), log=lambda line: None, validate=NoQuality())
