@@ -103,3 +103,24 @@ def test_a_target_without_a_quality_column_is_refused():
 
     with pytest.raises(ValueError, match="stop_quality needs a validate step"):
         train(DDPGConfig(**TINY, stop_quality=0.9), 3, env=Highway(), log=lambda line: None, validate=NoQuality())
+
+
+def test_progress_lines_give_the_update_rate_elapsed_time_left_and_latest_validation(monkeypatch):
+    from hjcp.learn import ddpg
+
+    cfg = DDPGConfig(**{**TINY, "total_updates": 10_000, "stop_quality": 0.97})
+    assert ddpg.progress_line(2_500, cfg, 20.0, 125.0, "update 2,000: val_quality 0.5") == (
+        "update 2,500/10,000 (25%)  125 updates/s  20 s so far, at most 60 s to go  "
+        "last validation: update 2,000: val_quality 0.5")
+    # without a stop rule the run goes to the cap, so the time left is no bound
+    plain = DDPGConfig(**{**TINY, "total_updates": 10_000})
+    assert "20 s so far, 60 s to go" in ddpg.progress_line(2_500, plain, 20.0, 125.0, "-")
+    # a real run logs them from its first steps on, before any validation
+    monkeypatch.setattr(ddpg, "PROGRESS_EVERY_S", 0.0)
+    lines = []
+    train(DDPGConfig(**{**TINY, "total_updates": 120, "eval_every": 100, "select_after": 0.5}), 3, env=Highway(),
+          log=lines.append, validate=Scripted([0.5]), rank=by_quality)
+    progress = [line for line in lines if "so far" in line]
+    assert progress[0].startswith("update 0/120 (0%)")
+    assert "last validation: none yet (the first at update 100)" in progress[0]
+    assert any("last validation: update 100: val_quality 0.5" in line for line in progress)

@@ -300,7 +300,8 @@ def test_subsets_read_the_evaluate_stages_cells_and_those_equal_a_fresh_run(smok
     last = (r / f"logs/subsets/size{len(SMOKE_SEEDS)}_last{max(SMOKE_SEEDS)}.log").read_text()
     assert "read 2 cells from the evaluate stage: ensemble1-2_multiple, ensemble1-2_single" in first
     assert f"read 6 cells from the evaluate stage: ensemble{SMOKE_FULL}_multiple," in last
-    table = pd.concat([pd.read_csv(p) for p in sorted((r / "subsets").glob("*.csv"))])
+    bits = {"violated_trials": str, "success_trials": str}
+    table = pd.concat([pd.read_csv(p, dtype=bits) for p in sorted((r / "subsets").glob("*.csv"))])
     full = tuple(SMOKE_SEEDS)
     reused = [((1, 2), "per_member"), (full, "per_member"), (full, "bonferroni"), (full, "joint")]
     env = make_env({"system": "highway"})
@@ -347,8 +348,10 @@ def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     config["evaluation"]["subsets"] = SMOKE_SUBSETS + ["2+3"]
     (smoke_run / "more_subsets.yaml").write_text(yaml.safe_dump(config))
     counts = planned("all", "--configfile", "more_subsets.yaml", cwd=smoke_run)
-    assert set(counts) <= {"evaluate", "eval_summary", "table2", "all"}
+    assert set(counts) <= {"evaluate", "eval_summary", "table2", "subset_cells", "subsets_table", "all"}
     assert counts["evaluate"] == 2  # the new subset under each strategy, one job each for every alpha
+    # the one subsets job that holds 2+3 now reads its evaluate cells instead of running them
+    assert counts["subset_cells"] == 1
 
 
 def test_cli_jobs_reproduce_the_workflows_bytes(smoke_run, tmp_path):

@@ -13,9 +13,46 @@ from hjcp.core.rollout import simulate  # noqa: E402
 from hjcp.core.nominal import NominalController  # noqa: E402
 
 
-def test_make_passes_gymnasiums_env_checker():
-    env = gym.make("hjcp/Highway-v0")
-    check_env(env.unwrapped, skip_render_check=True)
+def test_make_passes_gymnasiums_env_checker_with_its_render_check():
+    env = gym.make("hjcp/Highway-v0", render_mode="rgb_array")
+    check_env(env.unwrapped)
+    assert env.spec.max_episode_steps == Highway().horizon
+    from hjcp.systems.highway.gym import HighwayEnv
+
+    with pytest.raises(ValueError, match="render_mode 'ansi'"):
+        HighwayEnv(render_mode="ansi")
+
+
+def test_render_draws_the_episode_so_far_and_without_a_mode_returns_none():
+    env = gym.make("hjcp/Highway-v0", render_mode="rgb_array").unwrapped
+    env.reset(seed=5)
+    first = env.render()
+    assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
+    assert first.std() > 10  # not a blank canvas: road, vehicles and the goal line are drawn
+    for _ in range(15):
+        env.step(np.array([0.5, 0.0], dtype=np.float32))
+    later = env.render()
+    assert later.shape == first.shape and not np.array_equal(later, first)  # the paths and the ego moved
+    plain = gym.make("hjcp/Highway-v0").unwrapped
+    plain.reset(seed=5)
+    assert plain.render() is None
+
+
+def test_info_carries_the_outcome_and_the_step():
+    env = gym.make("hjcp/Highway-v0").unwrapped
+    _, info = env.reset(seed=2)
+    assert info == {"margin": info["margin"], "violated": False, "success": False, "timeout": False, "step": 0}
+    for seed in range(12):
+        obs, info = env.reset(seed=seed)
+        out = simulate(Highway(), NominalController(Highway()), env._x.clone())
+        done = False
+        while not done:
+            x = torch.as_tensor(obs).view(1, 10)
+            obs, _, terminated, truncated, info = env.step(nominal_action(x)[0].numpy())
+            done = terminated or truncated
+        # the last info says what simulate counts for the same trial
+        assert info["violated"] == bool(out.violated[0]) and info["success"] == bool(out.success[0])
+        assert info["timeout"] == bool(out.timed_out[0]) and info["step"] == max(int(out.steps[0]), 1)
 
 
 def test_seeded_resets_are_reproducible_and_seeds_differ():

@@ -41,6 +41,19 @@ from hjcp.learn.stopping import StopRule
 from hjcp.systems import check_env_hooks
 
 
+# Seconds between the progress lines of a training run, so that a long run is never silent for longer.
+PROGRESS_EVERY_S = 10.0
+
+
+def progress_line(update: int, cfg: DDPGConfig, elapsed: float, rate: float, last_validation: str) -> str:
+    """One progress line: the update, its rate, the time so far and the most left to the cap, and the latest
+    validation. With a stop rule the run can end sooner than the cap, so the time left is an upper bound."""
+    left = (cfg.total_updates - update) / rate if rate > 0 else float("inf")
+    bound = "at most " if cfg.stop_quality is not None else ""
+    return (f"update {update:,}/{cfg.total_updates:,} ({update / cfg.total_updates:.0%})  {rate:.0f} updates/s  "
+            f"{elapsed:.0f} s so far, {bound}{left:.0f} s to go  last validation: {last_validation}")
+
+
 def backup_target(h_x: torch.Tensor, h_next: torch.Tensor, v_next: torch.Tensor, gamma: float) -> torch.Tensor:
     """The discounted safety backup, with failure next states valued at ``h(x')``."""
     v_next = torch.where(h_next <= 0, h_next, v_next)
@@ -254,8 +267,13 @@ def train(
     loss_count = 0
     start = time.perf_counter()
     last_log_time, last_log_update = start, 0
+    last_progress, last_validation = start, f"none yet (the first at update {_first_validation(cfg):,})"
     update = 0
     while update < cfg.total_updates:
+        now = time.perf_counter()
+        if now - last_progress >= PROGRESS_EVERY_S:
+            log(progress_line(update, cfg, now - start, update / max(now - start, 1e-9), last_validation))
+            last_progress = now
         buffer.add(*collector.step(learner.actor, learner.critic))
         for _ in range(cfg.updates_per_step):
             critic_loss, actor_loss = learner.step(buffer.sample(cfg.batch_size, g_data), update)
@@ -300,6 +318,7 @@ def train(
                         + "  ".join(f"{k} {row[k]:.4g}" for k in ("critic_loss", "actor_loss", "probe_value",
                                                                   *columns)))
                     last_log_time, last_log_update = now, update
+                    last_validation = f"update {update:,}: " + "  ".join(f"{k} {row[k]:.4g}" for k in columns)
             if update >= cfg.total_updates or stopping:
                 break
         if stopping:
@@ -321,6 +340,12 @@ def train(
         history=history.to_dict(orient="list"),
     )
     return TrainResult(member, history, best_update, wall, update / wall, outcome)
+
+
+def _first_validation(cfg: DDPGConfig) -> int:
+    """The first update that is validated: the first multiple of eval_every at or past select_after."""
+    first = math.ceil(cfg.select_after * cfg.total_updates / cfg.eval_every) * cfg.eval_every
+    return min(max(first, cfg.eval_every), cfg.total_updates)
 
 
 def rows_at(rows: list[dict], update: int) -> dict:

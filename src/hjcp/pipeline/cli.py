@@ -157,7 +157,10 @@ def _passthrough(module: str, prefix: tuple[str, ...] = ()):
 
 
 def parser() -> argparse.ArgumentParser:
+    from hjcp import __version__
+
     top = argparse.ArgumentParser(prog="hjcp", description=__doc__.split("\n\n")[0])
+    top.add_argument("--version", action="version", version=f"hjcp {__version__}")
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("train", help="train one ensemble member")
     p.add_argument("--seed", type=_seed, required=True)

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import seaborn as sns  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from hjcp.core.protocols import NOMINAL  # noqa: E402
@@ -194,24 +194,15 @@ def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray,
     ``runs`` maps a title to ``(states (T+1, 10), sources (T,), steps)``.
     """
     # Here, not at the top: hjcp.systems.highway imports torch, which the other figures' jobs do not need.
-    from hjcp.systems.highway import X_E, X_F, X_L, Y_E, Y_F, Y_L
+    from hjcp.systems.highway import X_E, Y_E
+    from hjcp.systems.highway.scene import draw_scene, frame_scene
 
     fig, axes = plt.subplots(1, len(runs), figsize=(3.6 * len(runs), 8.2), sharey=True)
     axes = np.atleast_1d(axes)
     for ax, (title, (states, sources, steps)) in zip(axes, runs.items()):
         states = states[: steps + 1]
         end = states[-1]
-        ax.axvspan(road[0] - 0.6, road[0], color="0.85")
-        ax.axvspan(road[1], road[1] + 0.6, color="0.85")
-        ax.axhline(goal_y, color="green", ls=":", lw=1)
-        ax.text(road[0] + 0.05, goal_y + 0.3, f"goal y = {goal_y:g}", color="green", fontsize=7)
-        for xi, yi, color, name in ((X_F, Y_F, "tab:red", "front"), (X_L, Y_L, "tab:purple", "lateral")):
-            ax.plot(states[:, xi], states[:, yi], color=color, lw=1, ls="--")
-            ax.add_patch(Circle((x0[xi], x0[yi]), 0.25, color=color, alpha=0.6, label=f"{name} vehicle at t=0"))
-            ax.add_patch(Circle((end[xi], end[yi]), 0.25, fill=False, ec=color, lw=1.2))
-        ax.add_patch(Rectangle((x0[X_E] - 0.15, x0[Y_E] - 0.25), 0.3, 0.5, color="tab:blue", alpha=0.6,
-                               label="ego at t=0"))
-        ax.plot(states[:, X_E], states[:, Y_E], color="tab:blue", lw=1.5, label="ego path")
+        draw_scene(ax, x0, states, road, goal_y)
         safe = sources[:steps] != NOMINAL
         ax.scatter(states[:-1][safe, X_E], states[:-1][safe, Y_E], s=8, color="black", zorder=3,
                    label="pi_safe acts")
@@ -221,9 +212,7 @@ def environment(x0: np.ndarray, runs: Mapping[str, tuple[np.ndarray, np.ndarray,
         ax.plot([end[X_E]], [end[Y_E]], marker="*", color="tab:blue", ms=11, ls="none",
                 label="ego at the end (hollow: others)")
         ax.set_title(title, fontsize=8)
-        ax.set_xlim(road[0] - 0.6, road[1] + 0.6)
-        ax.set_ylim(min(0.0, states[:, [Y_E, Y_F, Y_L]].min()) - 0.5, 22)
-        ax.set_aspect("equal")
+        frame_scene(ax, states, road)
         ax.set_xlabel("x")
     axes[0].set_ylabel("y")
     handles, labels = axes[0].get_legend_handles_labels()
