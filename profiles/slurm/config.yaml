@@ -44,6 +44,9 @@ set-resources:
   fig4_env:
     runtime: 5
     mem_mb: 2000
+  value_slice:
+    runtime: 5
+    mem_mb: 2000
   joint_residuals:
     runtime: 20
     mem_mb: 4000

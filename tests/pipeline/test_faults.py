@@ -483,10 +483,10 @@ def _edit(path: Path, old: str, new: str):
 
 DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_selection", "eval_summary", "certify",
                        "certify_summary", "table1", "table2", "cell_figure",
-                       "fig3b_certificate", "fig4_env", "member_figures",
+                       "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
                        "joint_residuals", "ensemble_quantiles", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
                        "risk_table", "subset_cells", "subsets_table", "all"}
-FIGURES = {"cell_figure", "fig3b_certificate", "fig4_env", "member_figures",
+FIGURES = {"cell_figure", "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
            "coverage_validity", "subsets_table", "all"}
 
 TRIGGERS = {

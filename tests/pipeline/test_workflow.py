@@ -93,7 +93,7 @@ def test_members_train_in_seed_order_before_anything_else(fresh):
 def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
     counts = planned("all", "--configfile", "configs/double_integrator.yaml", cwd=fresh)
     assert counts["known_answer"] == 1 and counts["train"] == 3
-    assert "fig4_env" not in counts  # it draws highway scenes
+    assert "fig4_env" not in counts and "value_slice" not in counts  # they draw highway scenes
     assert counts["table1"] == counts["table2"] == 1
 
 
@@ -193,7 +193,7 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
     for table in ("table1", "table2"):
         for ext in ("csv", "md", "tex"):
             assert (r / "tables" / f"{table}.{ext}").stat().st_size > 0
-    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves",
+    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "value_slice", "member_curves",
                "coverage_validity", "subsets"]
     figures += [f"member{s}_{k}" for s in SMOKE_SEEDS for k in ("training", "scores")]
     for fig in figures:
@@ -409,7 +409,7 @@ def smoke_report(smoke_run):
 def test_report_registers_every_figure_once_and_every_table(smoke_report):
     text = smoke_report.read_text()
     registered = re.findall(r'"name": "([^"]+)", "filename": "[^"]+"', text)
-    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "member_curves",
+    figures = ["fig2_robustness", "fig3a_strategies", "fig3b_certificate", "fig4_env", "value_slice", "member_curves",
                "coverage_validity", "subsets"]
     figures += [f"member{s}_{k}" for s in SMOKE_SEEDS for k in ("training", "scores")]
     assert sorted(n for n in registered if n.endswith((".png", ".pdf"))) == sorted(f"{f}.png" for f in figures)

@@ -239,7 +239,7 @@ def table_names():
 
 
 def figure_names():
-    scene = ["fig4_env"] if SYSTEM in SCENE_FIGURE_SYSTEMS else []
+    scene = ["fig4_env", "value_slice"] if SYSTEM in SCENE_FIGURE_SYSTEMS else []
     return [*CELL_FIGURES, "fig3b_certificate", *scene, "coverage_validity"] + [
         f"member{s}_{kind}" for s in SEEDS for kind in ("training", "scores")
     ]

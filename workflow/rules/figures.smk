@@ -104,6 +104,32 @@ rule fig4_env:
         "../scripts/fig_env.py"
 
 
+rule value_slice:
+    """Each member's V, V - q_hat and rollout V* over the ego's position in Fig. 4's scene."""
+    input:
+        members=[member_file(s) for s in SEEDS],
+        quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
+    output:
+        figure_files(f"{R}/figures/value_slice", category="Figures", caption="../report/value_slice.rst"),
+    params:
+        seeds=SEEDS,
+        alpha=float(TABLE_ALPHA),
+        env=ENV,
+        figure_seed=config["figures"]["env_seed"],
+        horizon=config["calibration"]["horizon"],
+        device=DEVICE,
+        code=library_code("hjcp.pipeline.report_jobs:value_slice_job"),
+    log:
+        f"{R}/logs/figures/value_slice.log",
+    benchmark:
+        f"{R}/benchmarks/figures/value_slice.tsv"
+    threads: 1
+    conda:
+        "../envs/hjcp.yaml"
+    script:
+        "../scripts/fig_value_slice.py"
+
+
 rule member_figures:
     """One member's training curves and calibration scores. A job per member, though its start costs more than
     its figures: it runs while the last member trains, when the other core has little else to do. In one job

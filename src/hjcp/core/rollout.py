@@ -154,3 +154,10 @@ def simulate(
         states=states,
         sources=sources,
     )
+
+
+def first_failing(env: Env, controller: Controller, candidates: torch.Tensor) -> torch.Tensor:
+    """The first row of ``candidates`` from which ``controller`` fails, as a batch of one (the first row if none
+    fails): the scene that Fig. 4 and the value slice show, the case a filter is for."""
+    failing = simulate(env, controller, candidates).violated.nonzero().squeeze(1)
+    return candidates[failing[:1]] if failing.numel() else candidates[:1]

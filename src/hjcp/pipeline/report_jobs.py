@@ -164,6 +164,38 @@ def environment_figure_job(members: Sequence[str], quantiles: Sequence[str], out
     figures.save(figures.environment(x0, runs, environment.road, environment.goal_y), out_stem)
 
 
+def value_slice_job(members: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, env,
+                    figure_seed, device, horizon=None, grid=(41, 81)) -> None:
+    """The learned values over the ego's position in Fig. 4's scene (the first sampled initial state where pi_nom
+    fails), for each member at ``alpha``: V, V - q_hat and the rollout V*."""
+    import numpy as np
+
+    from hjcp.core.device import resolve_device
+    from hjcp.core.nominal import NominalController
+    from hjcp.core.rollout import first_failing
+    from hjcp.core.seeding import stream
+    from hjcp.evaluate.value_slice import value_slice
+    from hjcp.learn.member import load_member
+    from hjcp.report import figures
+    from hjcp.systems import make_env
+
+    device = resolve_device(device)
+    environment = make_env(env)
+    loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
+    q_hat = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
+    candidates = environment.sample_initial(256, generator=stream("figure", figure_seed, device=device))
+    scene = first_failing(environment, NominalController(environment), candidates)[0]
+    road = environment.road
+    data = value_slice(environment, loaded, q_hat, scene, x_values=np.linspace(road[0], road[1], grid[0]),
+                       y_values=np.linspace(0.0, 16.0, grid[1]), horizon=horizon)
+    figures.save(figures.value_slice(data, road, environment.goal_y), out_stem)
+    for i, s in enumerate(data.seeds):
+        released = (data.released[i] > 0) & (data.margin > 0)
+        unsafe_release = released & (data.rollout[i] <= 0)
+        print(f"member {s}: V - q_hat > 0 on {released.mean():.3f} of the grid; V* <= 0 on "
+              f"{unsafe_release.sum()} of those {released.sum()} states")
+
+
 def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json, training_stem, scores_stem,
                        *, seed) -> None:
     from hjcp.report import figures

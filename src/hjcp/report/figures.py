@@ -172,11 +172,9 @@ def scene_runs(env, controllers: Mapping[str, object], candidates) -> tuple[np.n
     """Fig. 4's trials: the first candidate initial state on which pi_nom alone fails (the case a filter is
     for; the first candidate if none fails), run under each titled controller. ``controllers`` starts with
     pi_nom. Returns ``x0`` and ``runs`` as ``environment`` takes them."""
-    from hjcp.core.rollout import simulate
+    from hjcp.core.rollout import first_failing, simulate
 
-    first = next(iter(controllers.values()))
-    failing = simulate(env, first, candidates).violated.nonzero().squeeze(1)
-    x0 = candidates[failing[:1]] if failing.numel() else candidates[:1]
+    x0 = first_failing(env, next(iter(controllers.values())), candidates)
     runs = {}
     for title, ctrl in controllers.items():
         out = simulate(env, ctrl, x0, record=True)
@@ -399,4 +397,45 @@ def draws(table: pd.DataFrame, margins: Mapping[str, float]):
     fig.suptitle(f"{table.subset.nunique()} draws of {int(table['size'].iloc[0])} members, α = "
                  f"{table.alpha.iloc[0]:g}: each dot a draw, each bar the mean", fontsize=9)
     fig.tight_layout()
+    return fig
+
+
+def value_slice(data, road=(0.0, 2.0), goal_y: float = 20.0):
+    """One row per member: V, V - q_hat (pi_nom is released where it is > 0) and the rollout V* of its pi_safe
+    over the ego's position in one scene (``hjcp.evaluate.value_slice.ValueSlice``). Each panel's own zero
+    level is solid; V* = 0, the boundary of the set from which pi_safe stays safe, is dashed on every panel.
+    The other two vehicles are drawn where the scene holds them."""
+    from hjcp.systems.highway import X_F, X_L, Y_F, Y_L
+
+    panels = (("value", "V"), ("released", "V - q_hat"), ("rollout", "V* (rollout of pi_safe)"))
+    rows = len(data.seeds)
+    fig, axes = plt.subplots(rows, 3, figsize=(8.4, 3.4 * rows), sharex=True, sharey=True, squeeze=False)
+    extent = (data.x[0], data.x[-1], data.y[0], data.y[-1])
+    for i, seed in enumerate(data.seeds):
+        for j, (field, title) in enumerate(panels):
+            ax = axes[i, j]
+            grid = getattr(data, field)[i]
+            scale = float(np.nanmax(np.abs(grid))) or 1.0
+            image = ax.imshow(grid, origin="lower", extent=extent, cmap="RdBu", vmin=-scale, vmax=scale,
+                              aspect="auto")
+            ax.grid(False)
+            ax.contour(data.x, data.y, grid, levels=[0.0], colors="k", linewidths=1.2)
+            ax.contour(data.x, data.y, data.rollout[i], levels=[0.0], colors="k", linewidths=1.0,
+                       linestyles="--")
+            for xi, yi, color in ((X_F, Y_F, "tab:red"), (X_L, Y_L, "tab:purple")):
+                ax.plot([data.scene[xi]], [data.scene[yi]], marker="o", ms=8, color=color, ls="none")
+            label = f"member {seed}: {title}" + (f", q_hat = {data.q_hat[i]:.2f}" if field == "released" else "")
+            ax.set_title(label, fontsize=8)
+            fig.colorbar(image, ax=ax, fraction=0.05)
+        axes[i, 0].set_ylabel("ego y")
+    for ax in axes[-1]:
+        ax.set_xlabel("ego x")
+    handles = [Line2D([], [], color="k", lw=1.2, label="zero level of the panel"),
+               Line2D([], [], color="k", lw=1.0, ls="--", label="V* = 0: the boundary of pi_safe's safe set"),
+               Line2D([], [], color="tab:red", marker="o", ls="none", label="front vehicle"),
+               Line2D([], [], color="tab:purple", marker="o", ls="none", label="lateral vehicle")]
+    fig.legend(handles=handles, loc="lower center", ncol=2, fontsize=7, frameon=False)
+    fig.suptitle("The learned values over the ego's position, the other vehicles and the ego's speed and heading "
+                 "held (Fig. 4's scene)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.04, 1, 0.98))
     return fig
