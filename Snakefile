@@ -3,6 +3,9 @@
 #   snakemake -c2 results/tables/table1.md  one table and only what it needs
 # Rules only unpack paths and parameters; the logic lives in src/hjcp.
 
+import sys
+from pathlib import Path
+
 from snakemake.utils import min_version, validate
 
 min_version("9.0")
@@ -11,6 +14,12 @@ min_version("9.0")
 configfile: "config.yaml"
 
 
+# A misspelt key first, in one short line with the nearest keys: Snakemake's message quotes the whole section.
+sys.path.insert(0, str(Path(workflow.basedir) / "src"))
+from hjcp.core.schema import unknown_keys
+
+if unknown_keys(config):
+    raise ValueError("invalid config:\n  " + "\n  ".join(unknown_keys(config)))
 validate(config, "src/hjcp/schemas/config.schema.yaml", set_default=True)
 
 

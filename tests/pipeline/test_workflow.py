@@ -130,7 +130,11 @@ def test_single_table_target_plans_only_what_table1_needs(fresh):
 # so both refuse each one alike.
 BAD_CONFIGS = [
     ({"alphas": [0.06, 1.5]}, ["alphas", "exclusiveMaximum"]),
-    ({"train": {"learning_rate": 1e-3}}, ["learning_rate", "additionalProperties"]),
+    ({"train": {"learning_rate": 1e-3}}, ["train.learning_rate: no such key in train; the nearest are"]),
+    ({"alhpas": [0.06]}, ["alhpas: no such key in the config; the nearest are alphas"]),
+    ({"evaluation": {"trails": 100}}, ["evaluation.trails: no such key in evaluation; the nearest are trials"]),
+    ({"recipes": {"highway": {"totl_updates": 5}}},
+     ["recipes.highway.totl_updates: no such key in recipes.highway; the nearest are total_updates"]),
     ({"evaluation": {"trials": "many"}}, ["trials", "type"]),
     ({"env": {"oncoming": "rear"}}, ["oncoming", "enum"]),
     ({"seeds": []}, ["seeds", "minItems"]),

@@ -45,6 +45,47 @@ def check_section(section: str, values: dict) -> None:
         raise ConfigError(f"{where}: {error.message} (schema rule {error.validator!r})")
 
 
+def _resolve(schema: dict) -> dict:
+    """A subschema, with the one form of ``$ref`` the schema uses (``#/properties/<section>``) followed."""
+    ref = schema.get("$ref")
+    if not ref:
+        return schema
+    node = _schema()
+    for part in ref.removeprefix("#/").split("/"):
+        node = node[part]
+    return node
+
+
+def unknown_keys(config: dict) -> list[str]:
+    """One short line per key that the schema does not know: where it is, and the three nearest keys it does.
+
+    Checked before the schema's own validation, whose message for an unknown key quotes the whole section.
+    """
+    import difflib
+
+    found = []
+
+    def walk(values, schema: dict, where: str) -> None:
+        schema = _resolve(schema)
+        if not isinstance(values, dict) or "properties" not in schema and "additionalProperties" not in schema:
+            return
+        known = schema.get("properties", {})
+        extra = schema.get("additionalProperties", True)
+        for key, value in values.items():
+            path = f"{where}.{key}" if where else str(key)
+            if key in known:
+                walk(value, known[key], path)
+            elif isinstance(extra, dict):
+                walk(value, extra, path)
+            elif extra is False:
+                near = difflib.get_close_matches(str(key), list(known), n=3, cutoff=0.0)
+                found.append(f"{path}: no such key in {where or 'the config'}; the nearest are "
+                             + ", ".join(near))
+
+    walk(config, _schema(), "")
+    return found
+
+
 def schema_keys(section: str) -> set[str]:
     """The keys a config section may hold."""
     return set(_schema()["properties"][section]["properties"])

@@ -23,8 +23,11 @@ def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
     from snakemake.exceptions import WorkflowError
     from snakemake.utils import validate
 
-    from hjcp.core.schema import SCHEMA
+    from hjcp.core.schema import SCHEMA, unknown_keys
 
+    misspelt = unknown_keys(config)
+    if misspelt:
+        raise ConfigError(f"{source}: " + "; ".join(misspelt))
     try:
         validate(config, str(SCHEMA), set_default=True)
     except WorkflowError as exc:
