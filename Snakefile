@@ -14,12 +14,14 @@ min_version("9.0")
 configfile: "config.yaml"
 
 
-# A misspelt key first, in one short line with the nearest keys: Snakemake's message quotes the whole section.
+# The library for this check and for every rule file below (workflow/rules/common.smk imports from it).
 sys.path.insert(0, str(Path(workflow.basedir) / "src"))
 from hjcp.core.schema import unknown_keys
 
-if unknown_keys(config):
-    raise ValueError("invalid config:\n  " + "\n  ".join(unknown_keys(config)))
+# A misspelt key first, in one short line with the nearest keys: Snakemake's message quotes the whole section.
+_MISSPELT = unknown_keys(config)
+if _MISSPELT:
+    raise ValueError("invalid config:\n  " + "\n  ".join(_MISSPELT))
 validate(config, "src/hjcp/schemas/config.schema.yaml", set_default=True)
 
 

@@ -1,10 +1,5 @@
 # Names, paths and input functions shared by the stage files.
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(workflow.basedir) / "src"))
-
 from hjcp.evaluate.names import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
                         parse_subset, subset_label)
 from hjcp.evaluate.coverage import audit_policies
