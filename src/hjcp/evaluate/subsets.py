@@ -138,10 +138,8 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
                                                 pick_generator=stream("subset-joint-pick", joint_seed, label_key,
                                                                       device=device), horizon=horizon))
         for mode in modes:
-            if not missing[mode]:
-                rows += [_row(subset, mode, st, alpha, *known[(tuple(subset), mode, st)]) for st in strategies]
-                continue
-            if MODES[mode].closed_loop:
+            # Calibrated only for the cells that are not read from the evaluate stage.
+            if missing[mode] and MODES[mode].closed_loop:
                 if closed_loop is None:
                     raise ValueError(f"mode {mode!r} calibrates by rollouts: pass its ClosedLoopSettings")
                 from hjcp.safety.closed_loop import closed_loop_quantiles
@@ -149,11 +147,12 @@ def evaluate_subsets(env, members: dict, scores: dict, subsets, alpha: float, x0
                 record = closed_loop_quantiles(env, {s: members[s] for s in subset}, [alpha], closed_loop, mode=mode,
                                                joint=joint, horizon=horizon, device=device)[float(alpha)]
                 qs = [float(record["q_hat"][str(s)]) for s in subset]
-            else:
+            elif missing[mode]:
                 qs = MODES[mode]([scores[s] for s in subset], joint, alpha)
             for strategy in strategies:
-                if (tuple(subset), mode, strategy) in known:
-                    rows.append(_row(subset, mode, strategy, alpha, *known[(tuple(subset), mode, strategy)]))
+                cell = (tuple(subset), mode, strategy)
+                if cell in known:
+                    rows.append(_row(subset, mode, strategy, alpha, *known[cell]))
                     continue
                 with torch.inference_mode():
                     out = simulate(env, EnsembleFilter(ensemble, qs, strategy, env=env), x0)
