@@ -39,6 +39,7 @@ include: "workflow/rules/risk.smk"
 include: "workflow/rules/subsets.smk"
 include: "workflow/rules/deployment.smk"
 include: "workflow/rules/draws.smk"
+include: "workflow/rules/page.smk"
 
 
 # Seconds of pandas or matplotlib each: on a cluster they run where snakemake runs, not as jobs.
@@ -63,9 +64,11 @@ localrules:
     deployment,
     draws_table,
     draws,
+    results_page,
 
 
 rule all:
     default_target: True
     input:
         all_outputs(),
+        RESULTS_PAGE,

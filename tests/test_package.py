@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -114,3 +115,21 @@ def test_help_lists_every_benchmark_and_probe():
 
     assert list(BENCH_COMMANDS) == bench.commands()
     assert list(PROBE_COMMANDS) == probes.commands()
+
+
+def test_one_version_in_the_package_its_metadata_the_citation_and_the_changelog():
+    """A release moves all four together: hjcp.__version__ (which pyproject.toml reads), the installed
+    metadata, CITATION.cff and the newest released heading of CHANGELOG.md."""
+    import re
+    from importlib.metadata import version
+
+    import yaml
+
+    import hjcp
+
+    root = Path(__file__).resolve().parents[1]
+    citation = yaml.safe_load((root / "CITATION.cff").read_text())
+    released = re.findall(r"^## (\d+\.\d+\.\d+) \((\d{4}-\d{2}-\d{2})\)$", (root / "CHANGELOG.md").read_text(), re.M)
+    assert released, "CHANGELOG.md names no release ('## X.Y.Z (YYYY-MM-DD)')"
+    assert hjcp.__version__ == version("hjcp") == str(citation["version"]) == released[0][0]
+    assert str(citation["date-released"]) == released[0][1]

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"  # a release: here, CITATION.cff and CHANGELOG.md
 
 _EXPORTS = {
     # core

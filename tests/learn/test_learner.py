@@ -345,7 +345,7 @@ def test_the_configs_alphas_and_max_violation_are_what_curve_selection_validates
     assert checkpoint_selection(changed) == {}
     seen = {}
 
-    def record(cfg, seed, env, log, **selection):
+    def record(cfg, seed, env, log, on_row=None, bar=False, **selection):
         seen.update(selection)
         raise RuntimeError("recorded")
 

@@ -124,3 +124,28 @@ def test_progress_lines_give_the_update_rate_elapsed_time_left_and_latest_valida
     assert progress[0].startswith("update 0/120 (0%)")
     assert "last validation: none yet (the first at update 100)" in progress[0]
     assert any("last validation: update 100: val_quality 0.5" in line for line in progress)
+
+
+def test_the_training_log_grows_row_by_row_and_the_finished_log_has_its_bytes(tmp_path, monkeypatch):
+    """While a member trains, seed{S}.train.csv.partial holds every row logged so far; at the end the finished
+    log replaces it, byte for byte what the growing file last held."""
+    from hjcp.pipeline import train_member as tm
+
+    snapshots = []
+    append = tm._append_row
+
+    def watched(path, row):
+        append(path, row)
+        snapshots.append(path.read_bytes())
+
+    monkeypatch.setattr(tm, "_append_row", watched)
+    out = tmp_path / "seed3.pt"
+    tm.train_member(3, {**TINY, "total_updates": 150, "select_after": 0.5, "select_by": "success"}, out,
+                    log=lambda line: None)
+    final = (tmp_path / "seed3.train.csv").read_bytes()
+    rows = final.decode().splitlines()
+    assert len(snapshots) == len(rows) - 1 == 3  # updates 50, 100 (validated) and 150 (the last, validated)
+    for i, snapshot in enumerate(snapshots):  # each snapshot is the header and the rows so far, no more
+        assert snapshot.decode().splitlines() == rows[:i + 2]
+    assert snapshots[-1] == final
+    assert not (tmp_path / "seed3.train.csv.partial").exists()

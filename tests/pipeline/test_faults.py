@@ -331,7 +331,7 @@ CLI_FAULTS = {
     "unknown train key": ([], {"learning_rate": 0.1}, "learning_rate"),
     "out in a missing folder": (["--out", "{tmp}/nonexistent/dir/x.pt"], {}, "--out"),
     "out is a folder": (["--out", "{tmp}"], {}, "is a folder"),
-    "out is not a .pt file": (["--out", "{tmp}/member.txt"], {}, "ends in .pt"),
+    "out is not a .pt file": (["--out", "{tmp}/member.txt"], {}, "must end in .pt"),
     "missing config file": (["--config", "{tmp}/absent.yaml"], {}, "--config"),
 }
 
@@ -485,9 +485,9 @@ DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate"
                        "certify_summary", "table1", "table2", "cell_figure",
                        "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
                        "joint_residuals", "ensemble_quantiles", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
-                       "risk_table", "subset_cells", "subsets_table", "all"}
+                       "risk_table", "subset_cells", "subsets_table", "results_page", "all"}
 FIGURES = {"cell_figure", "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
-           "coverage_validity", "subsets_table", "all"}
+           "coverage_validity", "subsets_table", "results_page", "all"}
 
 TRIGGERS = {
     "nothing changed": (None, {}),
@@ -498,7 +498,7 @@ TRIGGERS = {
     "a docstring in ddpg.py": (("src/hjcp/learn/ddpg.py", '"""The discounted safety backup,', '"""The discounted backup,'),
                                {}),
     "the table code": (("src/hjcp/report/tables.py", 'INTERVAL = "95% Wilson"', 'INTERVAL = "95 % Wilson"'),
-                       {"table1", "table2", "risk_table", "all"}),
+                       {"table1", "table2", "risk_table", "results_page", "all"}),
     "the figure code": (("src/hjcp/report/figures.py", "def save(fig", "_UNUSED = 1\n\n\ndef save(fig"), FIGURES),
     # The workflow builds a system through a registry string (hjcp.systems.SYSTEMS), not an import: the string
     # is the dependency, so any system's code reruns what builds one (before, this planned nothing).

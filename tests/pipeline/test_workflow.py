@@ -2,7 +2,6 @@
 
 import math
 import re
-import shutil
 from collections import Counter
 
 import pandas as pd
@@ -352,35 +351,50 @@ def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
     config["evaluation"]["subsets"] = SMOKE_SUBSETS + ["2+3"]
     (smoke_run / "more_subsets.yaml").write_text(yaml.safe_dump(config))
     counts = planned("all", "--configfile", "more_subsets.yaml", cwd=smoke_run)
-    assert set(counts) <= {"evaluate", "eval_summary", "table2", "subset_cells", "subsets_table", "all"}
+    assert set(counts) <= {"evaluate", "eval_summary", "table2", "subset_cells", "subsets_table", "results_page",
+                           "all"}
     assert counts["evaluate"] == 2  # the new subset under each strategy, one job each for every alpha
     # the one subsets job that holds 2+3 now reads its evaluate cells instead of running them
     assert counts["subset_cells"] == 1
 
 
-def test_cli_jobs_reproduce_the_workflows_bytes(smoke_run, tmp_path):
-    """`hjcp calibrate`, `evaluate` and `certify` run the workflow's jobs: same inputs, same config, same bytes."""
+def test_the_by_hand_chain_reproduces_the_workflows_bytes_end_to_end(smoke_run, tmp_path):
+    """`hjcp train -> calibrate -> quantile -> evaluate -> certify`, each reading the one before's file and the
+    config as the workflow merges it (config.yaml, then smoke.yaml), writes the workflow's bytes at every step."""
     import subprocess
     import sys
 
     r = smoke_run / SMOKE_RESULTS
 
     def hjcp(*args):
-        proc = subprocess.run([sys.executable, "-m", "hjcp", *args, "--config", str(smoke_run / "smoke.yaml")],
-                              capture_output=True, text=True, cwd=tmp_path)
+        proc = subprocess.run([sys.executable, "-m", "hjcp", *args, "--config", str(smoke_run / "config.yaml"),
+                               str(smoke_run / "smoke.yaml")], capture_output=True, text=True, cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
 
-    hjcp("calibrate", "--member", str(r / "members/seed2.pt"), "--seed", "2", "--out", str(tmp_path / "cal.csv"))
-    assert (tmp_path / "cal.csv").read_bytes() == (r / "calibration/seed2.csv").read_bytes()
+    def same(ours, theirs):
+        assert (tmp_path / ours).read_bytes() == (r / theirs).read_bytes(), ours
+
+    hjcp("train", "--seed", "2", "--out", str(tmp_path / "seed2.pt"))
+    same("seed2.pt", "members/seed2.pt")
+    same("seed2.train.csv", "members/seed2.train.csv")
+    hjcp("calibrate", "--member", str(tmp_path / "seed2.pt"), "--seed", "2", "--out", str(tmp_path / "cal.csv"))
+    same("cal.csv", "calibration/seed2.csv")
+    for alpha in SMOKE_ALPHAS:
+        hjcp("quantile", "--calibration", str(tmp_path / "cal.csv"), "--seed", "2", "--alpha", str(alpha),
+             "--out", str(tmp_path / f"q{alpha}.json"))
+        same(f"q{alpha}.json", f"quantiles/seed2/alpha{alpha}.json")
+    policy = ["--members", str(tmp_path / "seed2.pt"), "--quantiles", str(tmp_path / "q0.06.json"),
+              "--alpha", "0.06", "--controller", "member2"]
+    hjcp("evaluate", *policy, "--out", str(tmp_path / "cell.csv"))
+    same("cell.csv", "eval/cells/member2/alpha0.06.csv")
+    hjcp("certify", *policy, "--out", str(tmp_path / "cert.csv"))
+    same("cert.csv", "certify/member2_alpha0.06.csv")
+    # an ensemble from the workflow's own members and quantiles
     policy = ["--members", str(r / "members/seed1.pt"), str(r / "members/seed2.pt"),
               "--quantiles", str(r / "quantiles/seed1/alpha0.06.json"), str(r / "quantiles/seed2/alpha0.06.json"),
               "--alpha", "0.06", "--controller", "ensemble1-2_single"]
-    hjcp("evaluate", *policy, "--out", str(tmp_path / "cell.csv"))
-    assert (tmp_path / "cell.csv").read_bytes() == (r / "eval/cells/ensemble1-2_single/alpha0.06.csv").read_bytes()
-    policy = ["--members", str(r / "members/seed3.pt"), "--quantiles", str(r / "quantiles/seed3/alpha0.06.json"),
-              "--alpha", "0.06", "--controller", "member3"]
-    hjcp("certify", *policy, "--out", str(tmp_path / "cert.csv"))
-    assert (tmp_path / "cert.csv").read_bytes() == (r / "certify/member3_alpha0.06.csv").read_bytes()
+    hjcp("evaluate", *policy, "--out", str(tmp_path / "ensemble.csv"))
+    same("ensemble.csv", "eval/cells/ensemble1-2_single/alpha0.06.csv")
 
 
 def test_slurm_profile_dry_run_bundles_cells_and_keeps_trivial_rules_local(fresh):
@@ -428,14 +442,12 @@ def test_report_registers_every_figure_once_and_every_table(smoke_report):
 
 
 def test_report_renders_in_a_headless_browser(smoke_report, tmp_path):
-    browser = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
-    if browser is None:
-        pytest.skip("no headless chromium on this machine (apt-get install chromium); the report's content is "
-                    "checked by test_report_registers_every_figure_once_and_every_table")
-    import subprocess
+    from hjcp.report import browser
 
-    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000",
-                          "--dump-dom", smoke_report.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    if browser.find_browser() is None:
+        pytest.skip("no headless chromium here: `make test` installs Debian's where it runs as root with apt-get; "
+                    "the report's content is checked by test_report_registers_every_figure_once_and_every_table")
+    dom = browser.rendered_dom(smoke_report)
     for word in ("Figures", "Tables", "fig2_robustness.png", "table1.md"):
         assert word in dom, word
 
@@ -473,3 +485,14 @@ def test_an_ensemble_in_another_mode_reads_its_own_quantiles_and_the_cli_agrees(
                                                                            for s in seeds[1:]]
     proc = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode != 0 and "1 quantile file(s)" in proc.stderr
+
+
+def test_the_snakefile_and_rule_files_are_as_snakefmt_writes_them():
+    """`snakefmt --check` (its settings in pyproject.toml): the workflow files keep one layout."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("snakefmt", reason="snakefmt comes with the test extra: pip install -e '.[test]'")
+    proc = subprocess.run([sys.executable, "-m", "snakefmt", "--check", "Snakefile", "workflow/rules"], cwd=ROOT,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]

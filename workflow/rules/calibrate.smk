@@ -7,6 +7,18 @@ rule calibrate:
     output:
         calibration=f"{R}/calibration/seed{{seed}}.csv",
         fresh=f"{R}/coverage/fresh/seed{{seed}}.csv",
+    log:
+        f"{R}/logs/calibrate/seed{{seed}}.log",
+    benchmark:
+        f"{R}/benchmarks/calibrate/seed{{seed}}.tsv"
+    # Every quantile and cell of a member waits for its calibration.
+    priority: 1
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
+    resources:
+        runtime=15,
+        mem_mb=3000,
     params:
         n_cal=config["calibration"]["n_cal"],
         n_fresh=config["coverage"]["n_fresh"],
@@ -14,17 +26,5 @@ rule calibrate:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:calibrate_job"),
-    log:
-        f"{R}/logs/calibrate/seed{{seed}}.log",
-    benchmark:
-        f"{R}/benchmarks/calibrate/seed{{seed}}.tsv"
-    threads: 1
-    # Every quantile and cell of a member waits for its calibration.
-    priority: 1
-    conda:
-        "../envs/hjcp.yaml"
-    resources:
-        runtime=15,
-        mem_mb=3000,
     script:
         "../scripts/calibrate.py"

@@ -4,6 +4,13 @@ rule certify:
         unpack(policy_inputs),
     output:
         f"{R}/certify/{{controller}}_alpha{{alpha}}.csv",
+    log:
+        f"{R}/logs/certify/{{controller}}_alpha{{alpha}}.log",
+    benchmark:
+        f"{R}/benchmarks/certify/{{controller}}_alpha{{alpha}}.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         n_cert=config["certify"]["n_cert"],
         delta=config["certify"]["delta"],
@@ -11,13 +18,6 @@ rule certify:
         env=ENV,
         code=library_code("hjcp.pipeline.jobs:certify_job"),
         device=DEVICE,
-    log:
-        f"{R}/logs/certify/{{controller}}_alpha{{alpha}}.log",
-    benchmark:
-        f"{R}/benchmarks/certify/{{controller}}_alpha{{alpha}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/certify.py"
 
@@ -27,15 +27,15 @@ rule certify_summary:
         [f"{R}/certify/{p}_alpha{CERT_ALPHA}.csv" for p in CERT_POLICIES],
     output:
         report(f"{R}/certify/summary.csv", category="Certification", caption="../report/certify.rst"),
-    params:
-        n_cert=config["certify"]["n_cert"],
-        code=library_code("hjcp.pipeline.jobs:certify_summary_job"),
     log:
         f"{R}/logs/certify/summary.log",
     benchmark:
         f"{R}/benchmarks/certify/summary.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        n_cert=config["certify"]["n_cert"],
+        code=library_code("hjcp.pipeline.jobs:certify_summary_job"),
     script:
         "../scripts/certify_summary.py"

@@ -1,11 +1,17 @@
 # Names, paths and input functions shared by the stage files.
 
-from hjcp.evaluate.names import (CONTROLLER_PATTERN, alpha_label, configuration, configuration_label, parse_controller,
-                        parse_subset, subset_label)
+from hjcp.evaluate.names import (
+    CONTROLLER_PATTERN,
+    alpha_label,
+    configuration,
+    configuration_label,
+    parse_controller,
+    parse_subset,
+    subset_label,
+)
 from hjcp.evaluate.coverage import audit_policies
-from hjcp.safety.modes import (MODES, PAPER_MODE, member_modes, ordered as in_mode_order, score_modes,
-                               suffix_pattern)
-from hjcp.pipeline.provenance import code_digest, tracked
+from hjcp.safety.modes import MODES, PAPER_MODE, member_modes, ordered as in_mode_order, score_modes, suffix_pattern
+from hjcp.pipeline.provenance import code_digest, commit as checkout_commit, tracked
 from hjcp.safety.strategies import ordered as in_registry_order
 from hjcp.evaluate.draws import choose_draws, draw_jobs
 from hjcp.evaluate.subsets import subset_jobs, subsets_of_job
@@ -68,7 +74,8 @@ MEMBER_MODE_CONTROLLERS = [f"member{s}_{m}" for m in member_modes(EVAL_MODES) fo
 # The paper's mode for every subset, the other modes for the full ensemble, each at every alpha. Every
 # subset in every mode is in the subsets stage (at tables.alpha), so Table 2 keeps the paper's mode.
 ENSEMBLE_CONTROLLERS = [f"ensemble{sub}_{st}" for sub in SUBSETS for st in STRATEGIES] + [
-    f"ensemble{FULL}_{configuration(st, m)}" for m in OTHER_MODES for st in STRATEGIES]
+    f"ensemble{FULL}_{configuration(st, m)}" for m in OTHER_MODES for st in STRATEGIES
+]
 # One subsets job per size and highest seed: each waits only for the members it uses.
 SUBSET_JOBS = subset_jobs(SEEDS) if config["subsets"]["all"] else []
 # Every member and the full ensemble in every mode and strategy: what the coverage audit and the risk stage cover.
@@ -142,8 +149,9 @@ def rollout_quantile_owners(modes):
 def audit_stored(modes):
     """alpha -> owner -> the quantile file that a coverage audit of ``modes`` reads for a mode calibrated by
     rollouts."""
-    return {float(alpha): {o: owner_quantile_file(o, alpha) for o in rollout_quantile_owners(modes)}
-            for alpha in ALPHAS}
+    return {
+        float(alpha): {o: owner_quantile_file(o, alpha) for o in rollout_quantile_owners(modes)} for alpha in ALPHAS
+    }
 
 
 def policy_inputs(wildcards):
@@ -161,8 +169,10 @@ def quantiles_by_alpha(controller):
 def controller_inputs(wildcards):
     """Members and quantiles of a controller's evaluate job: every alpha's quantile files."""
     spec = parse_controller(wildcards.controller)
-    return {"members": [member_file(s) for s in spec.members],
-            "quantiles": [q for files in quantiles_by_alpha(wildcards.controller).values() for q in files]}
+    return {
+        "members": [member_file(s) for s in spec.members],
+        "quantiles": [q for files in quantiles_by_alpha(wildcards.controller).values() for q in files],
+    }
 
 
 def cells_by_alpha(controller):
@@ -188,11 +198,17 @@ def rollout_quantile_inputs(wildcards):
     members and joint residuals (its scales and q_0)."""
     if wildcards.owner.startswith("member"):
         seeds = controller_seeds(wildcards.owner)
-        return {"members": [member_file(s) for s in seeds],
-                "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds], "joint": []}
-    seeds = parse_subset(wildcards.owner[len("ensemble"):])
-    return {"members": [member_file(s) for s in seeds], "calibrations": [],
-            "joint": [joint_residuals_file(subset_label(seeds))]}
+        return {
+            "members": [member_file(s) for s in seeds],
+            "calibrations": [f"{R}/calibration/seed{s}.csv" for s in seeds],
+            "joint": [],
+        }
+    seeds = parse_subset(wildcards.owner[len("ensemble") :])
+    return {
+        "members": [member_file(s) for s in seeds],
+        "calibrations": [],
+        "joint": [joint_residuals_file(subset_label(seeds))],
+    }
 
 
 def evaluation_cells():
@@ -255,6 +271,19 @@ def all_outputs():
     )
 
 
+RESULTS_PAGE = f"{R}/index.html"
+
+
+def page_tables(wildcards):
+    """The results page's tables: the paper's first, then ours, then the stages' summaries."""
+    tables = [p for p in all_outputs() if p.endswith(".csv")]
+    return sorted(tables, key=lambda p: (f"{R}/tables/" not in p, f"{R}/tables/table" not in p))
+
+
+def page_figures(wildcards):
+    return [p for p in all_outputs() if p.endswith(".png")]
+
+
 def train_priority(wildcards):
     """Above every other rule (calibrate has 1), and highest for the lowest seed of ``seeds``."""
     ordered = sorted(SEEDS)
@@ -275,8 +304,11 @@ def subset_job_joints(wildcards):
     """The joint residuals a subsets job reads: the full ensemble's, in the job that holds it (every other
     subset is calibrated jointly on states of its own)."""
     full = tuple(SEEDS)
-    if int(wildcards.size) == len(full) and int(wildcards.last) == max(full) and any(
-            MODES[m].needs_joint for m in SCORE_MODES):
+    if (
+        int(wildcards.size) == len(full)
+        and int(wildcards.last) == max(full)
+        and any(MODES[m].needs_joint for m in SCORE_MODES)
+    ):
         return {FULL: joint_residuals_file(FULL)}
     return {}
 
@@ -310,17 +342,25 @@ def draw_job_seeds(wildcards):
 def risk_plan(wildcards=None):
     """Each risk policy's files: its members, and alpha -> its quantile files and its evaluation cell, on which
     Learn then Test selects."""
-    return {policy: {"members": [member_file(s) for s in parse_controller(policy).members],
-                     "quantiles": quantiles_by_alpha(policy), "cells": cells_by_alpha(policy)}
-            for policy in RISK_POLICIES}
+    return {
+        policy: {
+            "members": [member_file(s) for s in parse_controller(policy).members],
+            "quantiles": quantiles_by_alpha(policy),
+            "cells": cells_by_alpha(policy),
+        }
+        for policy in RISK_POLICIES
+    }
 
 
 def risk_inputs(wildcards):
     """Every file of ``risk_plan``, once each."""
     files = {"members": [], "quantiles": [], "cells": []}
     for entry in risk_plan().values():
-        found = {"members": entry["members"], "cells": list(entry["cells"].values()),
-                 "quantiles": [q for qs in entry["quantiles"].values() for q in qs]}
+        found = {
+            "members": entry["members"],
+            "cells": list(entry["cells"].values()),
+            "quantiles": [q for qs in entry["quantiles"].values() for q in qs],
+        }
         for key, paths in found.items():
             files[key] += [p for p in paths if p not in files[key]]
     return files

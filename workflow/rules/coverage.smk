@@ -3,6 +3,7 @@
 
 STAGE_OUTPUTS += [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")]
 
+
 rule joint_residuals:
     """An ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set, and fresh
     states for the ensemble's coverage (a)."""
@@ -10,8 +11,15 @@ rule joint_residuals:
         lambda wc: [member_file(s) for s in parse_subset(wc.subset)],
     output:
         joint_residuals_file("{subset}"),
+    log:
+        f"{R}/logs/calibration/joint_{{subset}}.log",
+    benchmark:
+        f"{R}/benchmarks/calibration/joint_{{subset}}.tsv"
     wildcard_constraints:
         subset=SUBSET_PATTERN,
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         seeds=lambda wc: list(parse_subset(wc.subset)),
         n_cal=config["calibration"]["n_cal"],
@@ -20,13 +28,6 @@ rule joint_residuals:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:joint_residuals_job"),
-    log:
-        f"{R}/logs/calibration/joint_{{subset}}.log",
-    benchmark:
-        f"{R}/benchmarks/calibration/joint_{{subset}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/joint_residuals.py"
 
@@ -45,6 +46,13 @@ rule coverage_audit:
         stored=[f for by_owner in audit_stored(EVAL_MODES).values() for f in by_owner.values()],
     output:
         [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
+    log:
+        f"{R}/logs/coverage/audit.log",
+    benchmark:
+        f"{R}/benchmarks/coverage/audit.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         deployed=audit_deployed(),
         stored=audit_stored(EVAL_MODES),
@@ -58,13 +66,6 @@ rule coverage_audit:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.ensemble_jobs:coverage_audit_job"),
-    log:
-        f"{R}/logs/coverage/audit.log",
-    benchmark:
-        f"{R}/benchmarks/coverage/audit.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/coverage_audit.py"
 
@@ -74,18 +75,17 @@ rule coverage_summary:
     input:
         [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
     output:
-        report(multiext(f"{R}/coverage/summary", ".csv", ".md"), category="Coverage",
-               caption="../report/coverage.rst"),
-    params:
-        alpha=float(TABLE_ALPHA),
-        code=library_code("hjcp.pipeline.report_jobs:coverage_summary_job"),
+        report(multiext(f"{R}/coverage/summary", ".csv", ".md"), category="Coverage", caption="../report/coverage.rst"),
     log:
         f"{R}/logs/coverage/summary.log",
     benchmark:
         f"{R}/benchmarks/coverage/summary.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        alpha=float(TABLE_ALPHA),
+        code=library_code("hjcp.pipeline.report_jobs:coverage_summary_job"),
     script:
         "../scripts/coverage_summary.py"
 
@@ -96,15 +96,14 @@ rule coverage_validity:
         f"{R}/coverage/summary.csv",
     output:
         figure_files(f"{R}/figures/coverage_validity", category="Coverage", caption="../report/coverage.rst"),
-    params:
-        code=library_code("hjcp.pipeline.report_jobs:validity_figure_job"),
     log:
         f"{R}/logs/figures/coverage_validity.log",
     benchmark:
         f"{R}/benchmarks/figures/coverage_validity.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        code=library_code("hjcp.pipeline.report_jobs:validity_figure_job"),
     script:
         "../scripts/fig_validity.py"
-

@@ -17,6 +17,13 @@ rule deployment_audit:
         stored=[f for by_owner in audit_stored(DEPLOY_MODES).values() for f in by_owner.values()],
     output:
         DEPLOY_AUDIT,
+    log:
+        f"{R}/logs/coverage/deployment_audit.log",
+    benchmark:
+        f"{R}/benchmarks/coverage/deployment_audit.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         deployed=audit_deployed(DEPLOY_POLICIES),
         stored=audit_stored(DEPLOY_MODES),
@@ -30,13 +37,6 @@ rule deployment_audit:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.ensemble_jobs:coverage_audit_job"),
-    log:
-        f"{R}/logs/coverage/deployment_audit.log",
-    benchmark:
-        f"{R}/benchmarks/coverage/deployment_audit.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/coverage_audit.py"
 
@@ -46,18 +46,21 @@ rule deployment_summary:
     input:
         DEPLOY_AUDIT,
     output:
-        report(multiext(f"{R}/coverage/deployment/summary", ".csv", ".md"), category="Coverage",
-               caption="../report/coverage.rst"),
-    params:
-        alpha=float(TABLE_ALPHA),
-        code=library_code("hjcp.pipeline.report_jobs:coverage_summary_job"),
+        report(
+            multiext(f"{R}/coverage/deployment/summary", ".csv", ".md"),
+            category="Coverage",
+            caption="../report/coverage.rst",
+        ),
     log:
         f"{R}/logs/coverage/deployment_summary.log",
     benchmark:
         f"{R}/benchmarks/coverage/deployment_summary.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        alpha=float(TABLE_ALPHA),
+        code=library_code("hjcp.pipeline.report_jobs:coverage_summary_job"),
     script:
         "../scripts/coverage_summary.py"
 
@@ -69,20 +72,19 @@ rule deployment_table:
         cells=[cell_file(c, TABLE_ALPHA) for c in COVERAGE_POLICIES + DEPLOY_POLICIES],
         coverage=[f"{R}/coverage/summary.csv", f"{R}/coverage/deployment/summary.csv"],
     output:
-        report(multiext(f"{R}/tables/deployment", ".csv", ".md"), category="Tables",
-               caption="../report/deployment.rst"),
+        report(multiext(f"{R}/tables/deployment", ".csv", ".md"), category="Tables", caption="../report/deployment.rst"),
+    log:
+        f"{R}/logs/tables/deployment.log",
+    benchmark:
+        f"{R}/benchmarks/tables/deployment.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         alpha=float(TABLE_ALPHA),
         margins=config["subsets"]["margins"],
         trials=TRIALS,
         code=library_code("hjcp.pipeline.report_jobs:deployment_table_job"),
-    log:
-        f"{R}/logs/tables/deployment.log",
-    benchmark:
-        f"{R}/benchmarks/tables/deployment.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/deployment_table.py"
 

@@ -2,6 +2,7 @@
 # every mode and strategy at tables.alpha, against its own best member. Not part of `all` (it trains the pool's
 # extra members): `snakemake -c2 draws`.
 
+
 rule draw_cells:
     """One job's draws: Algorithm 2 in every mode and strategy on the evaluation trials, per-trial outcomes kept."""
     input:
@@ -9,8 +10,15 @@ rule draw_cells:
         calibrations=lambda wc: [f"{R}/calibration/seed{s}.csv" for s in draw_job_seeds(wc)],
     output:
         f"{R}/draws/job{{index}}.csv",
+    log:
+        f"{R}/logs/draws/job{{index}}.log",
+    benchmark:
+        f"{R}/benchmarks/draws/job{{index}}.tsv"
     wildcard_constraints:
         index=r"\d+",
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         seeds=draw_job_seeds,
         draws=lambda wc: [list(d) for d in DRAW_JOBS[int(wc.index)]],
@@ -26,13 +34,6 @@ rule draw_cells:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.ensemble_jobs:draw_cells_job"),
-    log:
-        f"{R}/logs/draws/job{{index}}.log",
-    benchmark:
-        f"{R}/benchmarks/draws/job{{index}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/draw_cells.py"
 
@@ -47,6 +48,13 @@ rule draws_table:
         draws=f"{R}/draws/draws.csv",
         table=multiext(f"{R}/tables/draws", ".csv", ".md"),
         figure=multiext(f"{R}/figures/draws", ".pdf", ".png"),
+    log:
+        f"{R}/logs/tables/draws.log",
+    benchmark:
+        f"{R}/benchmarks/tables/draws.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         pool=DRAW_POOL,
         max_violation=config["quality"]["max_violation"],
@@ -54,13 +62,6 @@ rule draws_table:
         seed=config["draws"]["seed"],
         trials=TRIALS,
         code=library_code("hjcp.pipeline.report_jobs:draws_table_job"),
-    log:
-        f"{R}/logs/tables/draws.log",
-    benchmark:
-        f"{R}/benchmarks/tables/draws.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/draws_table.py"
 

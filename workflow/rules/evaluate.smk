@@ -2,19 +2,19 @@ rule evaluate_nominal:
     """pi_nom alone on the evaluation trials; it does not depend on alpha."""
     output:
         cell_file("nominal", None),
+    log:
+        f"{R}/logs/eval/nominal.log",
+    benchmark:
+        f"{R}/benchmarks/eval/nominal.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         trials=config["evaluation"]["trials"],
         seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:evaluate_job"),
-    log:
-        f"{R}/logs/eval/nominal.log",
-    benchmark:
-        f"{R}/benchmarks/eval/nominal.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/evaluate.py"
 
@@ -30,6 +30,13 @@ rule evaluate:
     output:
         cells=[cell_file("{controller}", alpha) for alpha in ALPHAS],
         deployed=[deployed_file("{controller}", alpha) for alpha in ALPHAS],
+    log:
+        f"{R}/logs/eval/{{controller}}.log",
+    benchmark:
+        f"{R}/benchmarks/eval/{{controller}}.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         quantiles=lambda wc: quantiles_by_alpha(wc.controller),
         cells=lambda wc: cells_by_alpha(wc.controller),
@@ -39,13 +46,6 @@ rule evaluate:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:evaluate_controller_job"),
-    log:
-        f"{R}/logs/eval/{{controller}}.log",
-    benchmark:
-        f"{R}/benchmarks/eval/{{controller}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/evaluate_controller.py"
 
@@ -57,6 +57,13 @@ rule evaluate_selection:
         unpack(policy_inputs),
     output:
         f"{R}/eval/selection/{{controller}}/alpha{{alpha}}.csv",
+    log:
+        f"{R}/logs/eval/selection_{{controller}}_alpha{{alpha}}.log",
+    benchmark:
+        f"{R}/benchmarks/eval/selection_{{controller}}_alpha{{alpha}}.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         trials=config["evaluation"]["trials"],
         seed=config["evaluation"]["seed"],
@@ -64,13 +71,6 @@ rule evaluate_selection:
         device=DEVICE,
         stream_name="selection",
         code=library_code("hjcp.pipeline.jobs:evaluate_job"),
-    log:
-        f"{R}/logs/eval/selection_{{controller}}_alpha{{alpha}}.log",
-    benchmark:
-        f"{R}/benchmarks/eval/selection_{{controller}}_alpha{{alpha}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/evaluate.py"
 
@@ -81,15 +81,15 @@ rule eval_summary:
         evaluation_cells(),
     output:
         report(f"{R}/eval/summary.csv", category="Evaluation", caption="../report/summary.rst"),
-    params:
-        trials=TRIALS,
-        code=library_code("hjcp.pipeline.jobs:summary_job"),
     log:
         f"{R}/logs/eval/summary.log",
     benchmark:
         f"{R}/benchmarks/eval/summary.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        trials=TRIALS,
+        code=library_code("hjcp.pipeline.jobs:summary_job"),
     script:
         "../scripts/summarize.py"

@@ -13,15 +13,20 @@ CELL_FIGURES = {
     "fig2_robustness": {
         "draw": "robustness",
         "read": [ENSEMBLE_MAIN] + MEMBER_CONTROLLERS,
-        "args": {"controllers": [ENSEMBLE_MAIN] + MEMBER_CONTROLLERS,
-                 "titles": [f"ensemble {FULL} ({MAIN_STRATEGY})"] + [f"member {s}" for s in SEEDS]},
+        "args": {
+            "controllers": [ENSEMBLE_MAIN] + MEMBER_CONTROLLERS,
+            "titles": [f"ensemble {FULL} ({MAIN_STRATEGY})"] + [f"member {s}" for s in SEEDS],
+        },
         "caption": "Violation (blue) and success (orange) rates across alpha for the ensemble (multiple) and each member, with 95% Wilson intervals (the paper's Figure 2).",
     },
     "member_curves": {
         "draw": "alpha_curves",
         "read": MEMBER_CONTROLLERS,
-        "args": {"controllers": MEMBER_CONTROLLERS, "titles": [f"member {s}" for s in SEEDS],
-                 "max_violation": config["quality"]["max_violation"]},
+        "args": {
+            "controllers": MEMBER_CONTROLLERS,
+            "titles": [f"member {s}" for s in SEEDS],
+            "max_violation": config["quality"]["max_violation"],
+        },
         "caption": "Each member under Algorithm 1 across the alpha grid: violation (blue) and success (orange) rates with 95% Wilson intervals, on the evaluation trials. The dashed line is the quality bar's violation bound (``quality.max_violation``); the dotted line marks the alpha of highest success among the alphas within it. ``python -m hjcp.lab.probes quality`` makes the same choice on a selection stream and reports it on a disjoint one.",
     },
     "fig3a_strategies": {
@@ -39,21 +44,21 @@ rule cell_figure:
         lambda wc: [cell_file(c, a) for c in CELL_FIGURES[wc.figure]["read"] for a in ALPHAS],
     output:
         figure_files(f"{R}/figures/{{figure}}", category="Figures", caption="../report/cell_figure.rst"),
+    log:
+        f"{R}/logs/figures/{{figure}}.log",
+    benchmark:
+        f"{R}/benchmarks/figures/{{figure}}.tsv"
     wildcard_constraints:
         figure="|".join(CELL_FIGURES),
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         draw=lambda wc: CELL_FIGURES[wc.figure]["draw"],
         args=lambda wc: CELL_FIGURES[wc.figure]["args"],
         caption=lambda wc: CELL_FIGURES[wc.figure]["caption"],
         trials=TRIALS,
         code=library_code("hjcp.pipeline.report_jobs:cell_figure_job"),
-    log:
-        f"{R}/logs/figures/{{figure}}.log",
-    benchmark:
-        f"{R}/benchmarks/figures/{{figure}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/cell_figure.py"
 
@@ -62,19 +67,18 @@ rule fig3b_certificate:
     input:
         f"{R}/certify/{ENSEMBLE_MAIN}_alpha{CERT_ALPHA}.csv",
     output:
-        figure_files(f"{R}/figures/fig3b_certificate", category="Figures",
-               caption="../report/fig3b.rst"),
-    params:
-        policy=ENSEMBLE_MAIN,
-        n_cert=config["certify"]["n_cert"],
-        code=library_code("hjcp.pipeline.report_jobs:certificate_figure_job"),
+        figure_files(f"{R}/figures/fig3b_certificate", category="Figures", caption="../report/fig3b.rst"),
     log:
         f"{R}/logs/figures/fig3b_certificate.log",
     benchmark:
         f"{R}/benchmarks/figures/fig3b_certificate.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        policy=ENSEMBLE_MAIN,
+        n_cert=config["certify"]["n_cert"],
+        code=library_code("hjcp.pipeline.report_jobs:certificate_figure_job"),
     script:
         "../scripts/fig_certificate.py"
 
@@ -85,6 +89,13 @@ rule fig4_env:
         quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
     output:
         figure_files(f"{R}/figures/fig4_env", category="Figures", caption="../report/fig4.rst"),
+    log:
+        f"{R}/logs/figures/fig4_env.log",
+    benchmark:
+        f"{R}/benchmarks/figures/fig4_env.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
@@ -93,13 +104,6 @@ rule fig4_env:
         figure_seed=config["figures"]["env_seed"],
         device=DEVICE,
         code=library_code("hjcp.pipeline.report_jobs:environment_figure_job"),
-    log:
-        f"{R}/logs/figures/fig4_env.log",
-    benchmark:
-        f"{R}/benchmarks/figures/fig4_env.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/fig_env.py"
 
@@ -111,6 +115,13 @@ rule value_slice:
         quantiles=[quantile_file(s, TABLE_ALPHA) for s in SEEDS],
     output:
         figure_files(f"{R}/figures/value_slice", category="Figures", caption="../report/value_slice.rst"),
+    log:
+        f"{R}/logs/figures/value_slice.log",
+    benchmark:
+        f"{R}/benchmarks/figures/value_slice.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
@@ -119,13 +130,6 @@ rule value_slice:
         horizon=config["calibration"]["horizon"],
         device=DEVICE,
         code=library_code("hjcp.pipeline.report_jobs:value_slice_job"),
-    log:
-        f"{R}/logs/figures/value_slice.log",
-    benchmark:
-        f"{R}/benchmarks/figures/value_slice.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/fig_value_slice.py"
 
@@ -140,18 +144,26 @@ rule member_figures:
         calibration=f"{R}/calibration/seed{{seed}}.csv",
         quantiles=f"{R}/quantiles/seed{{seed}}.json",
     output:
-        training=figure_files(f"{R}/figures/member{{seed}}_training", category="Members",
-                        subcategory="Training", caption="../report/member_training.rst"),
-        scores=figure_files(f"{R}/figures/member{{seed}}_scores", category="Members",
-                      subcategory="Calibration", caption="../report/member_scores.rst"),
-    params:
-        code=library_code("hjcp.pipeline.report_jobs:member_figures_job"),
+        training=figure_files(
+            f"{R}/figures/member{{seed}}_training",
+            category="Members",
+            subcategory="Training",
+            caption="../report/member_training.rst",
+        ),
+        scores=figure_files(
+            f"{R}/figures/member{{seed}}_scores",
+            category="Members",
+            subcategory="Calibration",
+            caption="../report/member_scores.rst",
+        ),
     log:
         f"{R}/logs/figures/member{{seed}}.log",
     benchmark:
         f"{R}/benchmarks/figures/member{{seed}}.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        code=library_code("hjcp.pipeline.report_jobs:member_figures_job"),
     script:
         "../scripts/fig_member.py"

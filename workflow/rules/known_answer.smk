@@ -1,7 +1,8 @@
 # A system whose true safe set and grid value are known gets the known-answer report.
 if SYSTEM in KNOWN_ANSWER_SYSTEMS:
     STAGE_OUTPUTS += [f"{R}/known_answer/summary.{ext}" for ext in ("csv", "md")] + [
-        f"{R}/known_answer/safe_sets.{ext}" for ext in ("pdf", "png")]
+        f"{R}/known_answer/safe_sets.{ext}" for ext in ("pdf", "png")
+    ]
 
 
 rule known_answer:
@@ -19,8 +20,16 @@ rule known_answer:
             category="Known answer",
             caption="../report/known_answer.rst",
         ),
-        figure_files(f"{R}/known_answer/safe_sets", category="Known answer",
-                     caption="../report/known_answer_safe_sets.rst"),
+        figure_files(
+            f"{R}/known_answer/safe_sets", category="Known answer", caption="../report/known_answer_safe_sets.rst"
+        ),
+    log:
+        f"{R}/logs/known_answer.log",
+    benchmark:
+        f"{R}/benchmarks/known_answer.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
@@ -31,12 +40,5 @@ rule known_answer:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:known_answer_job"),
-    log:
-        f"{R}/logs/known_answer.log",
-    benchmark:
-        f"{R}/benchmarks/known_answer.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/known_answer.py"

@@ -4,17 +4,17 @@ rule quantile:
         f"{R}/calibration/seed{{seed}}.csv",
     output:
         quantile_file("{seed}", "{alpha}"),
-    params:
-        alpha=lambda wc: float(wc.alpha),
-        n_cal=config["calibration"]["n_cal"],
-        code=library_code("hjcp.pipeline.jobs:quantile_job"),
     log:
         f"{R}/logs/quantiles/seed{{seed}}_alpha{{alpha}}.log",
     benchmark:
         f"{R}/benchmarks/quantiles/seed{{seed}}_alpha{{alpha}}.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        alpha=lambda wc: float(wc.alpha),
+        n_cal=config["calibration"]["n_cal"],
+        code=library_code("hjcp.pipeline.jobs:quantile_job"),
     script:
         "../scripts/quantile.py"
 
@@ -25,15 +25,15 @@ rule quantiles:
         lambda wc: [quantile_file(wc.seed, a) for a in ALPHAS],
     output:
         f"{R}/quantiles/seed{{seed}}.json",
-    params:
-        code=library_code("hjcp.pipeline.jobs:quantiles_job"),
     log:
         f"{R}/logs/quantiles/seed{{seed}}.log",
     benchmark:
         f"{R}/benchmarks/quantiles/seed{{seed}}.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        code=library_code("hjcp.pipeline.jobs:quantiles_job"),
     script:
         "../scripts/quantiles.py"
 
@@ -45,20 +45,20 @@ rule ensemble_quantiles:
         unpack(ensemble_quantile_inputs),
     output:
         ensemble_quantile_file("{subset}", "{mode}", "{alpha}"),
-    wildcard_constraints:
-        subset=SUBSET_PATTERN,
-        mode=SCORE_MODE_PATTERN,
-    params:
-        seeds=lambda wc: list(parse_subset(wc.subset)),
-        n_cal=config["calibration"]["n_cal"],
-        code=library_code("hjcp.pipeline.jobs:ensemble_quantiles_job"),
     log:
         f"{R}/logs/quantiles/ensemble{{subset}}_{{mode}}_alpha{{alpha}}.log",
     benchmark:
         f"{R}/benchmarks/quantiles/ensemble{{subset}}_{{mode}}_alpha{{alpha}}.tsv"
-    threads: 1
+    wildcard_constraints:
+        subset=SUBSET_PATTERN,
+        mode=SCORE_MODE_PATTERN,
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        seeds=lambda wc: list(parse_subset(wc.subset)),
+        n_cal=config["calibration"]["n_cal"],
+        code=library_code("hjcp.pipeline.jobs:ensemble_quantiles_job"),
     script:
         "../scripts/ensemble_quantiles.py"
 
@@ -70,12 +70,22 @@ rule closed_loop_quantiles:
         unpack(rollout_quantile_inputs),
     output:
         [owner_quantile_file("{owner}_{mode}", alpha) for alpha in ALPHAS],
+    log:
+        f"{R}/logs/quantiles/{{owner}}_{{mode}}.log",
+    benchmark:
+        f"{R}/benchmarks/quantiles/{{owner}}_{{mode}}.tsv"
     wildcard_constraints:
         owner=rf"member\d+|ensemble{SUBSET_PATTERN}",
         mode=ROLLOUT_MODE_PATTERN,
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
-        seeds=lambda wc: controller_seeds(wc.owner) if wc.owner.startswith("member") else list(parse_subset(
-            wc.owner[len("ensemble"):])),
+        seeds=lambda wc: (
+            controller_seeds(wc.owner)
+            if wc.owner.startswith("member")
+            else list(parse_subset(wc.owner[len("ensemble") :]))
+        ),
         outs=lambda wc: {float(a): owner_quantile_file(f"{wc.owner}_{wc.mode}", a) for a in ALPHAS},
         settings=config["deployment"],
         horizon=config["calibration"]["horizon"],
@@ -83,12 +93,5 @@ rule closed_loop_quantiles:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.ensemble_jobs:closed_loop_job"),
-    log:
-        f"{R}/logs/quantiles/{{owner}}_{{mode}}.log",
-    benchmark:
-        f"{R}/benchmarks/quantiles/{{owner}}_{{mode}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/closed_loop_quantiles.py"

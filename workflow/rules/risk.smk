@@ -5,6 +5,7 @@
 
 STAGE_OUTPUTS += [f"{R}/tables/risk.{ext}" for ext in ("csv", "md")]
 
+
 rule risk:
     """Every policy's risk-controlled alpha and its certificate, one file each. One job: each policy's part
     takes a few seconds, about as long as a job's start."""
@@ -12,6 +13,13 @@ rule risk:
         unpack(risk_inputs),
     output:
         [f"{R}/risk/{policy}.csv" for policy in RISK_POLICIES],
+    log:
+        f"{R}/logs/risk/risk.log",
+    benchmark:
+        f"{R}/benchmarks/risk/risk.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         plan=risk_plan,
         epsilon=config["risk"]["epsilon"],
@@ -21,13 +29,6 @@ rule risk:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:risk_jobs"),
-    log:
-        f"{R}/logs/risk/risk.log",
-    benchmark:
-        f"{R}/benchmarks/risk/risk.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/risk.py"
 
@@ -38,14 +39,14 @@ rule risk_table:
         [f"{R}/risk/{policy}.csv" for policy in RISK_POLICIES],
     output:
         report(multiext(f"{R}/tables/risk", ".csv", ".md"), category="Tables", caption="../report/risk.rst"),
-    params:
-        code=library_code("hjcp.pipeline.report_jobs:risk_table_job"),
     log:
         f"{R}/logs/tables/risk.log",
     benchmark:
         f"{R}/benchmarks/tables/risk.tsv"
-    threads: 1
     conda:
         "../envs/hjcp.yaml"
+    threads: 1
+    params:
+        code=library_code("hjcp.pipeline.report_jobs:risk_table_job"),
     script:
         "../scripts/risk_table.py"

@@ -3,7 +3,9 @@
 
 if SUBSET_JOBS:
     STAGE_OUTPUTS += [f"{R}/tables/subsets.{ext}" for ext in ("csv", "md")] + [
-        f"{R}/figures/subsets.{ext}" for ext in ("pdf", "png")]
+        f"{R}/figures/subsets.{ext}" for ext in ("pdf", "png")
+    ]
+
 
 rule subset_cells:
     """Algorithm 2 for every subset of one size whose highest seed is ``last``; the ensembles that the evaluate
@@ -15,9 +17,16 @@ rule subset_cells:
         cells=lambda wc: list(subset_job_cells(wc).values()),
     output:
         subset_job_file("{size}", "{last}"),
+    log:
+        f"{R}/logs/subsets/size{{size}}_last{{last}}.log",
+    benchmark:
+        f"{R}/benchmarks/subsets/size{{size}}_last{{last}}.tsv"
     wildcard_constraints:
         size=r"\d+",
         last=r"\d+",
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         seeds=subset_job_seeds,
         alpha=float(TABLE_ALPHA),
@@ -33,13 +42,6 @@ rule subset_cells:
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.ensemble_jobs:subset_cells_job"),
-    log:
-        f"{R}/logs/subsets/size{{size}}_last{{last}}.log",
-    benchmark:
-        f"{R}/benchmarks/subsets/size{{size}}_last{{last}}.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/subset_cells.py"
 
@@ -53,17 +55,17 @@ rule subsets_table:
     output:
         report(multiext(f"{R}/tables/subsets", ".csv", ".md"), category="Tables", caption="../report/subsets.rst"),
         figure_files(f"{R}/figures/subsets", category="Figures", caption="../report/subsets.rst"),
+    log:
+        f"{R}/logs/tables/subsets.log",
+    benchmark:
+        f"{R}/benchmarks/tables/subsets.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         max_violation=config["quality"]["max_violation"],
         margins=config["subsets"]["margins"],
         trials=TRIALS,
         code=library_code("hjcp.pipeline.report_jobs:subsets_table_job"),
-    log:
-        f"{R}/logs/tables/subsets.log",
-    benchmark:
-        f"{R}/benchmarks/tables/subsets.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/subsets_table.py"

@@ -9,6 +9,13 @@ rule table1:
             category="Tables",
             caption="../report/table1.rst",
         ),
+    log:
+        f"{R}/logs/tables/table1.log",
+    benchmark:
+        f"{R}/benchmarks/tables/table1.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         seeds=SEEDS,
         alpha=float(TABLE_ALPHA),
@@ -16,13 +23,6 @@ rule table1:
         paper=PAPER_SYSTEM,
         configurations=CONFIGURATIONS,
         code=library_code("hjcp.pipeline.report_jobs:table1_job"),
-    log:
-        f"{R}/logs/tables/table1.log",
-    benchmark:
-        f"{R}/benchmarks/tables/table1.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/table1.py"
 
@@ -38,6 +38,13 @@ rule table2:
             category="Tables",
             caption="../report/table2.rst",
         ),
+    log:
+        f"{R}/logs/tables/table2.log",
+    benchmark:
+        f"{R}/benchmarks/tables/table2.tsv"
+    conda:
+        "../envs/hjcp.yaml"
+    threads: 1
     params:
         subsets=SUBSETS,
         alpha=float(TABLE_ALPHA),
@@ -46,12 +53,5 @@ rule table2:
         paper=PAPER_SYSTEM,
         configurations=TABLE_STRATEGIES,  # the paper's mode; every mode per subset: the subsets table
         code=library_code("hjcp.pipeline.report_jobs:table2_job"),
-    log:
-        f"{R}/logs/tables/table2.log",
-    benchmark:
-        f"{R}/benchmarks/tables/table2.tsv"
-    threads: 1
-    conda:
-        "../envs/hjcp.yaml"
     script:
         "../scripts/table2.py"

@@ -75,9 +75,12 @@ def run_cells(
     spec = parse_controller(controller_name)
     if deployed and spec.kind == "nominal":
         raise ValueError("pi_nom alone releases no bound: it has no coverage (b) states")
+    from hjcp.core.progress import Progress
+
     env, members = load_members(member_paths, env_options, device)
     x0 = trials.initial_states(env, device)
     items = []
+    progress = Progress(len(quantile_paths_by_alpha), f"evaluate {controller_name}", "cells", every_s=0)
     for alpha, quantile_paths in quantile_paths_by_alpha.items():
         controller = build_controller(spec, members, read_quantiles(spec, quantile_paths, alpha), env)
         out = run_named(spec, simulate, env, controller, x0, record=deployed)
@@ -87,6 +90,9 @@ def run_cells(
             items.append((frame, states.to_frame(spec.members)))
         else:
             items.append(frame)
+        at = "pi_nom" if alpha is None else f"alpha {alpha:g}"
+        progress.advance(note=f"{at}: {int(frame.violated.sum())} of {len(frame)} trials violated")
+    progress.close()
     return items
 
 

@@ -10,7 +10,9 @@ def subcommands(parser: argparse.ArgumentParser) -> list[str]:
     return list(action.choices)
 
 
-def run_command(parser: argparse.ArgumentParser, argv=None) -> None:
-    """Parse ``argv`` with a lab parser and run the subcommand it names."""
-    args = parser.parse_args(argv)
-    args.run(args)
+def run_command(parser: argparse.ArgumentParser, argv=None) -> int:
+    """Parse ``argv`` with a lab parser and run the subcommand it names: a bad argument or an unreadable file
+    is one line and exit status 2 (``hjcp.pipeline.arguments``)."""
+    from hjcp.pipeline.arguments import run
+
+    return run(parser, argv)

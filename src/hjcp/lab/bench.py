@@ -7,7 +7,6 @@ probes, which measure what the members and filters do, are ``hjcp.lab.probes``.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import time
@@ -17,6 +16,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from hjcp.core.device import pin_torch
 from hjcp.lab import run_command, subcommands
+from hjcp.pipeline.arguments import Parser, add_threads, count, existing_file, probability, seed
 from hjcp.core.rollout import simulate
 from hjcp.core.seeding import stream
 from hjcp.learn.member import DDPGMember, build_networks
@@ -68,7 +68,7 @@ def _per_trial_loop(env: Highway, ctrl, x0: torch.Tensor) -> int:
 def bench_rollout(args) -> None:
     pin_torch(args.threads)
     env = Highway()
-    members = random_members(args.members, args.hidden, env)
+    members = random_members(args.ensemble_size, args.hidden, env)
     # Quantiles that put the random members' switching at a realistic share of steps: pi_safe
     # acts only when every member's bound is <= 0, so each member's must be at share**(1/M).
     x_probe = env.sample_initial(2000, generator=stream("bench-probe", 0))
@@ -97,7 +97,7 @@ def bench_rollout(args) -> None:
     batched, loop, peak = statistics.median(batched_s), statistics.median(loop_s), statistics.median(peaks)
     batched_rate, loop_rate = env_steps / batched, loop_steps / loop
     achieved = flops / batched / 1e9
-    print(f"setup: {args.members}-member '{args.strategy}' ensemble, {'x'.join(map(str, args.hidden))} MLPs, "
+    print(f"setup: {args.ensemble_size}-member '{args.strategy}' ensemble, {'x'.join(map(str, args.hidden))} MLPs, "
           f"{args.trials} trials, {env_steps} env-steps, {args.threads} threads, "
           f"safe policy on {counted.safe_steps.sum().item() / env_steps:.1%} of steps; "
           f"medians of {args.repeats} interleaved repeats")
@@ -166,13 +166,23 @@ def highway_recipe(path) -> dict:
     """The highway's recipe in the workflow config at ``path`` (its ``recipes.highway`` with ``train:``'s
     overrides): what the benchmarks that train on the highway run. A config of another system is refused."""
     from hjcp.core.schema import ConfigError
+    from hjcp.learn.config import DDPGConfig
     from hjcp.pipeline.config import load_config, running_system, training_recipe
+    from hjcp.pipeline.config_checks import validate_config
 
-    config = load_config(path)
+    try:
+        config = validate_config(load_config(path), f"--config {path}")
+    except ConfigError as exc:
+        raise ConfigError(str(exc) if str(exc).startswith("--config") else f"--config {exc}") from None
     system = running_system(config)
     if system != "highway":
         raise ConfigError(f"--config {path}: env.system is {system!r}, but this benchmark trains on the highway")
-    return training_recipe(config)
+    recipe = training_recipe(config)
+    try:
+        DDPGConfig.from_dict(recipe)
+    except ValueError as exc:
+        raise ConfigError(f"--config {path}: {exc}") from None
+    return recipe
 
 
 def bench_train(args) -> None:
@@ -211,35 +221,35 @@ def bench_train(args) -> None:
           f"weights digest {', '.join(sorted(digests))}")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hjcp bench", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+def build_parser() -> Parser:
+    parser = Parser(prog="hjcp bench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     p = sub.add_parser("rollout", help="batched filter rollouts against a per-trial Python loop")
-    p.add_argument("--members", type=int, default=5)
-    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
+    p.add_argument("--ensemble-size", type=count, default=5, help="random members in the benchmarked ensemble")
+    p.add_argument("--hidden", type=count, nargs="+", default=[256, 256])
     p.add_argument("--strategy", default="multiple", choices=list(STRATEGIES))
-    p.add_argument("--trials", type=int, default=10_000)
-    p.add_argument("--loop-trials", type=int, default=20)
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--switch-share", type=float, default=0.2,
-                   help="share of steps on which pi_safe should act; sets the random members' quantiles")
-    p.add_argument("--threads", type=int, default=torch.get_num_threads())
+    p.add_argument("--trials", type=count, default=10_000)
+    p.add_argument("--loop-trials", type=count, default=20)
+    p.add_argument("--repeats", type=count, default=5)
+    p.add_argument("--switch-share", type=probability, default=0.2,
+                   help="share of steps in (0, 1) on which pi_safe should act; sets the random members' quantiles")
+    add_threads(p, torch.get_num_threads())
     p.set_defaults(run=bench_rollout)
     d = sub.add_parser("ddpg", help="hjcp's DDPG against Stable-Baselines3's on the same environment")
-    d.add_argument("--updates", type=int, default=3000)
-    d.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
-    d.add_argument("--batch-size", type=int, default=256)
-    d.add_argument("--repeats", type=int, default=3)
-    d.add_argument("--threads", type=int, default=1)
+    d.add_argument("--updates", type=count, default=3000)
+    d.add_argument("--hidden", type=count, nargs="+", default=[256, 256])
+    d.add_argument("--batch-size", type=count, default=256)
+    d.add_argument("--repeats", type=count, default=3)
+    add_threads(d, 1)
     d.set_defaults(run=bench_ddpg)
     tr = sub.add_parser("train", help="a short training run of the config's recipe: its time and weights digest")
-    tr.add_argument("--config", default="config.yaml",
+    tr.add_argument("--config", type=existing_file, default="config.yaml",
                     help="workflow config whose highway recipe (with train:'s overrides) is trained")
-    tr.add_argument("--updates", type=int, default=3000)
-    tr.add_argument("--trials", type=int, default=200, help="trials and calibration trajectories per validation")
-    tr.add_argument("--seed", type=int, default=1)
-    tr.add_argument("--repeats", type=int, default=1)
-    tr.add_argument("--threads", type=int, default=1)
+    tr.add_argument("--updates", type=count, default=3000)
+    tr.add_argument("--trials", type=count, default=200, help="trials and calibration trajectories per validation")
+    tr.add_argument("--seed", type=seed, default=1)
+    tr.add_argument("--repeats", type=count, default=1)
+    add_threads(tr, 1)
     tr.set_defaults(run=bench_train)
     return parser
 
@@ -248,9 +258,9 @@ def commands() -> list[str]:
     return subcommands(build_parser())
 
 
-def main(argv=None) -> None:
-    run_command(build_parser(), argv)
+def main(argv=None) -> int:
+    return run_command(build_parser(), argv)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

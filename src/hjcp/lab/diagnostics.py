@@ -13,7 +13,6 @@ pi_nom and pi_safe.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import pandas as pd
@@ -25,6 +24,8 @@ from hjcp.learn.member import load_member
 from hjcp.core.device import pin_torch
 from hjcp.core.rollout import Rollout, simulate
 from hjcp.core.seeding import stream
+from hjcp.lab import run_command
+from hjcp.pipeline.arguments import Parser, add_member, add_threads, count, non_negative, probability
 
 
 def handover_states(env: Highway, member, q: float, trials: int, limit: int) -> torch.Tensor:
@@ -82,9 +83,9 @@ def best_plans(env: Highway, x: torch.Tensor, gamma: float, horizon: int = 80, r
 
 
 def myopia(args) -> None:
+    member = load_member(args.member)  # a bad file is named before any work
     pin_torch(args.threads)
     env = Highway()
-    member = load_member(args.member)
     x = handover_states(env, member, args.q, args.trials, args.states)
     print(f"{len(x)} hand-over states of failed trials ({args.member}, q = {args.q:g})")
     for gamma in args.gammas:
@@ -147,9 +148,9 @@ def first_handovers(out: Rollout, lookahead: int = 10) -> pd.DataFrame:
 
 
 def timeouts(args) -> None:
+    member = load_member(args.member)  # a bad file is named before any work
     pin_torch(args.threads)
     env = Highway()
-    member = load_member(args.member)
     draw = env.hard_reset if args.starts == "hard" else env.sample_initial
     x0 = draw(args.trials, generator=stream("diagnostics", 0))
     out = simulate(env, SwitchingFilter(member, args.q, env=env), x0, record=True)
@@ -190,32 +191,35 @@ def timeouts(args) -> None:
               f"violations {shares.get('violation', 0.0):.3f}")
 
 
-def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="hjcp diagnostics", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+def build_parser() -> Parser:
+    parser = Parser(prog="hjcp diagnostics", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     p = sub.add_parser("myopia", help="does the discounted objective reward escaping?")
-    p.add_argument("member")
-    p.add_argument("--q", type=float, default=2.0, help="switching threshold of the member's filter")
-    p.add_argument("--trials", type=int, default=2000)
-    p.add_argument("--states", type=int, default=120)
-    p.add_argument("--gammas", type=float, nargs="+", default=[0.95, 0.99, 0.999])
-    p.add_argument("--threads", type=int, default=torch.get_num_threads())
+    add_member(p)
+    p.add_argument("--q", type=non_negative, default=2.0, help="switching threshold (>= 0) of the member's filter")
+    p.add_argument("--trials", type=count, default=2000)
+    p.add_argument("--states", type=count, default=120)
+    p.add_argument("--gammas", type=probability, nargs="+", default=[0.95, 0.99, 0.999], help="discounts in (0, 1)")
+    add_threads(p, torch.get_num_threads())
     p.set_defaults(run=myopia)
     p = sub.add_parser("timeouts", help="how do the trials that neither fail nor succeed end?")
-    p.add_argument("member")
-    p.add_argument("--q", type=float, default=2.0, help="switching threshold of the member's filter")
-    p.add_argument("--trials", type=int, default=2000)
+    add_member(p)
+    p.add_argument("--q", type=non_negative, default=2.0, help="switching threshold (>= 0) of the member's filter")
+    p.add_argument("--trials", type=count, default=2000)
     p.add_argument("--starts", choices=("trial", "hard"), default="trial",
                    help="initial states from the paper's trial box, or from Highway.hard_reset's box")
     p.add_argument("--centred-front", type=float, default=0.6,
                    help="also report the trials whose front vehicle starts at x_f above this")
-    p.add_argument("--alongside", type=float, default=2.0,
+    p.add_argument("--alongside", type=non_negative, default=2.0,
                    help="split those trials by whether |y_l - y_e| is below this at the first step on pi_safe")
-    p.add_argument("--threads", type=int, default=torch.get_num_threads())
+    add_threads(p, torch.get_num_threads())
     p.set_defaults(run=timeouts)
-    args = parser.parse_args(argv)
-    args.run(args)
+    return parser
+
+
+def main(argv=None) -> int:
+    return run_command(build_parser(), argv)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

@@ -9,13 +9,15 @@ subsets) is the workflow's to compute: run its target instead.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import torch
 
 from hjcp.core.device import pin_torch
 from hjcp.lab import run_command, subcommands
+from hjcp.pipeline.arguments import (Parser, UsageError, add_members, add_threads, count, distinct, existing_file,
+                                     positive, probability, writable_file, writable_folder)
+from hjcp.pipeline.arguments import seed as seed_number
 from hjcp.core.paper import PAPER_ALPHA
 from hjcp.core.rollout import simulate
 from hjcp.core.seeding import stream
@@ -26,13 +28,26 @@ from hjcp.safety.strategies import STRATEGIES
 from hjcp.systems.highway import Highway
 
 
-def _member_flags(parser, n_cal: bool = False) -> None:
+def _member_flags(parser, n_cal: bool = False, required: bool = True) -> None:
     """The flags of every command that measures trained members."""
-    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    parser.add_argument("--members", default="results/members", help="folder of seed{S}.pt")
+    add_members(parser, required=required)
     if n_cal:
-        parser.add_argument("--n-cal", type=int, default=10_000, help="calibration trajectories per member")
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+        parser.add_argument("--n-cal", type=count, default=10_000, help="calibration trajectories per member")
+    add_threads(parser, torch.get_num_threads())
+
+
+def _load_members(paths) -> dict:
+    """seed -> member, for each checkpoint of ``--members``; each seed (read from its file) once."""
+    from hjcp.learn.member import load_member
+
+    members = {}
+    for path in paths:
+        member = load_member(path)
+        seed = int(member.info["seed"])
+        if seed in members:
+            raise UsageError(f"--members: {path} is seed {seed} again; give each member once")
+        members[seed] = member
+    return members
 
 
 def _configuration_flags(parser, modes: bool = True) -> None:
@@ -45,14 +60,11 @@ def _configuration_flags(parser, modes: bool = True) -> None:
 
 
 def _calibrated_members(args, env) -> tuple[dict, dict]:
-    """``--seeds`` loaded from ``--members`` and their scores on the workflow's calibration streams."""
-    from pathlib import Path
-
+    """``--members`` loaded, and their scores on the workflow's calibration streams."""
     from hjcp.safety.calibration import calibrate_seeded
-    from hjcp.learn.member import load_member
 
+    members = _load_members(args.members)
     pin_torch(args.threads)
-    members = {s: load_member(Path(args.members) / f"seed{s}.pt") for s in args.seeds}
     return members, {s: calibrate_seeded(env, m, args.n_cal, s).score.to_numpy() for s, m in members.items()}
 
 
@@ -75,39 +87,61 @@ def probe_quality(args) -> None:
     """The members issue's quality bar, on the alpha curve: per member, the alpha of highest success among those
     with violation <= --max-violation, chosen on a selection stream and reported on a disjoint one."""
     import json
-    from pathlib import Path
 
     import pandas as pd
 
     from hjcp.safety.calibration import calibrate_seeded
     from hjcp.learn.config import DDPGConfig
-    from hjcp.artifacts import read_scores
-    from hjcp.learn.member import load_member, save_member
+    from hjcp.artifacts import read_scores, write_csv
+    from hjcp.learn.member import save_member
     from hjcp.evaluate.quality import judge
     from hjcp.pipeline.train_member import fit
 
+    out = writable_file("--out", args.out, ".csv") if args.out else None
+    if args.train is not None:
+        if args.members or args.calibration:
+            raise UsageError("--train: trains --seeds here, so give neither --members nor --calibration")
+        try:
+            recipe = DDPGConfig.from_dict(json.loads(args.train))
+        except (ValueError, TypeError) as exc:  # JSONDecodeError is a ValueError
+            raise UsageError(f"--train: not a JSON object of DDPGConfig fields ({exc})") from None
+        seeds = distinct("--seeds", args.seeds)
+        saved = writable_folder("--out-members", args.out_members) if args.out_members else None
+        members = dict.fromkeys(seeds)
+    else:
+        if not args.members:
+            raise UsageError("--members: give the member checkpoints to judge, or --train to train them here")
+        if args.out_members:
+            raise UsageError("--out-members: only with --train")
+        members = _load_members(args.members)
+        if args.calibration and len(args.calibration) != len(members):
+            raise UsageError(f"--calibration: {len(args.calibration)} file(s) for {len(members)} member(s); give "
+                             "one calibration CSV per member, in the order of --members")
+    checkpoints = dict(zip(members, args.members or []))
+    calibrations = dict(zip(members, args.calibration or []))
+    stored_scores = {s: read_scores(path) for s, path in calibrations.items()}  # a bad file is named before work
     pin_torch(args.threads)
     env = Highway()
     selection_x0 = env.sample_initial(args.trials, generator=stream("quality-selection", 0))
     report_x0 = env.sample_initial(args.trials, generator=stream("quality-report", 0))
     rows, curves = [], []
-    for seed in args.seeds:
+    for seed, member in members.items():
         row = {"seed": seed}
         if args.train is not None:
-            result = fit(DDPGConfig.from_dict(json.loads(args.train)), seed, env=env, log=lambda line: None)
+            result = fit(recipe, seed, env=env, log=lambda line: None)
             member = result.member
-            if args.save:
-                save_member(Path(args.save) / f"seed{seed}.pt", member)
+            if saved is not None:
+                saved.mkdir(exist_ok=True)
+                save_member(saved / f"seed{seed}.pt", member)
             row.update(train_s=result.wall_s, updates_per_s=result.updates_per_s,
                        stopped_update=result.stop["stopped_update"], stop_reason=result.stop["reason"],
                        selected_update=result.selected_update)
         else:
-            member = load_member(Path(args.members) / f"seed{seed}.pt")
-            timing = Path(args.members) / f"seed{seed}.json"  # written beside scratch members, if any
-            if timing.is_file():
+            timing = checkpoints[seed].with_suffix(".json")
+            if timing.is_file():  # written beside scratch members, if any
                 row["train_s"] = json.loads(timing.read_text()).get("wall_s")
-        if args.calibration is not None:
-            scores = read_scores(Path(args.calibration) / f"seed{seed}.csv")
+        if seed in stored_scores:
+            scores = stored_scores[seed]
         else:
             scores = calibrate_seeded(env, member, args.n_cal, seed).score.to_numpy()
         verdict = judge(env, member, scores, selection_x0, report_x0, args.alphas, args.max_violation)
@@ -130,9 +164,9 @@ def probe_quality(args) -> None:
     print(f"seeds reaching success >= {args.goal:g} at violation <= {args.max_violation:g}: {int(ok.sum())} of "
           f"{len(table)}; median success {table.success.median():.3f}, spread "
           f"{table.success.max() - table.success.min():.3f}")
-    if args.save_table:
-        table.to_csv(args.save_table, index=False)
-        pd.concat(curves).to_csv(Path(args.save_table).with_suffix(".curves.csv"), index=False)
+    if out is not None:
+        write_csv(out, table)
+        write_csv(out.with_suffix(".curves.csv"), pd.concat(curves))
 
 
 def probe_failures(args) -> None:
@@ -141,8 +175,8 @@ def probe_failures(args) -> None:
     from hjcp.lab.ensemble_failures import diagnose
 
     env = Highway()
-    seeds = list(args.seeds)
     loaded, scores = _calibrated_members(args, env)
+    seeds = list(loaded)
     members = [loaded[s] for s in seeds]
     qs = [conformal_quantile(scores[s], args.alpha) for s in seeds]
     x0 = env.sample_initial(args.trials, generator=stream("evaluation", 0))
@@ -176,13 +210,12 @@ def probe_failures(args) -> None:
 def probe_actor_gap(args) -> None:
     """pi_safe against its own critic (hjcp.evaluate.quality.actor_gap) on calibration-like states, near V = 0."""
     from hjcp.safety.calibration import visited_states
-    from hjcp.learn.member import load_member
     from hjcp.evaluate.quality import actor_gap
 
+    members = _load_members(args.members)
     pin_torch(args.threads)
     env = Highway()
-    for seed in args.seeds:
-        member = load_member(f"{args.members}/seed{seed}.pt")
+    for seed, member in members.items():
         x, _ = visited_states(env, EnsembleFilter([member], [0.0], env=env), args.states,
                               initial_generator=stream("actor-gap", seed), pick_generator=stream("actor-gap-pick", seed))
         gap, q = actor_gap(member, x, controls=args.controls, generator=stream("actor-gap-controls", seed))
@@ -212,7 +245,10 @@ def probe_time_to_quality(args) -> None:
 
     pin_torch(1)
     train_section = highway_recipe(args.config) if args.config else {}
-    cfg = DDPGConfig.from_dict({**train_section, **json.loads(args.train)})
+    try:
+        cfg = DDPGConfig.from_dict({**train_section, **json.loads(args.train)})
+    except (ValueError, TypeError) as exc:
+        raise UsageError(f"--train: not a JSON object of DDPGConfig fields ({exc})") from None
     cfg = dataclasses.replace(cfg, eval_every=args.eval_every, threads=1)
     env = Highway()
     options = {"n_cal": args.n_cal, "trials": args.trials, "max_violation": args.max_violation}
@@ -247,54 +283,57 @@ def probe_time_to_quality(args) -> None:
           + (f": median {np.median(times):.1f} s, worst {max(times):.1f} s of training" if times else ""))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hjcp probe", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+def build_parser() -> Parser:
+    parser = Parser(prog="hjcp probe", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     nm = sub.add_parser("nominal", help="pi_nom's violation rate under both oncoming conventions")
-    nm.add_argument("--trials", type=int, default=20_000)
-    nm.add_argument("--threads", type=int, default=torch.get_num_threads())
+    nm.add_argument("--trials", type=count, default=20_000)
+    add_threads(nm, torch.get_num_threads())
     nm.set_defaults(run=probe_nominal)
     q = sub.add_parser("quality", help="each member judged on its alpha curve on held-out trials")
-    _member_flags(q)
-    q.add_argument("--calibration", default=None, help="folder of seed{S}.csv (default: calibrate here)")
-    q.add_argument("--train", default=None, help="JSON DDPGConfig overrides: train each seed here instead")
-    q.add_argument("--save", default=None, help="with --train: write the members to this folder")
-    q.add_argument("--n-cal", type=int, default=10_000)
-    q.add_argument("--alphas", type=float, nargs="+", default=list(CURVE_ALPHAS))
-    q.add_argument("--max-violation", type=float, default=MAX_VIOLATION)
-    q.add_argument("--goal", type=float, default=0.95, help="success goal counted in the last line")
-    q.add_argument("--trials", type=int, default=2000, help="trials of the selection and of the report stream")
+    _member_flags(q, required=False)
+    q.add_argument("--calibration", type=existing_file, nargs="+", metavar="FILE",
+                   help="the members' calibration CSVs, in the order of --members (default: calibrate here)")
+    q.add_argument("--train", default=None, help="JSON DDPGConfig overrides: train each of --seeds here instead")
+    q.add_argument("--seeds", type=seed_number, nargs="+", default=[1, 2, 3, 4, 5],
+                   help="with --train: the seeds to train")
+    q.add_argument("--out-members", default=None, help="with --train: write the members to this folder")
+    q.add_argument("--n-cal", type=count, default=10_000)
+    q.add_argument("--alphas", type=probability, nargs="+", default=list(CURVE_ALPHAS))
+    q.add_argument("--max-violation", type=probability, default=MAX_VIOLATION)
+    q.add_argument("--goal", type=probability, default=0.95, help="success goal counted in the last line")
+    q.add_argument("--trials", type=count, default=2000, help="trials of the selection and of the report stream")
     q.add_argument("--curves", action="store_true", help="also print every member's selection curve")
-    q.add_argument("--save-table", default=None, help="write the table (and .curves.csv) here")
+    q.add_argument("--out", default=None, help="write the table here (.csv), and the curves beside it (.curves.csv)")
     q.set_defaults(run=probe_quality)
     f = sub.add_parser("failures", help="the full ensemble's failures where every member alone passes, in counts")
     _member_flags(f, n_cal=True)
-    f.add_argument("--alpha", type=float, default=PAPER_ALPHA)
-    f.add_argument("--window", type=int, default=10, help="steps before the failure whose releases are counted")
-    f.add_argument("--trials", type=int, default=2000)
+    f.add_argument("--alpha", type=probability, default=PAPER_ALPHA)
+    f.add_argument("--window", type=count, default=10, help="steps before the failure whose releases are counted")
+    f.add_argument("--trials", type=count, default=2000)
     _configuration_flags(f, modes=False)
     f.add_argument("--decompose", action="store_true", help="instead: which member's release and which member's "
                    "pi_safe, apart (hjcp.lab.ensemble_failures.decompose)")
     f.set_defaults(run=probe_failures)
     g = sub.add_parser("actor-gap", help="how far each pi_safe is from maximising its own critic, near V = 0")
-    g.add_argument("--members", required=True, help="folder of seed{S}.pt")
-    g.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    g.add_argument("--states", type=int, default=500)
-    g.add_argument("--controls", type=int, default=1024)
-    g.add_argument("--near", type=float, default=2.0)
-    g.add_argument("--threads", type=int, default=1)
+    add_members(g)
+    g.add_argument("--states", type=count, default=500)
+    g.add_argument("--controls", type=count, default=1024)
+    g.add_argument("--near", type=positive, default=2.0)
+    add_threads(g, 1)
     g.set_defaults(run=probe_actor_gap)
     t = sub.add_parser("time-to-quality", help="wall time to a good member: hjcp's DDPG against SB3's, same backup")
-    t.add_argument("--seeds", type=int, nargs="+", default=[1])
-    t.add_argument("--config", default="config.yaml",
+    t.add_argument("--seeds", type=seed_number, nargs="+", default=[1])
+    t.add_argument("--config", type=existing_file, default="config.yaml",
                    help="workflow config whose highway recipe (with train:'s overrides) is the one raced")
     t.add_argument("--train", default="{}", help="JSON DDPGConfig overrides on top of it")
-    t.add_argument("--target", type=float, default=0.95, help="quality to reach (success at violation <= bound)")
-    t.add_argument("--max-violation", type=float, default=MAX_VIOLATION)
-    t.add_argument("--eval-every", type=int, default=2500, help="updates between validations")
-    t.add_argument("--n-cal", type=int, default=1000, help="held-out calibration trajectories per validation")
-    t.add_argument("--trials", type=int, default=500, help="held-out trials per alpha per validation")
-    t.add_argument("--cap", type=float, default=10.0, help="SB3's time limit, as a multiple of hjcp's")
+    t.add_argument("--target", type=probability, default=0.95,
+                   help="quality to reach (success at violation <= bound)")
+    t.add_argument("--max-violation", type=probability, default=MAX_VIOLATION)
+    t.add_argument("--eval-every", type=count, default=2500, help="updates between validations")
+    t.add_argument("--n-cal", type=count, default=1000, help="held-out calibration trajectories per validation")
+    t.add_argument("--trials", type=count, default=500, help="held-out trials per alpha per validation")
+    t.add_argument("--cap", type=positive, default=10.0, help="SB3's time limit, as a multiple of hjcp's")
     t.add_argument("--hjcp-only", action="store_true", help="time hjcp's learner alone, without SB3's race")
     t.set_defaults(run=probe_time_to_quality)
     return parser
@@ -304,9 +343,9 @@ def commands() -> list[str]:
     return subcommands(build_parser())
 
 
-def main(argv=None) -> None:
-    run_command(build_parser(), argv)
+def main(argv=None) -> int:
+    return run_command(build_parser(), argv)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,10 +40,7 @@ from hjcp.learn.networks import Critic
 from hjcp.learn.replay import Batch, Collector, ReplayBuffer
 from hjcp.learn.stopping import StopRule
 from hjcp.systems import check_env_hooks
-
-
-# Seconds between the progress lines of a training run, so that a long run is never silent for longer.
-PROGRESS_EVERY_S = 10.0
+from hjcp.core.progress import PROGRESS_EVERY_S  # between two progress lines: a run is never silent for longer
 
 
 def progress_line(update: int, cfg: DDPGConfig, elapsed: float, rate: float, last_validation: str) -> str:
@@ -222,6 +220,8 @@ def train(
     log: Callable[[str], None] = print,
     validate: Validator | None = None,
     rank: Callable[[dict[str, float], int], tuple] = best_success,
+    on_row: Callable[[dict], None] | None = None,
+    bar: bool = False,
 ) -> TrainResult:
     """Train one member with seed ``seed``; return the checkpoint that ``rank`` puts first.
 
@@ -233,6 +233,8 @@ def train(
     ``quality_column``; the weights up to that update are those of a run
     without the rule. ``hjcp.pipeline.train_member.fit`` injects the
     workflow's validator and ranking, ``hjcp.pipeline.train_member.SELECTORS[cfg.select_by]``.
+    ``on_row`` sees each row of the training log as soon as it is complete. Progress goes to ``log`` as a
+    line every ``PROGRESS_EVERY_S`` seconds, or with ``bar`` (a terminal) to a tqdm bar instead.
     """
     device = torch.device(cfg.device)
     torch.set_num_threads(cfg.threads)
@@ -269,9 +271,12 @@ def train(
     last_log_time, last_log_update = start, 0
     last_progress, last_validation = start, f"none yet (the first at update {_first_validation(cfg):,})"
     update = 0
+    shown = _training_bar(cfg, seed) if bar else None
     while update < cfg.total_updates:
         now = time.perf_counter()
-        if now - last_progress >= PROGRESS_EVERY_S:
+        if shown is not None:
+            shown.update(update - shown.n)
+        elif now - last_progress >= PROGRESS_EVERY_S:
             log(progress_line(update, cfg, now - start, update / max(now - start, 1e-9), last_validation))
             last_progress = now
         buffer.add(*collector.step(learner.actor, learner.critic))
@@ -311,6 +316,8 @@ def train(
                         best, best_update = key, update
                         best_state = learner.snapshot()
                 rows.append(row)
+                if on_row is not None:
+                    on_row(row)
                 if validating:
                     now = time.perf_counter()
                     rate = (update - last_log_update) / max(now - last_log_time, 1e-9)
@@ -319,11 +326,15 @@ def train(
                                                                   *columns)))
                     last_log_time, last_log_update = now, update
                     last_validation = f"update {update:,}: " + "  ".join(f"{k} {row[k]:.4g}" for k in columns)
+                    if shown is not None:
+                        shown.set_postfix_str("  ".join(f"{k} {row[k]:.3g}" for k in columns))
             if update >= cfg.total_updates or stopping:
                 break
         if stopping:
             break
     wall = time.perf_counter() - start
+    if shown is not None:
+        shown.close()
     outcome = stop.outcome(update)
     log(StopRule.describe(outcome))
 
@@ -340,6 +351,12 @@ def train(
         history=history.to_dict(orient="list"),
     )
     return TrainResult(member, history, best_update, wall, update / wall, outcome)
+
+
+def _training_bar(cfg: DDPGConfig, seed: int):
+    from tqdm import tqdm
+
+    return tqdm(total=cfg.total_updates, desc=f"member {seed}", unit=" updates", file=sys.stderr, leave=False)
 
 
 def _first_validation(cfg: DDPGConfig) -> int:

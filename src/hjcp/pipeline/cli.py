@@ -1,19 +1,21 @@
-"""The ``hjcp`` command: ``hjcp train | calibrate | evaluate | certify | quality | bench | probe | diagnostics``.
+"""The ``hjcp`` command: ``hjcp train | calibrate | quantile | evaluate | certify | quality | bench | probe |
+diagnostics``.
 
-``train``, ``calibrate``, ``evaluate`` and ``certify`` run one workflow job by
-hand, reading the same validated config; ``bench``, ``probe`` (and its
-``quality``) and ``diagnostics`` hand their arguments to ``hjcp.lab.bench``,
-``hjcp.lab.probes`` and ``hjcp.lab.diagnostics``. Every error names the flag it is about.
+``train``, ``calibrate``, ``quantile``, ``evaluate`` and ``certify`` run one workflow job by hand, reading the
+same validated config, and write the same bytes as the workflow's job; ``bench``, ``probe`` (and its
+``quality``) and ``diagnostics`` hand their arguments to ``hjcp.lab.bench``, ``hjcp.lab.probes`` and
+``hjcp.lab.diagnostics``. All share one grammar (``hjcp.pipeline.arguments``): every bad value is one line
+that names its flag, with exit status 2.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-from pathlib import Path
 
 from hjcp.core.schema import ConfigError
+from hjcp.pipeline.arguments import (Parser, UsageError, add_config, add_member, add_members, existing_file,
+                                     probability, readable_errors, seed, writable_file)
 from hjcp.pipeline.config import checkpoint_selection, load_config, training_recipe
 from hjcp.core.device import resolve_device
 from hjcp.pipeline.config_checks import validate_config
@@ -23,49 +25,23 @@ BENCH_COMMANDS = ("rollout", "ddpg", "train")
 PROBE_COMMANDS = ("nominal", "quality", "failures", "actor-gap", "time-to-quality")
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
+def _config(paths) -> dict:
+    """The configs of ``--config``, each later one over the earlier ones as ``snakemake --configfile`` lays
+    a config over config.yaml, then checked against the workflow's schema."""
+    from snakemake.utils import update_config
 
-
-def writable_file(flag: str, path: str | os.PathLike) -> Path:
-    """``path`` as a file that can be written: not a folder, in an existing folder we may write to."""
-    path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"{flag} {path}: is a folder; give a file path")
-    parent = path.parent
-    if not parent.is_dir():
-        raise ConfigError(f"{flag} {path}: the folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag} {path}: the folder {parent} is not writable")
-    return path
-
-
-def _config(path: str) -> dict:
-    try:
-        raw = load_config(path)
-    except ConfigError as exc:
-        raise ConfigError(f"--config {exc}") from None
-    return validate_config(raw, f"--config {path}")
-
-
-def _existing(flag: str, paths):
+    merged: dict = {}
     for path in paths:
-        if not Path(path).is_file():
-            raise ConfigError(f"{flag} {path}: no such file")
-    return list(paths)
+        try:
+            update_config(merged, load_config(path))
+        except ConfigError as exc:
+            raise ConfigError(f"--config {exc}") from None
+    return validate_config(merged, "--config " + " + ".join(map(str, paths)))
 
 
 def _train(args) -> int:
-    out = writable_file("--out", args.out)
-    if out.suffix != ".pt":
-        raise ConfigError(f"--out {out}: a member checkpoint ends in .pt")
-    csv = writable_file("--csv", args.csv) if args.csv else None
+    out = writable_file("--out", args.out, ".pt")
+    csv = writable_file("--out-log", args.out_log, ".csv") if args.out_log else None
     config = _config(args.config)
     train_cfg = training_recipe(config)
     from hjcp.learn.config import DDPGConfig
@@ -74,7 +50,7 @@ def _train(args) -> int:
     try:
         DDPGConfig.from_dict(train_cfg)  # fails here, naming the key, not after training
     except ValueError as exc:
-        raise ConfigError(f"--config {args.config}: {exc}") from None
+        raise ConfigError(f"--config {' + '.join(args.config)}: {exc}") from None
     train_cfg["device"] = resolve_device(config["device"])
     from hjcp.core.device import pin_torch
     from hjcp.pipeline.train_member import train_member
@@ -90,15 +66,25 @@ def _train(args) -> int:
 
 
 def _calibrate(args) -> int:
-    out = writable_file("--out", args.out)
-    (member,) = _existing("--member", [args.member])
+    out = writable_file("--out", args.out, ".csv")
     config = _config(args.config)
     from hjcp.core.device import pin_torch
+    from hjcp.learn.member import read_checkpoint
     from hjcp.pipeline.jobs import calibrate_job
 
+    read_checkpoint(args.member)  # a corrupt file is named before any work
     pin_torch()
-    calibrate_job(member, out, seed=args.seed, n_cal=config["calibration"]["n_cal"],
+    calibrate_job(args.member, out, seed=args.seed, n_cal=config["calibration"]["n_cal"],
                   horizon=config["calibration"]["horizon"], env=config["env"], device=config["device"])
+    return 0
+
+
+def _quantile(args) -> int:
+    out = writable_file("--out", args.out, ".json")
+    config = _config(args.config)
+    from hjcp.pipeline.jobs import quantile_job
+
+    quantile_job(args.calibration, out, seed=args.seed, alpha=args.alpha, n_cal=config["calibration"]["n_cal"])
     return 0
 
 
@@ -108,22 +94,41 @@ def _policy(args):
     try:
         spec = parse_controller(args.controller)
     except ValueError as exc:
-        raise ConfigError(f"--controller: {exc}") from None
+        raise UsageError(f"--controller: {exc}") from None
     seeds = spec.members
-    members = _existing("--members", args.members or [])
-    quantiles = _existing("--quantiles", args.quantiles or [])
+    members = list(args.members or [])
+    quantiles = list(args.quantiles or [])
     n_quantiles = len(seeds) if spec.quantiles_per_member else 1
     if len(members) != len(seeds) or len(quantiles) != n_quantiles:
-        raise ConfigError(f"--members and --quantiles: {args.controller} needs {len(seeds)} member(s) in the order "
+        raise UsageError(f"--members and --quantiles: {args.controller} needs {len(seeds)} member(s) in the order "
                           f"of its seeds {list(seeds)} and {n_quantiles} quantile file(s); got {len(members)} and "
                           f"{len(quantiles)}")
     return members, quantiles
 
 
+def _readable(controller: str, members, quantiles, alpha) -> None:
+    """Every member and quantile file read once before any work, so that a corrupt one is named first."""
+    from hjcp.artifacts import read_ensemble_quantiles, read_quantile
+    from hjcp.evaluate.names import parse_controller
+    from hjcp.learn.member import read_checkpoint
+
+    for path in members:
+        read_checkpoint(path)
+    spec = parse_controller(controller)
+    if alpha is None and quantiles:
+        raise UsageError(f"--alpha: {controller} reads quantile files, so give the alpha they were computed at")
+    for path in quantiles:
+        if spec.quantiles_per_member:
+            read_quantile(path, alpha)
+        else:
+            read_ensemble_quantiles(path, alpha, spec.members, spec.mode)
+
+
 def _evaluate(args) -> int:
-    out = writable_file("--out", args.out)
+    out = writable_file("--out", args.out, ".csv")
     members, quantiles = _policy(args)
     config = _config(args.config)
+    _readable(args.controller, members, quantiles, args.alpha)
     from hjcp.core.device import pin_torch
     from hjcp.pipeline.jobs import evaluate_job
 
@@ -134,9 +139,10 @@ def _evaluate(args) -> int:
 
 
 def _certify(args) -> int:
-    out = writable_file("--out", args.out)
+    out = writable_file("--out", args.out, ".csv")
     members, quantiles = _policy(args)
     config = _config(args.config)
+    _readable(args.controller, members, quantiles, args.alpha)
     from hjcp.core.device import pin_torch
     from hjcp.pipeline.jobs import certify_job
 
@@ -151,40 +157,46 @@ def _passthrough(module: str, prefix: tuple[str, ...] = ()):
     def run(args) -> int:
         import importlib
 
-        importlib.import_module(module).main([*prefix, *args.rest])
-        return 0
+        return importlib.import_module(module).main([*prefix, *args.rest])
     return run
 
 
 def parser() -> argparse.ArgumentParser:
     from hjcp import __version__
 
-    top = argparse.ArgumentParser(prog="hjcp", description=__doc__.split("\n\n")[0])
+    top = Parser(prog="hjcp", description=__doc__.split("\n\n")[0])
     top.add_argument("--version", action="version", version=f"hjcp {__version__}")
-    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
     p = sub.add_parser("train", help="train one ensemble member")
-    p.add_argument("--seed", type=_seed, required=True)
-    p.add_argument("--config", required=True,
-                   help="YAML config, checked against the workflow's schema; its 'train' and 'env' sections are read")
+    p.add_argument("--seed", type=seed, required=True)
+    add_config(p, "'train', 'recipes' and 'env' are read")
     p.add_argument("--out", required=True, help="checkpoint path (.pt) in an existing folder")
-    p.add_argument("--csv", help="training log (default: next to --out, as .train.csv)")
+    p.add_argument("--out-log", help="training log, .csv (default: beside --out, as seed<S>.train.csv)")
     p.set_defaults(run=_train)
     c = sub.add_parser("calibrate", help="Phase 1 calibration table of one member (the workflow's calibrate job)")
-    c.add_argument("--member", required=True, help="member checkpoint (.pt)")
-    c.add_argument("--seed", type=_seed, required=True, help="the member's seed: names its calibration streams")
-    c.add_argument("--config", required=True, help="YAML config; its 'calibration' and 'env' sections are read")
+    add_member(c)
+    c.add_argument("--seed", type=seed, required=True, help="the member's seed: names its calibration streams")
+    add_config(c, "'calibration' and 'env' are read")
     c.add_argument("--out", required=True, help="calibration CSV")
     c.set_defaults(run=_calibrate)
+    q = sub.add_parser("quantile", help="q_hat(alpha) of one member from its calibration CSV (the quantile job)")
+    q.add_argument("--calibration", type=existing_file, required=True, help="the member's calibration CSV")
+    q.add_argument("--seed", type=seed, required=True, help="the member's seed (recorded)")
+    q.add_argument("--alpha", type=probability, required=True, help="miscoverage level in (0, 1)")
+    add_config(q, "calibration.n_cal is read")
+    q.add_argument("--out", required=True, help="quantile file (.json), as evaluate --quantiles reads it")
+    q.set_defaults(run=_quantile)
     for name, helptext, run in (("evaluate", "one evaluation cell: per-trial outcomes of a controller", _evaluate),
                                 ("certify", "Phase 2 certificates of a controller for the config's N_cert", _certify)):
         e = sub.add_parser(name, help=helptext)
         e.add_argument("--controller", required=True,
                        help="nominal, member<S>, ensemble<subset>_<strategy> or ensemble<subset>_<strategy>_<mode>")
-        e.add_argument("--members", nargs="*", help="member checkpoints, in the order of the controller's seeds")
-        e.add_argument("--quantiles", nargs="*", help="per-alpha quantile files (JSON), in the same order; "
-                       "for an ensemble in a mode other than per_member, its one file at that alpha")
-        e.add_argument("--alpha", type=float, default=None, help="the quantiles' alpha (recorded, and checked)")
-        e.add_argument("--config", required=True, help="YAML config; its 'evaluation' or 'certify' section is read")
+        add_members(e, required=False, helptext="member checkpoints (.pt), in the order of the controller's seeds")
+        e.add_argument("--quantiles", type=existing_file, nargs="+", help="per-alpha quantile files (JSON), in the "
+                       "same order; for an ensemble in a mode other than per_member, its one file at that alpha")
+        e.add_argument("--alpha", type=probability, default=None,
+                       help="the quantiles' alpha in (0, 1) (recorded, and checked)")
+        add_config(e, "'evaluation' or 'certify' is read")
         e.add_argument("--out", required=True, help="output CSV")
         e.set_defaults(run=run)
     # Listed for --help; main() hands their arguments to their own parsers.
@@ -210,7 +222,7 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.run(args)
-    except ConfigError as exc:
+    except readable_errors() as exc:
         print(f"hjcp {args.command}: {exc}", file=sys.stderr)
         return 2
 

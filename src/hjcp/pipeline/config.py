@@ -17,7 +17,7 @@ def load_config(path: str | os.PathLike) -> dict:
     try:
         config = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+        raise ConfigError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from exc
     if not isinstance(config, dict):
         raise ConfigError(f"{path}: the config must be a mapping of sections, got {type(config).__name__}")
     return config

@@ -58,8 +58,12 @@ def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int |
 
     if (fresh_csv is None) != (n_fresh is None):
         raise ValueError("fresh_csv and n_fresh go together: the fresh states' file and their number")
+    from hjcp.core.progress import Progress
+
     member = load_member(member_path, resolve_device(device))
-    table = calibrate_seeded(make_env(env), member, n_cal, seed, horizon=horizon)
+    with Progress(2, f"calibrate member {seed}", "phases", every_s=0) as progress:
+        table = calibrate_seeded(make_env(env), member, n_cal, seed, horizon=horizon,
+                                 on_phase=lambda done: progress.advance(note=done))
     write_csv(out_csv, table)
     print(f"member {seed}: {len(table)} calibration states, mean score {table.score.mean():.4f}")
     if fresh_csv is not None:

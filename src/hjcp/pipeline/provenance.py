@@ -16,6 +16,7 @@ import copy
 import functools
 import hashlib
 import importlib.util
+import os
 from pathlib import Path
 
 PACKAGE = "hjcp"
@@ -210,3 +211,18 @@ def code_digest(*entries: str) -> str:
 def reached_modules(*entries: str) -> list[str]:
     """The modules that ``code_digest(*entries)`` covers (for reading and testing what a stage depends on)."""
     return sorted(_closure(entries))
+
+
+def commit(root: str | os.PathLike) -> str:
+    """The checkout's commit, with ``+changes`` where its tracked files differ from it; ``unknown`` outside git."""
+    import subprocess
+
+    def git(*args) -> str:
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, check=True).stdout
+
+    try:
+        head = git("rev-parse", "--short=12", "HEAD").strip()
+        changed = git("status", "--porcelain", "--untracked-files=no").strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+changes" if changed else "")

@@ -16,6 +16,7 @@ from hjcp.learn.ddpg import TrainResult, best_success, train
 from hjcp.core.protocols import Env
 from hjcp.systems import make_env
 from hjcp.core.files import atomic_write
+from hjcp.core.progress import on_terminal
 from hjcp.learn.member import save_member
 from hjcp.core.seeding import stream
 
@@ -76,7 +77,8 @@ def _curve(env: Env, cfg: DDPGConfig, seed: int, *, alphas, max_violation):
 SELECTORS = {"success": _success, "curve": _curve}
 
 
-def fit(cfg: DDPGConfig, seed: int, env: Env, log=print, *, alphas=None, max_violation=None) -> TrainResult:
+def fit(cfg: DDPGConfig, seed: int, env: Env, log=print, *, alphas=None, max_violation=None,
+        on_row=None, bar: bool = False) -> TrainResult:
     """``ddpg.train`` with the workflow's checkpoint choice: ``SELECTORS[cfg.select_by]``, judging the alpha
     curve at ``alphas`` and ``max_violation`` (``hjcp.pipeline.config.checkpoint_selection``; the defaults are
     ``hjcp.evaluate.quality``'s). The recipe's ``eval_alphas``, when set, takes the place of ``alphas``."""
@@ -87,7 +89,24 @@ def fit(cfg: DDPGConfig, seed: int, env: Env, log=print, *, alphas=None, max_vio
     validate, rank = SELECTORS[cfg.select_by](
         env, cfg, seed, alphas=tuple(CURVE_ALPHAS if alphas is None else alphas),
         max_violation=MAX_VIOLATION if max_violation is None else max_violation)
-    return train(cfg, seed, env=env, log=log, validate=validate, rank=rank)
+    return train(cfg, seed, env=env, log=log, validate=validate, rank=rank, on_row=on_row, bar=bar)
+
+
+LOG_FLOAT_FORMAT = "%.6g"
+
+
+def partial_log_path(csv: str | os.PathLike) -> Path:
+    """``seed1.train.csv`` -> ``seed1.train.csv.partial``: the training log as it grows, row by row, until the
+    finished log takes its place (``tail -f`` it to watch a training run)."""
+    csv = Path(csv)
+    return csv.with_name(csv.name + ".partial")
+
+
+def _append_row(path: Path, row: dict) -> None:
+    import pandas as pd
+
+    with open(path, "a") as handle:
+        pd.DataFrame([row]).to_csv(handle, header=handle.tell() == 0, index=False, float_format=LOG_FLOAT_FORMAT)
 
 
 def default_log_path(out: str | os.PathLike) -> Path:
@@ -117,10 +136,15 @@ def train_member(
     cfg = dataclasses.replace(cfg, device=resolve_device(cfg.device))
     env = make_env(env_options)
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
-    result = fit(cfg, seed, env=env, log=log, **(selection or {}))
-    save_member(out, result.member, extra={"versions": {"hjcp": __version__, "torch": str(torch.__version__)}})
     csv = default_log_path(out) if csv is None else Path(csv)
-    atomic_write(csv, lambda tmp: result.history.to_csv(tmp, index=False, float_format="%.6g"))
+    growing = partial_log_path(csv)
+    growing.unlink(missing_ok=True)
+    result = fit(cfg, seed, env=env, log=log, on_row=lambda row: _append_row(growing, row), bar=on_terminal(),
+                 **(selection or {}))
+    save_member(out, result.member, extra={"versions": {"hjcp": __version__, "torch": str(torch.__version__)}})
+    # The finished log replaces the growing one whole, so that csv is never seen half-written.
+    atomic_write(csv, lambda tmp: result.history.to_csv(tmp, index=False, float_format=LOG_FLOAT_FORMAT))
+    growing.unlink(missing_ok=True)
     log(f"trained member {seed}: {result.wall_s:.1f} s, {result.updates_per_s:.1f} updates/s, "
         f"selected update {result.selected_update}, stopped at {result.stop['stopped_update']} "
         f"({result.stop['reason']})")

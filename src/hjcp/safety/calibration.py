@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 import pandas as pd
 import torch
 
@@ -70,6 +72,7 @@ def calibrate(
     pick_generator: torch.Generator,
     horizon: int | None = None,
     gamma: float | None = None,
+    on_phase: Callable[[str], None] | None = None,
 ) -> pd.DataFrame:
     """The calibration table of one member: one row per calibration trajectory.
 
@@ -82,16 +85,21 @@ def calibrate(
 
     ``gamma`` defaults to the member's own. Columns: ``trajectory``, ``t``, the
     state coordinates (``env.state_names``), ``v_theta``, ``v_star``, ``score``.
+    ``on_phase`` hears of steps 1-2 and of step 3 as each ends (a job's progress).
     """
     if int(n_cal) != n_cal or n_cal < 1:
         raise ValueError(f"n_cal must be a positive integer, got {n_cal!r}")
     gamma = float(member.gamma if gamma is None else gamma)
     picked, t = visited_states(env, SwitchingFilter(member, 0.0, env=env), int(n_cal),
                                initial_generator=initial_generator, pick_generator=pick_generator)
+    if on_phase is not None:
+        on_phase(f"{int(n_cal)} trajectories of Algorithm 1 at q = 0, one state picked from each")
     trials = torch.arange(int(n_cal), device=picked.device)
     v_theta = member.value(picked)
     v_star = safe_return(env, member, picked, gamma, horizon)
     score = nonconformity_scores(v_theta, v_star)
+    if on_phase is not None:
+        on_phase("V* rolled out under pi_safe from each picked state")
 
     table = pd.DataFrame({"trajectory": trials.cpu().numpy(), "t": t.cpu().numpy()})
     for j, name in enumerate(env.state_names):
@@ -107,11 +115,11 @@ COVERAGE_STREAMS = ("coverage-calibration", "coverage-pick")  # the audit's fres
 
 
 def calibrate_seeded(env: Env, member: Member, n_cal: int, seed: int, *, horizon: int | None = None,
-                     streams: tuple[str, str] = CALIBRATION_STREAMS) -> pd.DataFrame:
+                     streams: tuple[str, str] = CALIBRATION_STREAMS, on_phase=None) -> pd.DataFrame:
     """``calibrate`` on member ``seed``'s named streams: ``(initial states, picks)``."""
     from hjcp.core.seeding import stream
 
     device = getattr(member, "device", "cpu")
     initial, pick = streams
     return calibrate(env, member, n_cal, initial_generator=stream(initial, seed, device=device),
-                     pick_generator=stream(pick, seed, device=device), horizon=horizon)
+                     pick_generator=stream(pick, seed, device=device), horizon=horizon, on_phase=on_phase)

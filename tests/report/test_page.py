@@ -1,0 +1,98 @@
+"""The results page (hjcp.report.page): what it holds, byte for byte, and how a real browser draws it."""
+
+import base64
+import re
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.image as mpimg  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+from conftest import SMOKE_RESULTS  # noqa: E402
+from hjcp.report import browser, page  # noqa: E402
+
+
+def _png(path: Path, height: int, width: int) -> None:
+    image = np.zeros((height, width, 3))
+    image[:, : width // 2, 0] = 1.0
+    mpimg.imsave(path, image)
+
+
+def test_the_page_embeds_every_figures_bytes_and_every_tables_values(tmp_path):
+    results = tmp_path / "results"
+    (results / "tables").mkdir(parents=True)
+    (results / "figures").mkdir()
+    pd.DataFrame({"controller": ["member1", "nominal"], "violation_rate": [0.0123456, 0.515]}).to_csv(
+        results / "tables/table1.csv", index=False)
+    _png(results / "figures/a.png", 20, 30)
+    _png(results / "figures/b.png", 7, 11)
+    html = page.render([results / "tables/table1.csv"], [results / "figures/a.png", results / "figures/b.png"],
+                       results=results, config={"seeds": [1, 2], "alphas": [0.06]}, code="abc123",
+                       built_by={"cpu": "Test CPU", "cores": 2, "python": "3.11", "torch": "2.13.0", "hjcp": "0",
+                                 "system": "Linux"})
+    uris = re.findall(r'<img src="data:image/png;base64,([^"]+)"', html)
+    assert [base64.b64decode(u) for u in uris] == [(results / f"figures/{n}.png").read_bytes() for n in "ab"]
+    assert re.findall(r'data-kind="table" data-file="([^"]+)"', html) == [str(results / "tables/table1.csv")]
+    assert "<td>member1</td>" in html and "<td>0.01235</td>" in html and "<td>0.515</td>" in html
+    assert "abc123" in html and "Test CPU, 2 cores" in html and "seeds:" in html and "tables/table1" in html
+
+
+def test_a_table_cell_is_escaped_not_markup(tmp_path):
+    pd.DataFrame({"name": ["<script>alert(1)</script>"]}).to_csv(tmp_path / "t.csv", index=False)
+    html = page.render([tmp_path / "t.csv"], [], results=tmp_path, config={}, code="x",
+                       built_by={"cpu": "c", "cores": 1, "python": "p", "torch": "t", "hjcp": "h", "system": "s"})
+    assert "<script>alert(1)</script>" not in html and "&lt;script&gt;" in html
+
+
+def _expected(r: Path):
+    """What `all` builds for the smoke config: its tables and summaries, and every figure of figures/ but the
+    draws target's."""
+    tables = sorted([*r.glob("tables/*.csv"), r / "eval/summary.csv", r / "certify/summary.csv",
+                     r / "coverage/summary.csv"])
+    tables = [t for t in tables if t.stem not in ("deployment", "draws")]  # outside `all`
+    figures = sorted(f for f in r.glob("figures/*.png") if f.stem != "draws")
+    return tables, figures
+
+
+def test_the_smoke_runs_page_lists_every_table_and_figure_of_all(smoke_run):
+    r = smoke_run / SMOKE_RESULTS
+    html = (r / "index.html").read_text()
+    tables, figures = _expected(r)
+    listed_tables = re.findall(r'data-kind="table" data-file="([^"]+)"', html)
+    listed_figures = re.findall(r'data-kind="figure" data-file="([^"]+)"', html)
+    assert sorted(smoke_run / p for p in listed_tables) == tables
+    assert sorted(smoke_run / p for p in listed_figures) == figures
+    assert listed_tables[:2] == [f"{SMOKE_RESULTS}/tables/table1.csv", f"{SMOKE_RESULTS}/tables/table2.csv"]
+
+
+needs_browser = pytest.mark.skipif(browser.find_browser() is None, reason=(
+    "no headless chromium here: `make test` installs Debian's where it runs as root with apt-get; "
+    "test_the_smoke_runs_page_lists_every_table_and_figure_of_all checks the page's content without one"))
+
+
+@needs_browser
+def test_a_real_browser_draws_every_figure_at_its_size_and_every_table(smoke_run, tmp_path):
+    r = smoke_run / SMOKE_RESULTS
+    tables, figures = _expected(r)
+    dom = browser.rendered_dom(r / "index.html")
+    assert 'data-loaded="yes"' in dom  # the page's script ran to its end
+    drawn = dict(re.findall(r'data-file="([^"]+)" data-drawn="(\d+x\d+)"', dom))
+    assert len(drawn) == len(figures)
+    for figure in figures:
+        height, width = mpimg.imread(figure).shape[:2]
+        assert drawn[str(figure.relative_to(smoke_run))] == f"{width}x{height}", figure
+    sections = re.findall(r'<section id="table-\d+" data-kind="table"[^>]*>(.*?)</section>', dom, re.S)
+    assert len(sections) == len(tables)
+    for section, table in zip(sections, (smoke_run / p for p in re.findall(
+            r'data-kind="table" data-file="([^"]+)"', dom))):
+        assert section.count("<tr") == len(pd.read_csv(table)) + 1, table  # the header and every row
+
+    shot = browser.screenshot(r / "index.html", tmp_path / "page.png")
+    pixels = mpimg.imread(shot)[..., :3]
+    assert pixels.shape[:2] == (2400, 1280)
+    ink = (pixels < 0.9).any(axis=2).mean()  # share of pixels that are not white
+    assert 0.01 < ink < 0.9, ink
