@@ -149,3 +149,18 @@ def test_the_training_log_grows_row_by_row_and_the_finished_log_has_its_bytes(tm
         assert snapshot.decode().splitlines() == rows[:i + 2]
     assert snapshots[-1] == final
     assert not (tmp_path / "seed3.train.csv.partial").exists()
+
+
+def test_on_a_terminal_training_draws_a_bar_instead_of_progress_lines(monkeypatch, capsys):
+    from hjcp.learn import ddpg
+
+    monkeypatch.setattr(ddpg, "PROGRESS_EVERY_S", 0.0)
+    bars, make_bar = [], ddpg._training_bar
+    monkeypatch.setattr(ddpg, "_training_bar", lambda cfg, seed: bars.append(make_bar(cfg, seed)) or bars[-1])
+    lines = []
+    train(DDPGConfig(**{**TINY, "total_updates": 120, "eval_every": 100, "select_after": 0.5}), 3, env=Highway(),
+          log=lines.append, validate=Scripted([0.5]), rank=by_quality, bar=True)
+    assert not [line for line in lines if "so far" in line]  # the bar takes the lines' place
+    (bar,) = bars
+    assert bar.n == bar.total == 120 and "val_quality 0.5" in bar.postfix  # every update, and the validation
+    assert "member 3" in capsys.readouterr().err  # drawn on stderr

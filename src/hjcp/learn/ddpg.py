@@ -334,6 +334,7 @@ def train(
             break
     wall = time.perf_counter() - start
     if shown is not None:
+        shown.update(update - shown.n)
         shown.close()
     outcome = stop.outcome(update)
     log(StopRule.describe(outcome))

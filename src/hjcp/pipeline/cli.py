@@ -101,8 +101,8 @@ def _policy(args):
     n_quantiles = len(seeds) if spec.quantiles_per_member else 1
     if len(members) != len(seeds) or len(quantiles) != n_quantiles:
         raise UsageError(f"--members and --quantiles: {args.controller} needs {len(seeds)} member(s) in the order "
-                          f"of its seeds {list(seeds)} and {n_quantiles} quantile file(s); got {len(members)} and "
-                          f"{len(quantiles)}")
+                         f"of its seeds {list(seeds)} and {n_quantiles} quantile file(s); got {len(members)} and "
+                         f"{len(quantiles)}")
     return members, quantiles
 
 
