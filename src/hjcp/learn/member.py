@@ -22,7 +22,15 @@ _REQUIRED = ("actor", "critic", "normalizer", "hidden_sizes", "gamma", "env", "c
 
 
 class MemberFileError(ValueError):
-    """A member checkpoint that is missing, truncated, corrupt or not an hjcp member."""
+    """A member checkpoint that is missing, truncated, corrupt or not an hjcp member.
+
+    The message names the file, the problem and the one fix there is: train the member again.
+    """
+
+    def __init__(self, path: str | os.PathLike, problem: str):
+        super().__init__(f"{path}: {problem}. Train it again with hjcp train --out {path}, or delete it and rerun "
+                         "snakemake (--forcerun train retrains every member)")
+        self.path = Path(path)
 
 
 class DDPGMember:
@@ -98,22 +106,22 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     """The raw checkpoint dictionary, after checking that it is a complete hjcp member file."""
     path = Path(path)
     if not path.is_file():
-        raise MemberFileError(f"{path}: no such member checkpoint")
+        raise MemberFileError(path, "no such member checkpoint")
     if not zipfile.is_zipfile(path):
-        raise MemberFileError(f"{path}: not an hjcp member checkpoint (not a torch zip archive; truncated or foreign)")
+        raise MemberFileError(path, "not an hjcp member checkpoint (not a torch zip archive; truncated or foreign)")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, OSError) as exc:
-        raise MemberFileError(f"{path}: truncated or corrupt member checkpoint ({exc})") from exc
+        raise MemberFileError(path, f"truncated or corrupt member checkpoint ({exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise MemberFileError(f"{path}: not an hjcp member checkpoint (no '{FORMAT}' format tag)")
+        raise MemberFileError(path, f"not an hjcp member checkpoint (no '{FORMAT}' format tag)")
     if payload.get("format_version") != FORMAT_VERSION:
         raise MemberFileError(
-            f"{path}: member format version {payload.get('format_version')!r}, this hjcp reads {FORMAT_VERSION}"
+            path, f"member format version {payload.get('format_version')!r}, this hjcp reads {FORMAT_VERSION}"
         )
     missing = [k for k in _REQUIRED if k not in payload]
     if missing:
-        raise MemberFileError(f"{path}: member checkpoint lacks {missing}")
+        raise MemberFileError(path, f"member checkpoint lacks {missing}")
     return payload
 
 
@@ -123,19 +131,18 @@ def load_member(path: str | os.PathLike, device: str | torch.device = "cpu") -> 
     try:
         env = make_env(payload["env"])
     except ValueError as exc:
-        raise MemberFileError(f"{path}: its environment cannot be rebuilt ({exc})") from exc
+        raise MemberFileError(path, f"its environment cannot be rebuilt ({exc})") from exc
     actor, critic = build_networks(payload["hidden_sizes"], env)
     try:
         actor.net.load_state_dict(payload["actor"])
         critic.net.load_state_dict(payload["critic"])
         actor.normalizer.load_state_dict(payload["normalizer"])
     except (RuntimeError, KeyError) as exc:
-        raise MemberFileError(f"{path}: member weights do not match their stored shapes ({exc})") from exc
+        raise MemberFileError(path, f"member weights do not match their stored shapes ({exc})") from exc
     for part in ("actor", "critic", "normalizer"):
         bad = sum(int((~torch.isfinite(t)).sum()) for t in payload[part].values() if t.is_floating_point())
         if bad:
-            raise MemberFileError(f"{path}: the {part} holds {bad} non-finite weight(s); the member diverged. "
-                                  "Delete it, or rerun with --forcerun train")
+            raise MemberFileError(path, f"the {part} holds {bad} non-finite weight(s); the member diverged")
     info = {k: v for k, v in payload.items() if k not in ("actor", "critic", "normalizer", "format", "format_version")}
     member = DDPGMember(actor, critic, env, payload["gamma"], info)
     return member.to(device)
