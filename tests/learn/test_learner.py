@@ -1,5 +1,6 @@
 import dataclasses
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -175,8 +176,11 @@ def test_loader_errors_name_file_and_problem(tiny_runs, tmp_path):
     text.write_text("hello")
     with pytest.raises(MemberFileError, match="notes.pt.*not an hjcp member"):
         load_member(text)
-    with pytest.raises(MemberFileError, match="missing.pt.*no such"):
+    with pytest.raises(MemberFileError, match="missing.pt.*no such") as caught:
         load_member(tmp_path / "missing.pt")
+    assert "hjcp train --out" in str(caught.value)  # and the fix
+    again = pickle.loads(pickle.dumps(caught.value))  # as it crosses a process boundary
+    assert (type(again), str(again), again.path) == (MemberFileError, str(caught.value), tmp_path / "missing.pt")
 
 
 def test_config_fields_and_schema_keys_agree():

@@ -30,7 +30,10 @@ class MemberFileError(ValueError):
     def __init__(self, path: str | os.PathLike, problem: str):
         super().__init__(f"{path}: {problem}. Train it again with hjcp train --out {path}, or delete it and rerun "
                          "snakemake (--forcerun train retrains every member)")
-        self.path = Path(path)
+        self.path, self.problem = Path(path), problem
+
+    def __reduce__(self):  # pickled with its two arguments, not its message, so that it unpickles whole
+        return type(self), (self.path, self.problem)
 
 
 class DDPGMember:
