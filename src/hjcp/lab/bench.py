@@ -15,8 +15,8 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from hjcp.core.device import pin_torch
-from hjcp.lab import run_command, subcommands
-from hjcp.pipeline.arguments import Parser, add_threads, count, existing_file, probability, seed
+from hjcp.lab import subcommands
+from hjcp.pipeline.arguments import Parser, add_threads, count, existing_file, probability, run_command, seed
 from hjcp.core.rollout import simulate
 from hjcp.core.seeding import stream
 from hjcp.learn.member import DDPGMember, build_networks

@@ -24,8 +24,8 @@ from hjcp.learn.member import load_member
 from hjcp.core.device import pin_torch
 from hjcp.core.rollout import Rollout, simulate
 from hjcp.core.seeding import stream
-from hjcp.lab import run_command
-from hjcp.pipeline.arguments import Parser, add_member, add_threads, count, non_negative, probability
+from hjcp.pipeline.arguments import (Parser, add_member, add_threads, count, non_negative, probability,
+                                     run_command)
 
 
 def handover_states(env: Highway, member, q: float, trials: int, limit: int) -> torch.Tensor:

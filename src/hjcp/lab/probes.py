@@ -14,9 +14,9 @@ import sys
 import torch
 
 from hjcp.core.device import pin_torch
-from hjcp.lab import run_command, subcommands
+from hjcp.lab import subcommands
 from hjcp.pipeline.arguments import (Parser, UsageError, add_members, add_threads, count, distinct, existing_file,
-                                     positive, probability, writable_file, writable_folder)
+                                     positive, probability, run_command, writable_file, writable_folder)
 from hjcp.pipeline.arguments import seed as seed_number
 from hjcp.core.paper import PAPER_ALPHA
 from hjcp.core.rollout import simulate

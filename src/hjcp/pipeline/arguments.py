@@ -168,7 +168,7 @@ def readable_errors() -> tuple[type[Exception], ...]:
     return ConfigError, ArtifactError, MemberFileError
 
 
-def run(parser: argparse.ArgumentParser, argv=None) -> int:
+def run_command(parser: argparse.ArgumentParser, argv=None) -> int:
     """Parse ``argv`` and run the subcommand it names; a bad argument or file is one line and status 2."""
     args = parser.parse_args(argv)
     try:

@@ -15,7 +15,7 @@ import sys
 
 from hjcp.core.schema import ConfigError
 from hjcp.pipeline.arguments import (Parser, UsageError, add_config, add_member, add_members, existing_file,
-                                     probability, readable_errors, seed, writable_file)
+                                     probability, run_command, seed, writable_file)
 from hjcp.pipeline.config import checkpoint_selection, load_config, training_recipe
 from hjcp.core.device import resolve_device
 from hjcp.pipeline.config_checks import validate_config
@@ -219,12 +219,7 @@ def main(argv=None) -> int:
     if argv and argv[0] in PASSTHROUGH:  # their own parsers take every argument, --help included
         module, prefix = PASSTHROUGH[argv[0]]
         return _passthrough(module, prefix)(argparse.Namespace(rest=argv[1:]))
-    args = parser().parse_args(argv)
-    try:
-        return args.run(args)
-    except readable_errors() as exc:
-        print(f"hjcp {args.command}: {exc}", file=sys.stderr)
-        return 2
+    return run_command(parser(), argv)
 
 
 if __name__ == "__main__":
