@@ -108,11 +108,7 @@ def writable_file(flag: str, path: str | os.PathLike, suffix: str | None = None)
     path = Path(path)
     if path.is_dir():
         raise UsageError(f"{flag} {path}: is a folder; give a file path")
-    parent = path.parent
-    if not parent.is_dir():
-        raise UsageError(f"{flag} {path}: the folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"{flag} {path}: the folder {parent} is not writable")
+    _writable_parent(flag, path, path.parent)
     if suffix is not None and path.suffix != suffix:
         raise UsageError(f"{flag} {path}: must end in {suffix}")
     return path
@@ -123,12 +119,16 @@ def writable_folder(flag: str, path: str | os.PathLike) -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise UsageError(f"{flag} {path}: is a file; give a folder")
-    parent = path if path.is_dir() else path.parent
+    _writable_parent(flag, path, path if path.is_dir() else path.parent)
+    return path
+
+
+def _writable_parent(flag: str, path: Path, parent: Path) -> None:
+    """The folder that ``path`` of ``flag`` is written into exists and may be written to."""
     if not parent.is_dir():
         raise UsageError(f"{flag} {path}: the folder {parent} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UsageError(f"{flag} {path}: the folder {parent} is not writable")
-    return path
 
 
 def add_member(parser: argparse.ArgumentParser, required: bool = True) -> None:
