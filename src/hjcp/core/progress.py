@@ -37,6 +37,13 @@ def progress_text(what: str, done: int, total: int, unit: str, elapsed_s: float,
     return line + (f"  {note}" if note else "")
 
 
+def terminal_bar(total: int, what: str, unit: str):
+    """The tqdm bar that every job draws on a terminal: on stderr, gone once the job ends."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=what, unit=f" {unit}", file=sys.stderr, leave=False)
+
+
 class Progress:
     """``total`` units of work, reported as they are done.
 
@@ -50,11 +57,7 @@ class Progress:
         self.total, self.what, self.unit, self.every_s, self.clock = int(total), what, unit, every_s, clock
         self.log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self.done, self.start, self.last_line = 0, clock(), None
-        self.bar = None
-        if on_terminal() if bar is None else bar:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=self.total, desc=what, unit=f" {unit}", file=sys.stderr, leave=False)
+        self.bar = terminal_bar(self.total, what, unit) if (on_terminal() if bar is None else bar) else None
 
     def advance(self, n: int = 1, note: str = "") -> None:
         self.done += n

@@ -21,7 +21,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,7 +39,8 @@ from hjcp.learn.networks import Critic
 from hjcp.learn.replay import Batch, Collector, ReplayBuffer
 from hjcp.learn.stopping import StopRule
 from hjcp.systems import check_env_hooks
-from hjcp.core.progress import PROGRESS_EVERY_S  # between two progress lines: a run is never silent for longer
+# PROGRESS_EVERY_S: seconds between two progress lines, so that a run is never silent for longer.
+from hjcp.core.progress import PROGRESS_EVERY_S, terminal_bar
 
 
 def progress_line(update: int, cfg: DDPGConfig, elapsed: float, rate: float, last_validation: str) -> str:
@@ -355,9 +355,7 @@ def train(
 
 
 def _training_bar(cfg: DDPGConfig, seed: int):
-    from tqdm import tqdm
-
-    return tqdm(total=cfg.total_updates, desc=f"member {seed}", unit=" updates", file=sys.stderr, leave=False)
+    return terminal_bar(cfg.total_updates, f"member {seed}", "updates")
 
 
 def _first_validation(cfg: DDPGConfig) -> int:
