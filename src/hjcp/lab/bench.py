@@ -16,7 +16,8 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from hjcp.core.device import pin_torch
 from hjcp.lab import subcommands
-from hjcp.pipeline.arguments import Parser, add_threads, count, existing_file, probability, run_command, seed
+from hjcp.pipeline.arguments import (Parser, add_threads, checked_recipe, count, existing_file, probability,
+                                     read_config, run_command, seed)
 from hjcp.core.rollout import simulate
 from hjcp.core.seeding import stream
 from hjcp.learn.member import DDPGMember, build_networks
@@ -166,23 +167,13 @@ def highway_recipe(path) -> dict:
     """The highway's recipe in the workflow config at ``path`` (its ``recipes.highway`` with ``train:``'s
     overrides): what the benchmarks that train on the highway run. A config of another system is refused."""
     from hjcp.core.schema import ConfigError
-    from hjcp.learn.config import DDPGConfig
-    from hjcp.pipeline.config import load_config, running_system, training_recipe
-    from hjcp.pipeline.config_checks import validate_config
+    from hjcp.pipeline.config import running_system
 
-    try:
-        config = validate_config(load_config(path), f"--config {path}")
-    except ConfigError as exc:
-        raise ConfigError(str(exc) if str(exc).startswith("--config") else f"--config {exc}") from None
+    config = read_config([path])
     system = running_system(config)
     if system != "highway":
         raise ConfigError(f"--config {path}: env.system is {system!r}, but this benchmark trains on the highway")
-    recipe = training_recipe(config)
-    try:
-        DDPGConfig.from_dict(recipe)
-    except ValueError as exc:
-        raise ConfigError(f"--config {path}: {exc}") from None
-    return recipe
+    return checked_recipe(config, [path])
 
 
 def bench_train(args) -> None:

@@ -147,6 +147,37 @@ def add_config(parser: argparse.ArgumentParser, read: str) -> None:
                         f"config.yaml F` gives the workflow's bytes); its {read}")
 
 
+def read_config(paths) -> dict:
+    """The configs of ``--config``, each later one over the earlier ones as ``snakemake --configfile`` lays
+    a config over config.yaml, then checked against the workflow's schema."""
+    from snakemake.utils import update_config
+
+    from hjcp.pipeline.config import load_config
+    from hjcp.pipeline.config_checks import validate_config
+
+    merged: dict = {}
+    for path in paths:
+        try:
+            update_config(merged, load_config(path))
+        except ConfigError as exc:
+            raise ConfigError(f"--config {exc}") from None
+    return validate_config(merged, "--config " + " + ".join(map(str, paths)))
+
+
+def checked_recipe(config: dict, paths) -> dict:
+    """The training recipe of ``config`` (read from ``--config paths``), checked field by field against
+    DDPGConfig before any training, so that a bad one is named now and not after the run."""
+    from hjcp.learn.config import DDPGConfig
+    from hjcp.pipeline.config import training_recipe
+
+    recipe = training_recipe(config)
+    try:
+        DDPGConfig.from_dict(recipe)
+    except ValueError as exc:
+        raise ConfigError(f"--config {' + '.join(map(str, paths))}: {exc}") from None
+    return recipe
+
+
 def add_threads(parser: argparse.ArgumentParser, default: int | None = None) -> None:
     parser.add_argument("--threads", type=count, default=default,
                         help="torch threads (default: " + (str(default) if default else "torch's own") + ")")

@@ -13,44 +13,23 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hjcp.core.schema import ConfigError
-from hjcp.pipeline.arguments import (Parser, UsageError, add_config, add_member, add_members, existing_file,
-                                     probability, run_command, seed, writable_file)
-from hjcp.pipeline.config import checkpoint_selection, load_config, training_recipe
+from hjcp.pipeline.arguments import (Parser, UsageError, add_config, add_member, add_members, checked_recipe,
+                                     existing_file, probability, read_config, run_command, seed, writable_file)
+from hjcp.pipeline.config import checkpoint_selection
 from hjcp.core.device import resolve_device
-from hjcp.pipeline.config_checks import validate_config
 
 # hjcp.lab.bench's subcommands, spelled here so that --help does not import torch (a test keeps them equal).
 BENCH_COMMANDS = ("rollout", "ddpg", "train")
 PROBE_COMMANDS = ("nominal", "quality", "failures", "actor-gap", "time-to-quality")
 
 
-def _config(paths) -> dict:
-    """The configs of ``--config``, each later one over the earlier ones as ``snakemake --configfile`` lays
-    a config over config.yaml, then checked against the workflow's schema."""
-    from snakemake.utils import update_config
-
-    merged: dict = {}
-    for path in paths:
-        try:
-            update_config(merged, load_config(path))
-        except ConfigError as exc:
-            raise ConfigError(f"--config {exc}") from None
-    return validate_config(merged, "--config " + " + ".join(map(str, paths)))
-
-
 def _train(args) -> int:
     out = writable_file("--out", args.out, ".pt")
     csv = writable_file("--out-log", args.out_log, ".csv") if args.out_log else None
-    config = _config(args.config)
-    train_cfg = training_recipe(config)
-    from hjcp.learn.config import DDPGConfig
+    config = read_config(args.config)
+    train_cfg = checked_recipe(config, args.config)
     from hjcp.learn.guard import TrainingDivergedError
 
-    try:
-        DDPGConfig.from_dict(train_cfg)  # fails here, naming the key, not after training
-    except ValueError as exc:
-        raise ConfigError(f"--config {' + '.join(args.config)}: {exc}") from None
     train_cfg["device"] = resolve_device(config["device"])
     from hjcp.core.device import pin_torch
     from hjcp.pipeline.train_member import train_member
@@ -67,7 +46,7 @@ def _train(args) -> int:
 
 def _calibrate(args) -> int:
     out = writable_file("--out", args.out, ".csv")
-    config = _config(args.config)
+    config = read_config(args.config)
     from hjcp.core.device import pin_torch
     from hjcp.learn.member import read_checkpoint
     from hjcp.pipeline.jobs import calibrate_job
@@ -81,7 +60,7 @@ def _calibrate(args) -> int:
 
 def _quantile(args) -> int:
     out = writable_file("--out", args.out, ".json")
-    config = _config(args.config)
+    config = read_config(args.config)
     from hjcp.pipeline.jobs import quantile_job
 
     quantile_job(args.calibration, out, seed=args.seed, alpha=args.alpha, n_cal=config["calibration"]["n_cal"])
@@ -127,7 +106,7 @@ def _readable(controller: str, members, quantiles, alpha) -> None:
 def _evaluate(args) -> int:
     out = writable_file("--out", args.out, ".csv")
     members, quantiles = _policy(args)
-    config = _config(args.config)
+    config = read_config(args.config)
     _readable(args.controller, members, quantiles, args.alpha)
     from hjcp.core.device import pin_torch
     from hjcp.pipeline.jobs import evaluate_job
@@ -141,7 +120,7 @@ def _evaluate(args) -> int:
 def _certify(args) -> int:
     out = writable_file("--out", args.out, ".csv")
     members, quantiles = _policy(args)
-    config = _config(args.config)
+    config = read_config(args.config)
     _readable(args.controller, members, quantiles, args.alpha)
     from hjcp.core.device import pin_torch
     from hjcp.pipeline.jobs import certify_job
