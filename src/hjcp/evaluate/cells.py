@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from hjcp.core.conformal import wilson_interval
+from hjcp.core.progress import Progress
 from hjcp.evaluate.names import ControllerSpec, parse_controller
 from hjcp.evaluate.trials import TrialSet
 
@@ -75,8 +76,6 @@ def run_cells(
     spec = parse_controller(controller_name)
     if deployed and spec.kind == "nominal":
         raise ValueError("pi_nom alone releases no bound: it has no coverage (b) states")
-    from hjcp.core.progress import Progress
-
     env, members = load_members(member_paths, env_options, device)
     x0 = trials.initial_states(env, device)
     items = []

@@ -17,6 +17,7 @@ import pandas as pd
 from hjcp.artifacts import (read_cells, read_certificate, read_joint_residuals,
                             read_quantile, read_scores, write_csv, write_csv_markdown, write_json)
 from hjcp.core.device import pin_torch
+from hjcp.core.progress import Progress
 from hjcp.pipeline.declared import check_declared, same_alphas as _same_alphas
 
 
@@ -58,8 +59,6 @@ def calibrate_job(member_path, out_csv, *, seed: int, n_cal: int, horizon: int |
 
     if (fresh_csv is None) != (n_fresh is None):
         raise ValueError("fresh_csv and n_fresh go together: the fresh states' file and their number")
-    from hjcp.core.progress import Progress
-
     member = load_member(member_path, resolve_device(device))
     with Progress(2, f"calibrate member {seed}", "phases", every_s=0) as progress:
         table = calibrate_seeded(make_env(env), member, n_cal, seed, horizon=horizon,
