@@ -1,7 +1,5 @@
 """Progress of long jobs (hjcp.core.progress): the plain lines' text by hand, and when they are written."""
 
-import pytest
-
 from hjcp.core.progress import Progress, eta_text, progress_text
 
 
@@ -41,7 +39,6 @@ def test_with_no_period_every_unit_gets_its_line():
 
 
 def test_on_a_terminal_a_bar_takes_the_place_of_the_lines(capsys):
-    pytest.importorskip("tqdm")
     lines = []
     with Progress(4, "evaluate member1", "cells", log=lines.append, bar=True) as progress:
         for _ in range(4):
