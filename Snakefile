@@ -70,5 +70,4 @@ localrules:
 rule all:
     default_target: True
     input:
-        all_outputs(),
-        RESULTS_PAGE,
+        unpack(inputs("all")),

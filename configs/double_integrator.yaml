@@ -18,9 +18,10 @@ recipes:
     total_updates: 10000          # ten seeds at IoU >= 0.964 (docs/known_answer.md); 6,000 left seed 2 at IoU 0.904
     switching_threshold_max: 0.3  # margins are capped at 1 here (10x the highway's scale for its q)
     wide_reset_fraction: 0.5      # half the resets span both sides of the braking boundary
-    eval_every: 1000              # ten validations over the short run
-    eval_trials: 300              # validations cheap beside the short run
-    eval_calibration: 500
+    validation:                   # ten validations over the short run, cheap beside it
+      every: 1000
+      trials: 300
+      calibration: 500
 calibration:
   n_cal: 2000
 alphas: [0.01, 0.02, 0.06, 0.1, 0.2]

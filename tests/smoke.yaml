@@ -12,9 +12,7 @@ train:
   batch_size: 64
   total_updates: 200
   warmup_steps: 20
-  eval_every: 100
-  eval_trials: 20
-  eval_calibration: 50
+  validation: {every: 100, trials: 20, calibration: 50}
   log_every: 50
   probe_states: 50
 calibration:

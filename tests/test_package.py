@@ -16,11 +16,12 @@ def test_every_public_name_resolves():
     "hjcp",
     # what workflow/rules/common.smk imports: every job's process parses the Snakefile, so torch there would
     # cost every job its import time
-    "hjcp.evaluate.names, hjcp.evaluate.cells, hjcp.pipeline.provenance, hjcp.safety.strategies, hjcp.systems, hjcp.safety.modes, "
+    "hjcp.pipeline.plan, hjcp.pipeline.rules, hjcp.core.layout, hjcp.report.figures, hjcp.evaluate.names, "
+    "hjcp.evaluate.cells, hjcp.pipeline.provenance, hjcp.safety.strategies, hjcp.systems, hjcp.safety.modes, "
     "hjcp.pipeline.config, hjcp.pipeline.config_checks, hjcp.evaluate.coverage, hjcp.evaluate.subsets",
     # what the jobs that declare no torch import (quantiles, summaries, tables, figures): a torch import is 2 to
     # 3 s of each such job, a fifth of the smoke run's jobs
-    "hjcp.pipeline.jobs, hjcp.pipeline.report_jobs, hjcp.core.conformal, hjcp.evaluate.quality, hjcp.evaluate.risk, hjcp.evaluate.subsets, hjcp.report.tables, hjcp.report.figures, hjcp.evaluate.coverage, "
+    "hjcp.pipeline.jobs, hjcp.pipeline.report_jobs, hjcp.core.conformal, hjcp.evaluate.quality, hjcp.evaluate.risk, hjcp.evaluate.subsets, hjcp.report.tables, hjcp.report.figures.cells, hjcp.report.figures.audits, hjcp.report.figures.members, hjcp.evaluate.coverage, "
     "hjcp.core.protocols, hjcp.artifacts",
 ])
 def test_import_stays_free_of_torch(modules):

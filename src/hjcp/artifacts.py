@@ -18,6 +18,7 @@ import pandas as pd
 
 from hjcp.core.conformal import conformal_quantile, conformal_rank, coverage_distribution
 from hjcp.core.files import atomic_write
+from hjcp.core.layout import parse_path
 
 
 class ArtifactError(ValueError):
@@ -168,20 +169,25 @@ CELL_COLUMNS = ("controller", "kind", "members", "strategy", "alpha", "trial", "
 OUTCOMES = ("violated", "success", "timed_out")
 
 
+# The rule that writes each kind of cell (a kind of hjcp.core.layout), which a bad cell's error names.
+CELL_RULES = {"cell": "evaluate", "nominal_cell": "evaluate_nominal", "selection": "evaluate_selection"}
+
+
 def cell_identity(path: str | os.PathLike) -> tuple[str, float | None]:
-    """``.../cells/member3/alpha0.06.csv`` -> ``("member3", 0.06)``; ``.../cells/nominal.csv`` -> ``("nominal", None)``."""
-    path = Path(path)
-    if path.name == "nominal.csv":
-        return "nominal", None
-    if not (path.name.startswith("alpha") and path.suffix == ".csv"):
+    """``.../cells/member3/alpha0.06.csv`` -> ``("member3", 0.06)``; ``.../cells/nominal.csv`` -> ``("nominal", None)``
+    (a selection cell likewise): what the results layout (``hjcp.core.layout``) says a cell's path holds."""
+    found = parse_path(path)
+    if found.kind not in CELL_RULES:
         raise ValueError(f"{path}: not an evaluation cell path (cells/<controller>/alpha<A>.csv or cells/nominal.csv)")
-    return path.parent.name, float(path.name[len("alpha"):-len(".csv")])
+    if found.kind == "nominal_cell":
+        return "nominal", None
+    return found.fields["controller"], found.fields["alpha"]
 
 
 def read_cell(path: str | os.PathLike, trials: int | None = None) -> pd.DataFrame:
     """One evaluation cell: exactly ``trials`` trials, each once, one outcome each, and the path's controller and alpha."""
     controller, alpha = cell_identity(path)
-    rule = "evaluate_nominal" if controller == "nominal" else "evaluate"
+    rule = CELL_RULES[parse_path(path).kind]
     frame = read_table(path, CELL_COLUMNS, rule, keep_default_na=False, na_values=[""])
     n = len(frame)
     if n == 0 or (trials is not None and n != trials):

@@ -1,11 +1,10 @@
 """The second system's known answer, end to end: the double integrator's members against its true safe set.
 
 The workflow's ``known_answer`` target runs from an empty results folder on
-``configs/double_integrator.yaml``, and every member must meet the goals that
-make the system worth having: a learned safe set close to the true one, a
-filter that fails only where no controller can help, and Lemma 1's coverage.
-A recipe that regresses (a highway key that reaches this system, say) fails
-here.
+``configs/double_integrator.yaml``, on two of its members (tests/known_answer_members.yaml; the suite starts it
+in the background), and every member must meet the goals that make the system worth having: a learned safe set
+close to the true one, a filter that fails only where no controller can help, and Lemma 1's coverage. A recipe
+that regresses (a highway key that reaches this system, say) fails here.
 """
 
 import dataclasses
@@ -13,12 +12,10 @@ import dataclasses
 import pandas as pd
 import pytest
 import yaml
-from snakemake.utils import update_config
 
-from conftest import ROOT, copy_workflow, snakemake
+from conftest import KNOWN_ANSWER, ROOT, workflow_config
 from hjcp.pipeline.config import training_recipe
-from hjcp.pipeline.config_checks import validate_config
-from hjcp.learn.config import RUNTIME_FIELDS, DDPGConfig
+from hjcp.learn.config import RUNTIME_FIELDS, DDPGConfig, recipe_fields
 from hjcp.learn.member import read_checkpoint
 
 CONFIG = "configs/double_integrator.yaml"
@@ -30,37 +27,28 @@ MAX_EXCESS_VIOLATION = 0.01  # Algorithm 1's violation rate over the share of tr
 FAMILY_LEVEL = 0.05
 
 
-def workflow_config(*overlays: str) -> dict:
-    """The config the Snakefile runs with: config.yaml, then each ``--configfile`` over it, validated."""
-    config = yaml.safe_load((ROOT / "config.yaml").read_text())
-    for overlay in overlays:
-        update_config(config, yaml.safe_load((ROOT / overlay).read_text()))
-    return validate_config(config)
-
-
 def test_each_system_trains_on_its_own_recipe_alone():
     highway_recipe = yaml.safe_load((ROOT / "config.yaml").read_text())["recipes"]["highway"]
     own = yaml.safe_load((ROOT / CONFIG).read_text())["recipes"]["double_integrator"]
-    assert training_recipe(workflow_config(CONFIG)) == own
+    assert training_recipe(workflow_config(CONFIG)) == recipe_fields(own)
     smoke = yaml.safe_load((ROOT / "tests/smoke.yaml").read_text())
-    assert training_recipe(workflow_config("tests/smoke.yaml")) == {**highway_recipe, **smoke["train"]}
+    merged = {**highway_recipe, **smoke["train"],
+              "validation": {**highway_recipe["validation"], **smoke["train"]["validation"]}}
+    assert training_recipe(workflow_config("tests/smoke.yaml")) == recipe_fields(merged)
     # The highway's tuning keys stay the highway's: none that the double integrator's recipe leaves out reaches it.
-    leaked = set(highway_recipe) - set(own)
+    leaked = set(recipe_fields(highway_recipe)) - set(recipe_fields(own))
     assert leaked and not leaked & set(training_recipe(workflow_config(CONFIG)))
-    assert training_recipe({}) == {}  # a minimal file of the default system: the dataclass defaults
+    assert training_recipe({}) == {}  # a file that names no recipe, unvalidated: the dataclass defaults
 
 
 @pytest.fixture(scope="module")
-def known_answer_run(tmp_path_factory):
-    work = copy_workflow(tmp_path_factory.mktemp("known_answer"))
-    config = workflow_config(CONFIG)
-    target = f"{config['results']}/known_answer/summary.md"
-    snakemake("-c2", target, "--configfile", CONFIG, cwd=work)
-    return work, config
+def known(known_answer_run):
+    """The known-answer run (conftest.RUNS, started in the background at the session's start) and its config."""
+    return known_answer_run, workflow_config(*KNOWN_ANSWER)
 
 
-def test_every_member_meets_the_known_answer(known_answer_run):
-    work, config = known_answer_run
+def test_every_member_meets_the_known_answer(known):
+    work, config = known
     table = pd.read_csv(work / config["results"] / "known_answer/summary.csv")
     assert sorted(table.member) == sorted(config["seeds"])
     assert (table.alpha == config["tables"]["alpha"]).all()
@@ -79,8 +67,8 @@ def test_every_member_meets_the_known_answer(known_answer_run):
     assert (table.nominal_violation > 0.9).all() and (table.success > 0.9).all()
 
 
-def test_the_members_carry_the_recipe_they_trained_on(known_answer_run):
-    work, config = known_answer_run
+def test_the_members_carry_the_recipe_they_trained_on(known):
+    work, config = known
     expected = dataclasses.asdict(DDPGConfig.from_dict(training_recipe(config)))
     for seed in config["seeds"]:
         stored = read_checkpoint(work / config["results"] / f"members/seed{seed}.pt")["config"]
@@ -89,16 +77,16 @@ def test_the_members_carry_the_recipe_they_trained_on(known_answer_run):
         assert stored["progress_weight"] == 0.0
 
 
-def test_the_summary_is_a_valid_markdown_table(known_answer_run):
-    work, config = known_answer_run
+def test_the_summary_is_a_valid_markdown_table(known):
+    work, config = known
     lines = (work / config["results"] / "known_answer/summary.md").read_text().splitlines()
     rows = [line for line in lines if line.startswith("|")]
     assert len(rows) == 2 + len(config["seeds"])
     assert len({row.count("|") for row in rows}) == 1  # every row has the header's cells
 
 
-def test_the_safe_sets_figure_is_written(known_answer_run):
-    work, config = known_answer_run
+def test_the_safe_sets_figure_is_written(known):
+    work, config = known
     stem = work / config["results"] / "known_answer/safe_sets"
     assert stem.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert stem.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-"

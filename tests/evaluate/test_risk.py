@@ -81,11 +81,24 @@ def test_risk_from_a_curve_is_risk_control_on_the_trials_that_gave_the_curve():
         risk_from_curve(env, make, curve.assign(trials=[300, 300, 299, 300]), fresh, epsilon, 0.05)
 
 
-def test_the_risk_job_reads_only_declared_files_and_writes_one_per_policy(tmp_path):
-    from hjcp.pipeline.jobs import risk_jobs
+def test_the_risk_job_finds_each_policys_files_by_their_names_and_refuses_an_undeclared_one(monkeypatch):
+    from hjcp.core.layout import Layout
+    from hjcp.pipeline import jobs
 
-    plan = {"member1": {"members": ["m1.pt"], "quantiles": {0.06: ["q1.json"]}, "cells": {0.06: "c1.csv"}}}
-    with pytest.raises(ValueError, match="plans 1 policies .* writes 2 files"):
-        risk_jobs(plan, ["a.csv", "b.csv"])
-    with pytest.raises(ValueError, match=r"not among its declared inputs and outputs: \['c1.csv'\]"):
-        risk_jobs(plan, ["a.csv"], inputs=["m1.pt", "q1.json"])
+    L = Layout("r")
+    calls = []
+    monkeypatch.setattr(jobs, "risk_job", lambda policy, members, quantiles, cells, out, **_: calls.append(
+        (policy, members, quantiles, cells, out)))
+    members = [L.member(s) for s in (1, 2)]
+    quantiles = [L.quantile(s, a) for s in (1, 2) for a in (0.06, 0.2)] + [L.owner_quantile("ensemble1-2_joint", a)
+                                                                           for a in (0.06, 0.2)]
+    policies = ["member2", "ensemble1-2_single_joint"]
+    cells = [L.cell(p, a) for p in policies for a in (0.06, 0.2)]
+    jobs.risk_jobs(members, quantiles, cells, [L.risk(p) for p in policies])
+    assert calls == [
+        ("member2", [L.member(2)], {0.06: [L.quantile(2, 0.06)], 0.2: [L.quantile(2, 0.2)]},
+         {0.06: L.cell("member2", 0.06), 0.2: L.cell("member2", 0.2)}, L.risk("member2")),
+        ("ensemble1-2_single_joint", members, {a: [L.owner_quantile("ensemble1-2_joint", a)] for a in (0.06, 0.2)},
+         {a: L.cell("ensemble1-2_single_joint", a) for a in (0.06, 0.2)}, L.risk("ensemble1-2_single_joint"))]
+    with pytest.raises(ValueError, match=r"risk control of member2: no declared file of \(2, 0.2\)"):
+        jobs.risk_jobs(members, [q for q in quantiles if q != L.quantile(2, 0.2)], cells, [L.risk("member2")])

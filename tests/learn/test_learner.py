@@ -137,10 +137,38 @@ def tiny_runs(tmp_path_factory):
     return runs
 
 
-def test_short_training_lowers_critic_loss_and_checkpoint_loads(tiny_runs):
+def test_the_critic_fits_the_backup_where_its_target_is_known():
+    """Transitions whose next states all fail have a target that no network enters: the backup is
+    (1 - gamma) h(x) + gamma min(h(x), h(x')), computed here by hand. The update's reported loss is the squared
+    error against that target, and repeated updates on the batch fit it."""
+    from hjcp.learn.ddpg import _Learner
+    from hjcp.learn.replay import transitions
+    from hjcp.systems.highway import X_E
+
+    env, cfg = Highway(), DDPGConfig(**{**TINY, "hidden_sizes": [32, 32], "tau": 0.0, "grad_clip": 0.0,
+                                         "lr_schedule": "constant"})
+    learner = _Learner(cfg, env, stream("critic", 1), torch.device("cpu"))
+    x = env.sample_initial(64, generator=stream("critic-states", 1))
+    learner.fit_normalizer(x)
+    x_next = x.clone()
+    x_next[:, X_E] = -1 + 0.9 * torch.rand(64, generator=stream("critic-next", 1))  # off the road: h(x') < 0
+    u = torch.rand(64, env.action_dim, generator=stream("critic-actions", 1)) * 2 - 1
+    batch = transitions(env, learner.actor.normalizer, x, u, x_next)
+    h, h_next = env.margin(x), env.margin(x_next)
+    assert (h_next < 0).all()
+    target = (1 - cfg.gamma) * h + cfg.gamma * torch.minimum(h, h_next)
+    first = learner.critic(x, u).detach()
+    loss, _ = learner.step(batch, 1)
+    assert float(loss.detach()) == pytest.approx(float(((first - target) ** 2).mean()), rel=1e-5)
+    for update in range(2, 400):
+        learner.step(batch, update)
+    fitted = learner.critic(x, u).detach()
+    spread = float(((target - target.mean()) ** 2).mean())  # the loss of the best constant
+    assert float(((fitted - target) ** 2).mean()) < 1e-3 * spread
+
+
+def test_a_short_training_s_checkpoint_loads_as_the_member_it_saved(tiny_runs):
     result, path = tiny_runs[0]
-    losses = result.history.critic_loss.tolist()
-    assert losses[-1] < losses[0]
     member = load_member(path)
     x = Highway().sample_initial(7, generator=stream("test", 0))
     assert member.value(x).shape == (7,)
@@ -189,13 +217,18 @@ def test_config_fields_and_schema_keys_agree():
     from hjcp.core.schema import schema_keys
     from hjcp.learn.config import RUNTIME_FIELDS
 
+    from hjcp.learn.config import VALIDATION_FIELDS
+
     fields = {f.name for f in dataclasses.fields(DDPGConfig)}
-    assert fields - set(RUNTIME_FIELDS) == schema_keys("train")
+    # every field is a key of a recipe, the validation fields as keys of its validation section
+    assert fields - set(RUNTIME_FIELDS) - set(VALIDATION_FIELDS.values()) == schema_keys("train") - {"validation"}
+    assert set(VALIDATION_FIELDS.values()) <= fields
     DDPGConfig()  # the defaults pass the schema's bounds
-    for bad in ({"gamma": 0.0}, {"batch_size": 0}, {"tau": 1.5}, {"eval_alpha": 1.0}, {"total_updates": 10.0},
-                {"twin_critics": "yes"}, {"lr_schedule": "linear"}, {"select_by": "best"}):
-        key = next(iter(bad))
-        with pytest.raises(ValueError, match=f"train.{key}: .*schema rule"):
+    for bad, where in (({"gamma": 0.0}, "gamma"), ({"batch_size": 0}, "batch_size"), ({"tau": 1.5}, "tau"),
+                       ({"eval_alpha": 1.0}, "validation.alpha"), ({"total_updates": 10.0}, "total_updates"),
+                       ({"twin_critics": "yes"}, "twin_critics"), ({"lr_schedule": "linear"}, "lr_schedule"),
+                       ({"select_by": "best"}, "validation.rule"), ({"eval_every": 0}, "validation.every")):
+        with pytest.raises(ValueError, match=f"train.{where}: .*schema rule"):
             DDPGConfig(**bad)
 
 
@@ -203,10 +236,13 @@ def test_each_recipe_states_only_what_differs_from_the_defaults():
     """DDPGConfig's defaults are the default recipe; a system's recipe lists the keys it changes, and only those."""
     from hjcp.pipeline.config import load_config
 
+    from hjcp.learn.config import recipe_fields
+
     defaults = dataclasses.asdict(DDPGConfig())
     for path in ("config.yaml", "configs/double_integrator.yaml"):
         for system, recipe in load_config(ROOT / path)["recipes"].items():
-            assert sorted(k for k, v in recipe.items() if defaults[k] == v) == [], (path, system)
+            fields = recipe_fields(recipe)
+            assert sorted(k for k, v in fields.items() if defaults[k] == v) == [], (path, system)
 
 
 def test_unknown_train_key_is_named():
@@ -301,7 +337,7 @@ def test_curve_selection_keeps_the_best_validated_quality():
     from hjcp.pipeline.train_member import SELECTORS, fit
 
     schema = yaml.safe_load(SCHEMA.read_text())
-    assert set(SELECTORS) == set(schema["properties"]["train"]["properties"]["select_by"]["enum"])
+    assert set(SELECTORS) == set(schema["properties"]["train"]["properties"]["validation"]["properties"]["rule"]["enum"])
     cfg = DDPGConfig(**{**TINY, "total_updates": 150, "eval_every": 50, "eval_calibration": 30, "eval_trials": 20,
                         "select_by": "curve", "select_after": 0.0})
     curve = fit(cfg, 3, log=lambda line: None, env=Highway())
@@ -309,7 +345,7 @@ def test_curve_selection_keeps_the_best_validated_quality():
     assert rows["update"].tolist() == [50, 100, 150]
     best = max(rows.itertuples(), key=lambda r: (r.val_quality, -r.val_violation, r.update))
     assert curve.selected_update == best.update
-    from hjcp.report.figures import training_curves
+    from hjcp.report.figures.members import training_curves
 
     axes = training_curves(curve.history, curve.selected_update, 3).axes
     assert axes[3].get_title() == "validation: quality on the alpha curve"
@@ -337,15 +373,15 @@ def test_the_configs_alphas_and_max_violation_are_what_curve_selection_validates
     # The workflow config's keys are those values, for a curve recipe only, and train_member hands them on:
     # the recipe's eval_alphas where it has them (config.yaml's), else the alpha grid.
     config = load_config(ROOT / "config.yaml")
-    recipe_alphas = config["recipes"]["highway"]["eval_alphas"]
+    recipe_alphas = config["recipes"]["highway"]["validation"]["alphas"]
     assert checkpoint_selection(config) == {"alphas": recipe_alphas,
                                             "max_violation": config["quality"]["max_violation"]}
     changed = copy.deepcopy(config)
     changed["alphas"], changed["quality"]["max_violation"] = [0.1, 0.3], 0.02
     assert checkpoint_selection(changed) == {"alphas": recipe_alphas, "max_violation": 0.02}
-    changed["train"] = {"eval_alphas": None}
+    changed["train"] = {"validation": {"alphas": None}}
     assert checkpoint_selection(changed) == {"alphas": [0.1, 0.3], "max_violation": 0.02}
-    changed["train"] = {"select_by": "success"}
+    changed["train"] = {"validation": {"rule": "success", "alphas": None}}
     assert checkpoint_selection(changed) == {}
     seen = {}
 

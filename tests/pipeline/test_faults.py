@@ -1,10 +1,10 @@
 """Nothing wrong gets through silently: one test case per fault, each ending in a named error or correct behaviour.
 
-File faults corrupt a copy of a real output of the smoke run and read it back
-with the reader of the stage that consumes it; the error must name the file,
-the problem and the fix. The workflow faults run Snakemake on copies of the
-smoke run: divergence, a truncated cell, kill-and-resume, rerun triggers, and
-the smoke run beside a real run.
+File faults corrupt a copy of a good stage file, written by the library's own jobs (the ``stage_files``
+fixture), and read it back with the reader of the stage that consumes it; the error must name the file, the
+problem and the fix. The workflow faults run Snakemake: divergence, and on copies of the smoke run a truncated
+cell and kill-and-resume, and the smoke run beside a real run. What an edit reruns is
+tests/pipeline/test_triggers.py's.
 """
 
 import hashlib
@@ -23,8 +23,7 @@ import pytest
 import torch
 import yaml
 
-from conftest import (ROOT, SMOKE_ALPHAS, SMOKE_CONTROLLERS, SMOKE_EVALUATE_JOBS, SMOKE_FULL, SMOKE_RESULTS,
-                      SMOKE_SEEDS, copy_workflow, snakemake)
+from conftest import ROOT, SMOKE_ALPHAS, SMOKE_RESULTS, SMOKE_SEEDS, STAGE, TINY_RECIPE as TINY, copy_workflow, snakemake
 from hjcp import artifacts as io
 from hjcp.evaluate.coverage import PICK_STREAM, deployment_from_frame, deployment_states
 from hjcp.learn.config import DDPGConfig
@@ -36,9 +35,6 @@ from hjcp.learn.member import MemberFileError, load_member, read_checkpoint, sav
 from hjcp.core.rollout import NonFiniteStateError, simulate
 from hjcp.core.seeding import stream
 from hjcp.evaluate.trials import TrialSet
-
-TINY = dict(hidden_sizes=[16, 16], n_envs=8, batch_size=32, total_updates=60, warmup_steps=10, eval_every=30,
-            eval_trials=10, eval_calibration=20, log_every=10, probe_states=16)
 
 
 # -- faults in files handed from one stage to the next -------------------------------------------
@@ -79,14 +75,15 @@ def _half(path: Path):
     path.write_bytes(data[: len(data) // 2])
 
 
-CALIBRATION = ("calibration/seed1.csv", lambda p: io.read_scores(p, n_cal=200), "calibrate")
+N_CAL, TRIALS = STAGE["n_cal"], STAGE["trials"]
+CALIBRATION = ("calibration/seed1.csv", lambda p: io.read_scores(p, n_cal=N_CAL), "calibrate")
 QUANTILE = ("quantiles/seed1/alpha0.06.json", lambda p: io.read_quantile(p, 0.06), "quantile")
-ENSEMBLE_QUANTILE = (f"quantiles/ensemble{SMOKE_FULL}_joint/alpha0.06.json",
-                     lambda p: io.read_ensemble_quantiles(p, 0.06, SMOKE_SEEDS, "joint"), "ensemble_quantiles")
-CELL = ("eval/cells/member1/alpha0.06.csv", lambda p: io.read_cell(p, trials=40), "evaluate")
-NOMINAL_CELL = ("eval/cells/nominal.csv", lambda p: io.read_cell(p, trials=40), "evaluate_nominal")
-CERTIFICATE = ("certify/member1_alpha0.06.csv", lambda p: io.read_certificate(p, [20, 50]), "certify")
-SUMMARY = ("eval/summary.csv", lambda p: io.read_summary(p, controllers=SMOKE_CONTROLLERS, trials=40),
+ENSEMBLE_QUANTILE = ("quantiles/ensemble1-2_joint/alpha0.06.json",
+                     lambda p: io.read_ensemble_quantiles(p, 0.06, STAGE["seeds"], "joint"), "ensemble_quantiles")
+CELL = ("eval/cells/member1/alpha0.06.csv", lambda p: io.read_cell(p, trials=TRIALS), "evaluate")
+NOMINAL_CELL = ("eval/cells/nominal.csv", lambda p: io.read_cell(p, trials=TRIALS), "evaluate_nominal")
+CERTIFICATE = ("certify/member1_alpha0.06.csv", lambda p: io.read_certificate(p, STAGE["n_cert"]), "certify")
+SUMMARY = ("eval/summary.csv", lambda p: io.read_summary(p, controllers=["nominal", "member1"], trials=TRIALS),
            "eval_summary")
 
 
@@ -100,7 +97,7 @@ FILE_FAULTS = {
     "calibration: no score column": (CALIBRATION, _frame(lambda f: f.pop("score")),
                                      "lacks the columns ['score']"),
     "calibration: truncated mid-file": (CALIBRATION, _half, "calibration rows"),
-    "calibration: one row lost": (CALIBRATION, _lines(lambda ls: ls[:-1]), "holds 199 calibration rows"),
+    "calibration: one row lost": (CALIBRATION, _lines(lambda ls: ls[:-1]), f"holds {N_CAL - 1} calibration rows"),
     "calibration: a duplicated row": (CALIBRATION, _lines(lambda ls: ls[:-1] + [ls[1]]), "each once"),
     "calibration: empty file": (CALIBRATION, _bytes(b""), "not a readable CSV"),
     "calibration: binary garbage": (CALIBRATION, _bytes(bytes(range(256)) * 4), "not a readable CSV"),
@@ -115,9 +112,9 @@ FILE_FAULTS = {
     "quantile: another alpha's file": (QUANTILE, _json(lambda r: r.update(alpha=0.2)), "alpha = 0.2"),
     "quantile: missing file": (QUANTILE, lambda p: p.unlink(), "no such quantile file"),
     # an ensemble's quantiles in another calibration mode, read by its evaluation cells and certificates
-    "ensemble quantile: negative q_hat": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].update({"3": -1.0})),
-                                          "q_hat of seed 3 = -1.0 is impossible"),
-    "ensemble quantile: a member missing": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].pop(str(SMOKE_SEEDS[-1]))),
+    "ensemble quantile: negative q_hat": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].update({"2": -1.0})),
+                                          "q_hat of seed 2 = -1.0 is impossible"),
+    "ensemble quantile: a member missing": (ENSEMBLE_QUANTILE, _json(lambda r: r["q_hat"].pop("2")),
                                             "one quantile per seed"),
     "ensemble quantile: another mode's file": (ENSEMBLE_QUANTILE, _json(lambda r: r.update(mode="bonferroni")),
                                                "mode 'bonferroni'"),
@@ -126,9 +123,9 @@ FILE_FAULTS = {
     "ensemble quantile: missing file": (ENSEMBLE_QUANTILE, lambda p: p.unlink(), "no such ensemble quantile file"),
     # evaluation cells, read by the summary, the tables and the figures
     "cell: cut in half": (CELL, _half, "trials"),
-    "cell: last trial lost": (CELL, _lines(lambda ls: ls[:-1]), "holds 39 trials"),
+    "cell: last trial lost": (CELL, _lines(lambda ls: ls[:-1]), f"holds {TRIALS - 1} trials"),
     "cell: one trial twice": (CELL, _lines(lambda ls: ls[:-1] + [ls[1]]), "each once"),
-    "cell: extra trials": (CELL, _lines(lambda ls: ls + ls[1:3]), "holds 42 trials"),
+    "cell: extra trials": (CELL, _lines(lambda ls: ls + ls[1:3]), f"holds {TRIALS + 2} trials"),
     "cell: two outcomes in one trial": (CELL, _frame(lambda f: f.loc.__setitem__((0, ["violated", "success"]), True)),
                                         "exactly one of"),
     "cell: no outcome in one trial": (CELL, _frame(lambda f: f.loc.__setitem__((0, list(io.OUTCOMES)), False)),
@@ -155,9 +152,9 @@ FILE_FAULTS = {
 
 
 @pytest.mark.parametrize("fault", sorted(FILE_FAULTS))
-def test_file_fault_is_named_with_its_fix(fault, smoke_run, tmp_path):
+def test_file_fault_is_named_with_its_fix(fault, stage_files, tmp_path):
     (relative, read, rule), corrupt, problem = FILE_FAULTS[fault]
-    good = smoke_run / SMOKE_RESULTS / relative
+    good = Path(stage_files.root) / relative
     read(good)  # the real file passes
     path = tmp_path / Path(relative)
     path.parent.mkdir(parents=True)
@@ -169,21 +166,21 @@ def test_file_fault_is_named_with_its_fix(fault, smoke_run, tmp_path):
     assert str(path) in message and problem in message and f"--forcerun {rule}" in message, message
 
 
-def test_infinite_quantile_reads_as_inf(smoke_run, tmp_path):
+def test_infinite_quantile_reads_as_inf(tmp_path):
     path = tmp_path / "alpha0.001.json"
     path.write_text(json.dumps({"alpha": 0.001, "q_hat": "inf"}))
     assert io.read_quantile(path, 0.001) == math.inf
 
 
-def test_history_that_is_not_a_log_is_named(smoke_run, tmp_path):
+def test_history_that_is_not_a_log_is_named(stage_files, tmp_path):
     from hjcp.pipeline.report_jobs import member_figures_job
 
-    r = smoke_run / SMOKE_RESULTS
+    L = stage_files
     history = tmp_path / "seed1.train.csv"
     history.write_text("update;critic_loss\n1;2\n")
     with pytest.raises(io.ArtifactError, match=f"{history}.*lacks the columns.*--forcerun train"):
-        member_figures_job(r / "members/seed1.pt", history, r / "calibration/seed1.csv", r / "quantiles/seed1.json",
-                           tmp_path / "a", tmp_path / "b", seed=1)
+        member_figures_job(L.member(1), history, L.calibration(1), L.member_quantiles(1), tmp_path / "a",
+                           tmp_path / "b", seed=1)
 
 
 # -- divergence and non-finite states -------------------------------------------------------------
@@ -244,8 +241,8 @@ def test_nan_initial_state_is_an_error():
         simulate(env, SwitchingFilter(NaNMember(), 1.0, env=env), x0)
 
 
-def test_member_with_nan_weights_is_refused_naming_the_file(smoke_run, tmp_path):
-    good = smoke_run / SMOKE_RESULTS / "members/seed1.pt"
+def test_member_with_nan_weights_is_refused_naming_the_file(stage_files, tmp_path):
+    good = stage_files.member(1)
     member = load_member(good)
     with torch.no_grad():
         next(member.critic.net.parameters())[0, :3] = float("nan")
@@ -256,71 +253,75 @@ def test_member_with_nan_weights_is_refused_naming_the_file(smoke_run, tmp_path)
         load_member(bad)
 
 
-def test_evaluation_cell_names_the_controller_of_a_nan_state(smoke_run, tmp_path, monkeypatch):
+def test_evaluation_cell_names_the_controller_of_a_nan_state(stage_files, tmp_path, monkeypatch):
     from hjcp.evaluate import cells as evaluation
 
-    r = smoke_run / SMOKE_RESULTS
+    L = stage_files
     monkeypatch.setattr("hjcp.learn.member.DDPGMember.action", lambda self, x: torch.full((x.shape[0], 2), float("nan")))
     monkeypatch.setattr("hjcp.learn.member.DDPGMember.value", lambda self, x: torch.full(x.shape[:1], float("nan")))
     with pytest.raises(NonFiniteStateError, match="controller member1:"):
-        evaluation.run_cell("member1", {1: r / "members/seed1.pt"}, {1: r / "quantiles/seed1/alpha0.06.json"},
-                            trials=TrialSet.evaluation(0, 10), alpha=0.06)
+        evaluation.run_cell("member1", {1: L.member(1)}, {1: L.quantile(1, 0.06)}, trials=TrialSet.evaluation(0, 10),
+                            alpha=0.06)
 
 
-def test_a_controllers_evaluate_job_equals_its_cells_run_one_by_one_and_refuses_unpaired_files(smoke_run, tmp_path):
+def test_a_controllers_evaluate_job_equals_its_cells_run_one_by_one_and_refuses_unpaired_files(stage_files,
+                                                                                             tmp_path):
+    """The job reads which alpha each declared file is at from its name (the results layout), so a file it was
+    not given is no file it can read or write, and the alphas of its quantiles, cells and states must agree."""
+    from hjcp.core.layout import Layout
     from hjcp.evaluate import cells as evaluation
     from hjcp.evaluate.controllers import load_controller
     from hjcp.evaluate.names import parse_controller
     from hjcp.pipeline.jobs import evaluate_controller_job
 
-    r = smoke_run / SMOKE_RESULTS
-    members = [r / f"members/seed{s}.pt" for s in (1, 2)]
-    quantiles = {a: [r / f"quantiles/seed{s}/alpha{a:g}.json" for s in (1, 2)] for a in (0.06, 0.2)}
-    outs = {0.06: tmp_path / "a.csv", 0.2: tmp_path / "b.csv"}
-    deployed = {0.06: tmp_path / "a_states.csv", 0.2: tmp_path / "b_states.csv"}
+    L, out = stage_files, Layout(tmp_path / "results")
+    name, alphas = "ensemble1-2_single", (0.06, 0.2)
+    members = [L.member(s) for s in (1, 2)]
+    quantiles = {a: [L.quantile(s, a) for s in (1, 2)] for a in alphas}
+    cells, deployed = [out.cell(name, a) for a in alphas], [out.deployed(name, a) for a in alphas]
     options = {"trials": 30, "seed": 0, "env": None, "device": "cpu"}
-    evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, deployed=deployed, **options)
-    for alpha, pair in quantiles.items():
-        out, states = outs[alpha], deployed[alpha]
+    evaluate_controller_job(name, members, [q for a in alphas for q in quantiles[a]], cells, deployed=deployed,
+                            **options)
+    for alpha, pair, cell, states in zip(alphas, quantiles.values(), cells, deployed):
         # recording the rollout for the coverage audit changes none of the cell's bytes
-        alone = evaluation.run_cell("ensemble1-2_single", dict(zip((1, 2), members)), dict(zip((1, 2), pair)),
+        alone = evaluation.run_cell(name, dict(zip((1, 2), members)), dict(zip((1, 2), pair)),
                                     trials=TrialSet.evaluation(0, 30), alpha=alpha)
         io.write_csv(tmp_path / "alone.csv", alone)
-        assert out.read_bytes() == (tmp_path / "alone.csv").read_bytes()
+        assert Path(cell).read_bytes() == (tmp_path / "alone.csv").read_bytes()
         # and its (b) states are those that the coverage module draws on the same trials, exactly
-        spec = parse_controller("ensemble1-2_single")
-        env, filt = load_controller(spec, dict(zip((1, 2), members)), dict(zip((1, 2), pair)), None,
-                                               "cpu", alpha)
+        spec = parse_controller(name)
+        env, filt = load_controller(spec, dict(zip((1, 2), members)), dict(zip((1, 2), pair)), None, "cpu", alpha)
         x0 = TrialSet.evaluation(0, 30).initial_states(env)
         x_next, member, trial, step = deployment_states(env, filt, x0, stream(PICK_STREAM, 0))
         frame = pd.read_csv(states)
         read_x, seeds = deployment_from_frame(frame, env.state_dim)
-        # (the smoke members' filters may never release pi_nom; tests/evaluate/test_coverage.py has states to read)
+        # (tiny members' filters may never release pi_nom; tests/evaluate/test_coverage.py has states to read)
         assert len(frame) == x_next.shape[0]
         assert torch.equal(read_x, x_next) and seeds == [(1, 2)[j] for j in member.tolist()]
         assert frame.trial.tolist() == trial.tolist() and frame.step.tolist() == step.tolist()
+    every = [q for a in alphas for q in quantiles[a]]
     with pytest.raises(ValueError, match=r"cells covers alphas \[0.06\] but quantiles covers \[0.06, 0.2\]"):
-        evaluate_controller_job("ensemble1-2_single", members, quantiles, {0.06: outs[0.06]}, **options)
+        evaluate_controller_job(name, members, every, cells[:1], **options)
     with pytest.raises(ValueError, match=r"deployed covers alphas \[0.2\]"):
-        evaluate_controller_job("ensemble1-2_single", members, quantiles, outs, deployed={0.2: deployed[0.2]},
-                                **options)
-    with pytest.raises(ValueError, match="one ensemble quantile file expected|2 members but 1 files"):
-        evaluate_controller_job("ensemble1-2_single", members, {0.06: quantiles[0.06][:1]}, {0.06: outs[0.06]},
-                                **options)
-    with pytest.raises(ValueError, match=r"not among its declared inputs and outputs: \['.*b.csv'\]"):
-        evaluate_controller_job("ensemble1-2_single", members, quantiles, outs,
-                                declared=[*members, *quantiles[0.06], *quantiles[0.2], outs[0.06]], **options)
+        evaluate_controller_job(name, members, every, cells, deployed=deployed[1:], **options)
+    with pytest.raises(ValueError, match="2 members but 1 files"):
+        evaluate_controller_job(name, members, quantiles[0.06][:1], cells[:1], **options)
+    with pytest.raises(ValueError, match="one file per alpha expected"):
+        evaluate_controller_job(name, members, every, cells + cells[:1], **options)
+    with pytest.raises(ValueError, match="not a results file of any known kind"):
+        evaluate_controller_job(name, members, every, [tmp_path / "a.csv", tmp_path / "b.csv"], **options)
 
 
 # -- the CLI ------------------------------------------------------------------------------------
 
-def hjcp_cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "hjcp", *args], cwd=cwd, capture_output=True, text=True)
-
-
 def _tiny_config(tmp_path, **train):
+    """A config of tiny members for `hjcp train`, in the config's form (validation as one section)."""
+    from hjcp.learn.config import VALIDATION_FIELDS
+
+    fields = {**TINY, **train}
+    section = {key: fields.pop(field) for key, field in VALIDATION_FIELDS.items() if field in fields}
     path = tmp_path / "config.yaml"
-    path.write_text(yaml.safe_dump({"device": "cpu", "train": {**TINY, **train}}))
+    path.write_text(yaml.safe_dump({"device": "cpu", "train": {**fields, "validation": section}}))
     return path
 
 
@@ -336,27 +337,37 @@ CLI_FAULTS = {
 }
 
 
-@pytest.mark.slow
+def _train(args, capsys) -> tuple[int, str]:
+    """`hjcp train ARGS` in this process (tests/pipeline/test_cli_grammar.py runs the installed command in its
+    own): its status and its stderr."""
+    from hjcp.pipeline.cli import main
+
+    try:
+        status = main(["train", *args])
+    except SystemExit as exc:  # argparse's own refusal of a malformed flag
+        status = exc.code
+    return status, capsys.readouterr().err
+
+
 @pytest.mark.parametrize("fault", sorted(CLI_FAULTS))
-def test_cli_fault_names_the_flag_before_training(fault, tmp_path):
+def test_cli_fault_names_the_flag_before_training(fault, tmp_path, capsys):
     extra, train_overrides, expected = CLI_FAULTS[fault]
     config = _tiny_config(tmp_path, **train_overrides)
     args = {"--seed": "1", "--config": str(config), "--out": str(tmp_path / "seed1.pt")}
     for flag, value in zip(extra[::2], extra[1::2]):
         args[flag] = value.format(tmp=tmp_path)
     start = time.perf_counter()
-    proc = hjcp_cli("train", *[w for kv in args.items() for w in kv], cwd=tmp_path)
-    assert proc.returncode == 2, proc.stderr
-    assert expected in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    status, err = _train([w for kv in args.items() for w in kv], capsys)
+    assert status == 2, err
+    assert expected in err and "Traceback" not in err, err
     assert not (tmp_path / "nonexistent").exists() and not list(tmp_path.glob("*.pt"))
     assert time.perf_counter() - start < 60  # it stopped at the check, not after a training run
 
 
-@pytest.mark.slow
-def test_cli_divergence_is_reported_without_a_checkpoint(tmp_path):
+def test_cli_divergence_is_reported_without_a_checkpoint(tmp_path, capsys):
     config = _tiny_config(tmp_path, critic_lr=1000.0)
-    proc = hjcp_cli("train", "--seed", "1", "--config", str(config), "--out", str(tmp_path / "seed1.pt"), cwd=tmp_path)
-    assert proc.returncode == 1 and "training diverged" in proc.stderr and "Traceback" not in proc.stderr
+    status, err = _train(["--seed", "1", "--config", str(config), "--out", str(tmp_path / "seed1.pt")], capsys)
+    assert status == 1 and "training diverged" in err and "Traceback" not in err
     assert not (tmp_path / "seed1.pt").exists()
 
 
@@ -372,6 +383,20 @@ def test_outputs_respect_the_umask(tmp_path, umask, mode):
     assert (tmp_path / "x.json").stat().st_mode & 0o777 == mode
 
 
+def test_a_temporary_file_that_a_killed_writer_left_is_removed_by_the_next_write(tmp_path):
+    """SIGKILL lets no writer remove its own temporary file; the next write of the same file does, and leaves
+    another file's temporary alone."""
+    from hjcp.core.files import atomic_write
+
+    stale = tmp_path / ".alpha0.2.csv.x1rq6kr8.tmp"
+    other = tmp_path / ".alpha0.06.csv.ab12cd34.tmp"
+    for path in (stale, other):
+        path.write_text("half a file")
+    atomic_write(tmp_path / "alpha0.2.csv", lambda tmp: Path(tmp).write_text("whole\n"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [other.name, "alpha0.2.csv"]
+    assert (tmp_path / "alpha0.2.csv").read_text() == "whole\n"
+
+
 # -- the workflow ---------------------------------------------------------------------------------
 
 def _copy_run(smoke_run, dest: Path) -> Path:
@@ -385,20 +410,6 @@ def _digests(root: Path) -> dict[str, str]:
     return {str(p.relative_to(results)): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(results.rglob("*")) if p.is_file() and p.relative_to(results).parts[0]
             not in ("logs", "benchmarks")}
-
-
-def _planned(work: Path, *extra) -> dict[str, int]:
-    out = snakemake("-n", "all", *extra, "--configfile", "smoke.yaml", cwd=work).stdout
-    if "Nothing to be done" in out:
-        return {}
-    block = out[out.index("Job stats:"):].splitlines()[3:]
-    counts = {}
-    for line in block:
-        parts = line.split()
-        if len(parts) != 2 or parts[0] == "total":
-            break
-        counts[parts[0]] = int(parts[1])
-    return counts
 
 
 def test_smoke_run_beside_a_real_run_touches_nothing_of_it(smoke_run):
@@ -439,16 +450,17 @@ def test_truncated_cell_stops_the_table_naming_the_file(smoke_run, tmp_path):
 def test_kill_during_evaluation_then_unlock_and_rerun_gives_the_same_bytes(smoke_run, tmp_path):
     work = _copy_run(smoke_run, tmp_path / "run")
     before = _digests(work)
-    # The members' cells (one per member and alpha) and the summary are deleted, so the run redoes those cells
-    # and all that reads them; the ensembles' cells stay, which keeps the rerun short without weakening what it
-    # checks. (Without the summary, Snakemake would leave the missing cells alone: everything they feed is up to
-    # date.)
+    # The members' cells (one per member and alpha) and Table 1 are deleted and Table 1 asked for, so the run
+    # redoes the members' evaluate jobs and the table; the other cells stay, which keeps the rerun short without
+    # weakening what it checks. (With Table 1 in place, Snakemake would leave the missing cells alone: what they
+    # feed is up to date.)
     member_cells = sorted(c for c in (work / SMOKE_RESULTS / "eval/cells").glob("member*/alpha*.csv")
                           if c.parent.name[len("member"):].isdigit())  # Algorithm 1's, not a member in another mode
     assert len(member_cells) == len(SMOKE_SEEDS) * len(SMOKE_ALPHAS)
-    for cell in member_cells + [work / SMOKE_RESULTS / "eval/summary.csv"]:
+    for cell in member_cells + sorted((work / SMOKE_RESULTS / "tables").glob("table1.*")):
         cell.unlink()
-    cmd = [sys.executable, "-m", "snakemake", "-c2", "all", "--configfile", "smoke.yaml"]
+    target = f"{SMOKE_RESULTS}/tables/table1.md"
+    cmd = [sys.executable, "-m", "snakemake", "-c2", target, "--configfile", "smoke.yaml"]
     proc = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     written = lambda: sum(cell.exists() for cell in member_cells)  # noqa: E731
@@ -459,68 +471,14 @@ def test_kill_during_evaluation_then_unlock_and_rerun_gives_the_same_bytes(smoke
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert 0 < written() < len(member_cells)
-    locked = snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work, check=False)
+    locked = snakemake("-c2", target, "--configfile", "smoke.yaml", cwd=work, check=False)
     assert locked.returncode != 0 and "unlock" in (locked.stdout + locked.stderr)
     snakemake("--unlock", "--configfile", "smoke.yaml", cwd=work)
-    snakemake("-c2", "all", "--configfile", "smoke.yaml", cwd=work)
+    snakemake("-c2", target, "--configfile", "smoke.yaml", cwd=work)
     after = _digests(work)
     assert after.keys() == before.keys()
     assert [k for k in before if before[k] != after[k]] == []
-    assert not list((work / SMOKE_RESULTS).rglob("*.tmp"))
-
-
-@pytest.fixture(scope="module")
-def trigger_run(smoke_run, tmp_path_factory):
-    return _copy_run(smoke_run, tmp_path_factory.mktemp("triggers") / "run")
-
-
-def _edit(path: Path, old: str, new: str):
-    text = path.read_text()
-    assert text.count(old) == 1, old
-    path.write_text(text.replace(old, new))
-    return text
-
-
-DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_selection", "eval_summary", "certify",
-                       "certify_summary", "table1", "table2", "cell_figure",
-                       "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
-                       "joint_residuals", "ensemble_quantiles", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
-                       "risk_table", "subset_cells", "subsets_table", "results_page", "all"}
-FIGURES = {"cell_figure", "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
-           "coverage_validity", "subsets_table", "results_page", "all"}
-
-TRIGGERS = {
-    "nothing changed": (None, {}),
-    "a DDPGConfig default": (("src/hjcp/learn/config.py", "    tau: float = 0.005  #", "    tau: float = 0.006  #"),
-                             DOWNSTREAM_OF_TRAIN),
-    "a comment in the config": (("src/hjcp/learn/config.py", "    tau: float = 0.005  #", "    tau: float = 0.005  # edited:"),
-                             {}),
-    "a docstring in ddpg.py": (("src/hjcp/learn/ddpg.py", '"""The discounted safety backup,', '"""The discounted backup,'),
-                               {}),
-    "the table code": (("src/hjcp/report/tables.py", 'INTERVAL = "95% Wilson"', 'INTERVAL = "95 % Wilson"'),
-                       {"table1", "table2", "risk_table", "results_page", "all"}),
-    "the figure code": (("src/hjcp/report/figures.py", "def save(fig", "_UNUSED = 1\n\n\ndef save(fig"), FIGURES),
-    # The workflow builds a system through a registry string (hjcp.systems.SYSTEMS), not an import: the string
-    # is the dependency, so any system's code reruns what builds one (before, this planned nothing).
-    "another system's dynamics": (("src/hjcp/systems/double_integrator.py", "INITIAL_HIGH = (1.0, 1.5)",
-                                   "INITIAL_HIGH = (1.0, 1.25)"), DOWNSTREAM_OF_TRAIN | {"evaluate_nominal"}),
-    "train.log_every": (("smoke.yaml", "log_every: 50", "log_every: 25"), {}),
-    "train.tau in the config": (("smoke.yaml", "log_every: 50", "log_every: 50\n  tau: 0.006"), DOWNSTREAM_OF_TRAIN),
-}
-
-
-@pytest.mark.parametrize("change", list(TRIGGERS))
-def test_rerun_triggers_plan_exactly_the_stages_whose_code_or_parameters_changed(trigger_run, change):
-    edit, expected = TRIGGERS[change]
-    original = _edit(trigger_run / edit[0], *edit[1:]) if edit else None
-    try:
-        planned = _planned(trigger_run)
-    finally:
-        if edit:
-            (trigger_run / edit[0]).write_text(original)
-    assert set(planned) == set(expected), planned
-    if "train" in expected:
-        assert planned["train"] == len(SMOKE_SEEDS) and planned["evaluate"] == SMOKE_EVALUATE_JOBS
+    assert not list((work / SMOKE_RESULTS).rglob("*.tmp"))  # a temporary file of a killed writer is gone too
 
 
 def test_the_calibrate_job_takes_the_fresh_states_file_and_their_number_together(tmp_path):

@@ -12,7 +12,6 @@ import importlib
 import importlib.util
 import inspect
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -21,6 +20,8 @@ import textwrap
 from pathlib import Path
 
 import pytest
+
+from conftest import edited_digests
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -239,53 +240,18 @@ def test_each_library_edit_reruns_exactly_the_rules_whose_code_can_run_it(tmp_pa
     """For every module of src/hjcp in turn, an edit in a copy of the package changes the code parameter of
     exactly the rules whose digest covers the module, and of every rule whose code the bytecode walk above
     finds can run it (an independent reading of the same question, through live objects)."""
-    entries = rule_entries()
-    package = tmp_path / "src" / "hjcp"
-    shutil.copytree(ROOT / "src/hjcp", package, ignore=shutil.ignore_patterns("__pycache__"))
-    modules = sorted(".".join(p.relative_to(tmp_path / "src").with_suffix("").parts).removesuffix(".__init__")
-                     for p in package.rglob("*.py"))
-    code = textwrap.dedent(f"""
-        import json, sys
-        from pathlib import Path
-        from hjcp.pipeline import provenance as p
-        entries = {json.dumps(sorted({e for e, _ in entries.values()}))}
-
-        # The digests' caches, keyed by module, dropped for the edited module only (the rest did not change).
-        trees, parts = {{}}, {{}}
-        tree_of, part_of = p._module_tree.__wrapped__, p._reached_part.__wrapped__
-        p._module_tree = lambda m: trees[m] if m in trees else trees.setdefault(m, tree_of(m))
-        p._reached_part = lambda m, f: parts[(m, f)] if (m, f) in parts else parts.setdefault((m, f), part_of(m, f))
-
-        def digests():
-            return {{e: p.code_digest.__wrapped__(e, "hjcp.pipeline.jobs:job") for e in entries}}
-
-        before, changed, reached = digests(), {{}}, {{e: p.reached_modules(e, "hjcp.pipeline.jobs:job") for e in entries}}
-        for module in {json.dumps(modules)}:
-            path = p._module_file(module)
-            text = path.read_text()
-            path.write_text(text + "\\n_EDITED_FOR_THE_TEST = 1\\n")
-            for cache in (trees, parts):
-                for key in [k for k in cache if (k[0] if isinstance(k, tuple) else k) == module]:
-                    del cache[key]
-            after = digests()
-            path.write_text(text)
-            for cache in (trees, parts):
-                for key in [k for k in cache if (k[0] if isinstance(k, tuple) else k) == module]:
-                    del cache[key]
-            changed[module] = sorted(e for e in entries if after[e] != before[e])
-        print(json.dumps({{"changed": changed, "reached": reached}}))
-        """)
-    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
-                          env={**os.environ, "PYTHONPATH": str(tmp_path / "src")})
-    assert proc.returncode == 0, proc.stderr
-    out = json.loads(proc.stdout)
+    entries = {e for e, _ in rule_entries().values()}
+    modules = sorted(".".join(p.relative_to(ROOT / "src").with_suffix("").parts).removesuffix(".__init__")
+                     for p in (ROOT / "src/hjcp").rglob("*.py"))
+    out = edited_digests(tmp_path, entries, {m: (m, None, "\n_EDITED_FOR_THE_TEST = 1\n") for m in modules})
+    out["changed"] = {m: sorted(e for e in entries if out[m][e] != out["before"][e]) for m in modules}
     assert len(out["changed"]) == len(modules) > 40
     # A module-level statement is part of the closure only where the whole module is reached: an entry whose
     # digest names a module but only some functions of it need not change, so compare against whole modules.
     for module, changed in out["changed"].items():
         covering = {e for e, reached in out["reached"].items() if module in reached}
         assert set(changed) <= covering, module
-    for entry in {e for e, _ in entries.values()}:
+    for entry in entries:
         runtime = _runtime_reach(entry)
         digest = set(out["reached"][entry])
         assert runtime <= digest, f"{entry}: the digest misses {sorted(runtime - digest)}"

@@ -1,4 +1,5 @@
-"""The Snakemake workflow: lint, planned jobs, config validation, and a real smoke run of the whole DAG."""
+"""The Snakemake workflow: the Snakefile plans the plan's jobs, lint and layout, the SLURM profile, and a real smoke
+run of the whole DAG with what it writes."""
 
 import math
 import re
@@ -9,32 +10,22 @@ import pytest
 import yaml
 
 from conftest import (ROOT, SMOKE, SMOKE_ALPHAS, SMOKE_CONFIG, SMOKE_FULL, SMOKE_RESULTS,
-                      SMOKE_SEEDS, SMOKE_SUBSETS, copy_workflow, snakemake)
-from hjcp.artifacts import cell_identity
+                      SMOKE_SEEDS, SMOKE_SUBSETS, copy_workflow, snakemake, workflow_config)
+from hjcp.pipeline.plan import Plan
 
 
-def planned(*args, cwd=ROOT) -> Counter:
-    """Job counts of a dry run, read from its 'Job stats' block."""
+def dry_run(*args, cwd=ROOT) -> dict[tuple[str, tuple[str, ...]], dict]:
+    """Every job of a dry run, read from its job blocks: (rule, its sorted outputs) -> its sorted inputs, its
+    wildcards and its priority."""
     out = snakemake("-n", *args, cwd=cwd).stdout
-    block = out[out.index("Job stats:"):]
-    counts = Counter()
-    for line in block.splitlines()[3:]:
-        parts = line.split()
-        if len(parts) != 2 or parts[0] == "total":
-            break
-        counts[parts[0]] = int(parts[1])
-    return counts
-
-
-def planned_outputs(*args, cwd=ROOT) -> list[str]:
-    out = snakemake("-n", *args, cwd=cwd).stdout
-    return [path for line in re.findall(r"^    output: (.+)$", out, flags=re.M) for path in line.split(", ")]
-
-
-@pytest.mark.slow
-def test_lint_passes():
-    proc = snakemake("--lint")
-    assert "Congratulations" in proc.stdout + proc.stderr
+    jobs = {}
+    for rule, block in re.findall(r"^(?:local)?rule (\w+):\n((?:    .*\n)+)", out, flags=re.M):
+        fields = dict(re.findall(r"^    (\w+): (.*)$", block, flags=re.M))
+        outputs = tuple(sorted(fields["output"].split(", "))) if "output" in fields else ()
+        jobs[(rule, outputs)] = {"inputs": tuple(sorted(fields["input"].split(", "))) if "input" in fields else (),
+                                 "wildcards": fields.get("wildcards", ""),
+                                 "priority": int(fields.get("priority", 0))}
+    return jobs
 
 
 @pytest.fixture(scope="module")
@@ -42,153 +33,25 @@ def fresh(tmp_path_factory):
     return copy_workflow(tmp_path_factory.mktemp("fresh"))
 
 
-def test_default_dry_run_job_counts(fresh):
-    config = yaml.safe_load((ROOT / "config.yaml").read_text())
-    n_seeds, n_alphas = len(config["seeds"]), len(config["alphas"])
-    n_strategies, n_modes = len(config["evaluation"]["strategies"]), len(config["evaluation"]["modes"])
-    # every subset in the paper's mode, and the full ensemble in each other mode, under each strategy
-    n_ensembles = (len(config["evaluation"]["subsets"]) + n_modes - 1) * n_strategies
-    counts = planned("all", cwd=fresh)
-    assert counts["train"] == 5 and counts["calibrate"] == 5
-    assert counts["quantile"] == n_seeds * n_alphas
-    assert counts["ensemble_quantiles"] == (n_modes - 1) * n_alphas  # the full ensemble, per mode and alpha
-    assert counts["evaluate"] == n_seeds + n_ensembles  # one job per controller, writing its cell at every alpha
-    assert counts["evaluate_nominal"] == 1  # pi_nom does not depend on alpha
-    assert counts["certify"] == 3 + n_seeds  # the 1-5 ensemble in each of three modes, and each member
-    assert counts["joint_residuals"] == 1  # the joint mode's calibration set, of the full ensemble only
-    # one subsets job per size k and highest seed, which can be any of the n - k + 1 highest seeds
-    assert counts["subset_cells"] == sum(n_seeds - k + 1 for k in range(2, n_seeds + 1))
+DRY_RUNS = {"default": (), "smoke": ("tests/smoke.yaml",), "double integrator": ("configs/double_integrator.yaml",)}
 
 
-def test_the_deployment_and_draws_targets_plan_their_own_jobs(fresh):
-    config = yaml.safe_load((ROOT / "config.yaml").read_text())
-    n_seeds, n_modes = len(config["seeds"]), len(config["deployment"]["modes"])
-    counts = planned("deployment", cwd=fresh)
-    # each member and the full ensemble per rollout mode, one job for every alpha; their cells, one audit
-    assert counts["closed_loop_quantiles"] == (n_seeds + 1) * n_modes
-    assert counts["deployment_audit"] == 1 and counts["deployment_table"] == 1
-    assert counts["evaluate"] >= n_modes * (n_seeds + 2)  # the members, and the ensemble under each strategy
-    draws = planned("draws", cwd=fresh)
-    pool = len(config.get("draws", {}).get("pool", range(1, 11)))
-    assert draws["train"] == pool and draws["draw_cells"] == 6  # 30 draws, 5 a job
-    assert "deployment_audit" not in draws and "draw_cells" not in planned("all", cwd=fresh)
-
-
-def test_members_train_in_seed_order_before_anything_else(fresh):
-    out = snakemake("-n", "all", cwd=fresh).stdout
-    priority = {}
-    for rule, block in re.findall(r"^rule (\w+):\n((?:    .*\n)+)", out, flags=re.M):
-        found = re.search(r"^    priority: (\d+)$", block, flags=re.M)
-        if rule == "train":
-            priority[int(re.search(r"wildcards: seed=(\d+)", block).group(1))] = int(found.group(1))
-        elif found:
-            assert rule == "calibrate" and int(found.group(1)) == 1, block
-    seeds = sorted(priority)
-    assert seeds == [1, 2, 3, 4, 5]
-    assert [priority[s] for s in seeds] == sorted(priority.values(), reverse=True)  # seed 1 first
-    assert len(set(priority.values())) == 5 and min(priority.values()) > 1  # each above calibrate's 1
-
-
-def test_the_second_system_plans_its_known_answer_and_no_highway_scene(fresh):
-    counts = planned("all", "--configfile", "configs/double_integrator.yaml", cwd=fresh)
-    assert counts["known_answer"] == 1 and counts["train"] == 3
-    assert "fig4_env" not in counts and "value_slice" not in counts  # they draw highway scenes
-    assert counts["table1"] == counts["table2"] == 1
-
-
-def test_a_registered_strategy_named_in_the_config_gets_its_controllers(fresh, tmp_path):
-    # committed is in the registry but not in the default config: naming it is all a user does
-    path = tmp_path / "committed.yaml"
-    path.write_text(yaml.safe_dump({"evaluation": {"strategies": ["multiple", "committed"]}}))
-    outputs = planned_outputs("all", "--configfile", str(path), cwd=fresh)
-    evaluated = {m.group(1) for p in outputs if (m := re.search(r"/eval/cells/(ensemble[^/]+)/", p))}
-    config = yaml.safe_load((ROOT / "config.yaml").read_text())
-    expected = {f"ensemble{sub}_{st}" for sub in config["evaluation"]["subsets"] for st in ("multiple", "committed")}
-    expected |= {f"ensemble1-5_{st}_{mode}" for st in ("multiple", "committed") for mode in ("bonferroni", "joint")}
-    assert evaluated == expected
-
-
-def test_single_table_target_plans_only_what_table1_needs(fresh):
-    counts = planned("results/tables/table1.md", cwd=fresh)
-    assert set(counts) == {"train", "calibrate", "quantile", "ensemble_quantiles", "joint_residuals", "evaluate",
-                           "evaluate_nominal", "table1"}
-    # A controller's evaluate job writes its cells at every alpha, so it needs every alpha's quantiles.
-    alphas = yaml.safe_load((ROOT / "config.yaml").read_text())["alphas"]
-    assert counts["quantile"] == 5 * len(alphas)
-    assert counts["ensemble_quantiles"] == 2 * len(alphas)  # bonferroni and joint
-    assert counts["evaluate"] == 11  # five members, and the ensemble under both strategies in three modes
-    outputs = planned_outputs("results/tables/table1.md", cwd=fresh)
-    cells = [cell_identity(o) for o in outputs if "/eval/cells/" in o and "nominal" not in o]
-    controllers = {c for c, _ in cells}
-    assert len(controllers) == 11 and sorted(cells) == sorted((c, float(a)) for c in controllers for a in alphas)
-    assert not any("/figures/" in o for o in outputs)
-
-
-# Configs that must stop before any job, and what the message must name. The CLI
-# (hjcp.pipeline.config_checks.validate_config) and the Snakefile run the same checks (hjcp.pipeline.config_checks.config_problems),
-# so both refuse each one alike.
-BAD_CONFIGS = [
-    ({"alphas": [0.06, 1.5]}, ["alphas", "exclusiveMaximum"]),
-    ({"train": {"learning_rate": 1e-3}}, ["train.learning_rate: no such key in train; the nearest are"]),
-    ({"alhpas": [0.06]}, ["alhpas: no such key in the config; the nearest are alphas"]),
-    ({"evaluation": {"trails": 100}}, ["evaluation.trails: no such key in evaluation; the nearest are trials"]),
-    ({"recipes": {"highway": {"totl_updates": 5}}},
-     ["recipes.highway.totl_updates: no such key in recipes.highway; the nearest are total_updates"]),
-    ({"evaluation": {"trials": "many"}}, ["trials", "type"]),
-    ({"env": {"oncoming": "rear"}}, ["oncoming", "enum"]),
-    ({"seeds": []}, ["seeds", "minItems"]),
-    ({"tables": {"alpha": 0.05}}, ["tables.alpha", "not in alphas"]),
-    ({"evaluation": {"subsets": ["1-7"]}}, ["subsets", "1-7", "not in seeds"]),
-    ({"evaluation": {"strategies": ["majority"]}}, ["evaluation.strategies", "unknown strategy 'majority'"]),
-    ({"evaluation": {"modes": ["per_member", "median"]}}, ["evaluation.modes", "unknown calibration mode 'median'"]),
-    ({"evaluation": {"modes": ["joint"]}}, ["evaluation.modes", "keep the paper's mode 'per_member'"]),
-    ({"certify": {"policies": ["ensemble1-5_multiple_median"]}}, ["certify.policies", "multiple_median"]),
-    ({"deployment": {"modes": ["joint"]}}, ["deployment.modes", "'joint' is not a mode calibrated by rollouts"]),
-    ({"deployment": {"delta": 1.5}}, ["['deployment']['delta']", "maximum"]),
-    ({"draws": {"modes": ["median"]}}, ["draws.modes", "unknown calibration mode 'median'"]),
-    ({"draws": {"pool": [1, 2, 3], "size": 4}}, ["draws.size = 4", "pool of 3"]),
-    ({"subsets": {"margins": {"violation": -0.1}}}, ["violation", "minimum"]),
-    ({"env": {"system": "double_integrator", "oncoming": "front"}}, ["oncoming", "not options of system"]),
-    ({"env": {"system": "pendulum"}}, ["env.system", "unknown system 'pendulum'"]),
-    ({"env": {"horizon": 0}}, ["env.horizon", "minimum"]),
-    ({"recipes": {"pendulum": {}}}, ["recipes", "['pendulum'] are no systems"]),
-    # config.yaml's recipe is the highway's: switching the system alone must not train on it
-    ({"env": {"system": "double_integrator"}}, ["recipes", "no training recipe for system 'double_integrator'"]),
-    ({"env": {"system": "double_integrator"}, "recipes": {"double_integrator": {"progress_weight": 0.1}}},
-     ["train.progress_weight", "progress(x, u)", "'double_integrator' has none"]),
-]
-
-
-@pytest.mark.parametrize("override, names", BAD_CONFIGS)
-def test_bad_config_stops_before_any_job_and_names_key_and_rule(fresh, tmp_path, override, names):
-    path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(override))
-    proc = snakemake("-n", "all", "--configfile", str(path), cwd=fresh, check=False)
-    message = proc.stdout + proc.stderr
-    assert proc.returncode != 0
-    assert "Job stats" not in message
-    for name in names:
-        assert name in message, message[-3000:]
-
-
-@pytest.mark.parametrize("override, names", BAD_CONFIGS)
-@pytest.mark.parametrize("over_the_defaults", [True, False], ids=["over config.yaml", "alone"])
-def test_the_cli_refuses_what_the_snakefile_refuses(override, names, over_the_defaults, tmp_path, capsys):
-    """`hjcp train --config` reads one file: the override written over config.yaml, as the Snakefile merges it,
-    or the override alone, with the schema's defaults. Either way it stops before training, naming the key."""
-    from snakemake.utils import update_config
-
-    from hjcp.pipeline.cli import main
-
-    config = yaml.safe_load((ROOT / "config.yaml").read_text()) if over_the_defaults else {}
-    update_config(config, override)
-    path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(config))
-    assert main(["train", "--seed", "1", "--config", str(path), "--out", str(tmp_path / "seed1.pt")]) == 2
-    message = " ".join(capsys.readouterr().err.split())
-    for name in names:
-        assert name in message, message
-    assert not (tmp_path / "seed1.pt").exists()
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(DRY_RUNS))
+def test_the_snakefile_plans_exactly_the_jobs_of_the_plan(fresh, name):
+    """One dry run per config: Snakemake's jobs are the plan's (hjcp.pipeline.plan, whose planning
+    tests/pipeline/test_plan.py holds), each with the same outputs and inputs, and the members first."""
+    overlays = DRY_RUNS[name]
+    plan = Plan(workflow_config(*overlays))
+    targets = ("all", "deployment", "draws")
+    planned = {(j.rule, tuple(sorted(j.outputs))): tuple(sorted(j.inputs)) for j in plan.jobs(*targets)}
+    args = [a for overlay in overlays for a in ("--configfile", str(ROOT / overlay))]
+    found = dry_run(*targets, *args, cwd=fresh)
+    assert {k: v["inputs"] for k, v in found.items()} == planned
+    priorities = {int(v["wildcards"].removeprefix("seed=")): v["priority"] for (rule, _), v in found.items()
+                  if rule == "train"}
+    assert priorities == {s: plan.train_priority(s) for s in priorities}
+    assert {v["priority"] for (rule, _), v in found.items() if rule not in ("train", "calibrate")} == {0}
 
 
 def test_smoke_run_writes_every_table_and_figure(smoke_run):
@@ -242,19 +105,23 @@ def test_smoke_tables_have_the_papers_rows_and_columns(smoke_run):
     for metric in ("violation", "success"):
         for col in ("mean", "std", "best", "multiple", "single"):
             assert f"{metric}_{col}" in t2
-    # one best member per row, chosen on the selection stream, with both of its evaluation rates
-    from hjcp.evaluate.cells import summarize
-    from hjcp.artifacts import read_cells
-    from hjcp.evaluate.quality import best_member
-
+    # One best member per row, chosen here by hand on the selection stream's raw trials: the highest success
+    # among the members whose violation is at most quality.max_violation (0.05; ties: lower violation, then the
+    # lower seed), else the lowest violation; and both of its rates on the evaluation trials.
     r = smoke_run / SMOKE_RESULTS
-    evaluation = summarize(read_cells(sorted((r / "eval/cells").glob("member*/alpha0.06.csv")))).set_index("controller")
-    selection = summarize(read_cells(sorted((r / "eval/selection").glob("member*/alpha0.06.csv"))))
+
+    def rates(kind, seed):
+        cell = pd.read_csv(r / f"eval/{kind}/member{seed}/alpha0.06.csv")
+        return cell.violated.mean(), cell.success.mean()
+
     for row in t2.itertuples():
-        names = [f"member{s}" for s in range(1, int(row.subset.split("-")[1]) + 1)]
-        assert row.best_member == best_member(selection.set_index("controller").loc[names].reset_index())
-        assert row.violation_best == evaluation.loc[row.best_member, "violation_rate"]
-        assert row.success_best == evaluation.loc[row.best_member, "success_rate"]
+        seeds = range(1, int(row.subset.split("-")[1]) + 1)
+        chosen = {s: rates("selection", s) for s in seeds}
+        within = [s for s in seeds if chosen[s][0] <= 0.05]
+        best = (min(within, key=lambda s: (-chosen[s][1], chosen[s][0], s)) if within
+                else min(seeds, key=lambda s: (chosen[s][0], -chosen[s][1], s)))
+        assert row.best_member == f"member{best}"
+        assert (row.violation_best, row.success_best) == pytest.approx(rates("cells", best), abs=1e-12)
     assert "selection trials disjoint" in (r / "tables/table2.md").read_text()
     md = (smoke_run / SMOKE_RESULTS / "tables/table1.md").read_text()
     assert "(paper)" in md and "[" in md  # paper values beside ours, with intervals
@@ -330,34 +197,6 @@ def test_subsets_read_the_evaluate_stages_cells_and_those_equal_a_fresh_run(smok
             assert (read_bits(row.violated_trials) == cell.sort_values("trial").violated.to_numpy()).all()
 
 
-def test_changing_alphas_or_subsets_reruns_only_affected_jobs(smoke_run):
-    config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
-    config["alphas"] = [0.06, 0.2, 0.1]
-    (smoke_run / "more_alphas.yaml").write_text(yaml.safe_dump(config))
-    # The smoke recipe chooses checkpoints on the alpha curve (select_by: curve) at its own eval_alphas, so a
-    # new alpha on the grid retrains no member; a grid-wide validation (eval_alphas: null) retrains every one,
-    # and so does a new quality.max_violation.
-    counts = planned("all", "--configfile", "more_alphas.yaml", cwd=smoke_run)
-    assert "train" not in counts and counts["quantile"] == len(SMOKE_SEEDS)
-    config["train"]["eval_alphas"] = None
-    (smoke_run / "grid_validation.yaml").write_text(yaml.safe_dump(config))
-    assert planned("all", "--configfile", "grid_validation.yaml", cwd=smoke_run)["train"] == len(SMOKE_SEEDS)
-    config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
-    config.setdefault("quality", {})["max_violation"] = 0.1
-    (smoke_run / "looser.yaml").write_text(yaml.safe_dump(config))
-    assert planned("all", "--configfile", "looser.yaml", cwd=smoke_run)["train"] == len(SMOKE_SEEDS)
-
-    config = yaml.safe_load((smoke_run / "smoke.yaml").read_text())
-    config["evaluation"]["subsets"] = SMOKE_SUBSETS + ["2+3"]
-    (smoke_run / "more_subsets.yaml").write_text(yaml.safe_dump(config))
-    counts = planned("all", "--configfile", "more_subsets.yaml", cwd=smoke_run)
-    assert set(counts) <= {"evaluate", "eval_summary", "table2", "subset_cells", "subsets_table", "results_page",
-                           "all"}
-    assert counts["evaluate"] == 2  # the new subset under each strategy, one job each for every alpha
-    # the one subsets job that holds 2+3 now reads its evaluate cells instead of running them
-    assert counts["subset_cells"] == 1
-
-
 def test_the_by_hand_chain_reproduces_the_workflows_bytes_end_to_end(smoke_run, tmp_path):
     """`hjcp train -> calibrate -> quantile -> evaluate -> certify`, each reading the one before's file and the
     config as the workflow merges it (config.yaml, then smoke.yaml), writes the workflow's bytes at every step."""
@@ -400,10 +239,9 @@ def test_the_by_hand_chain_reproduces_the_workflows_bytes_end_to_end(smoke_run, 
 def test_slurm_profile_dry_run_bundles_cells_and_keeps_trivial_rules_local(fresh):
     pytest.importorskip("snakemake_executor_plugin_slurm", reason="the slurm executor plugin is not installed")
     out = snakemake("-n", "--profile", "profiles/slurm", "all", cwd=fresh).stdout
-    assert "Job stats:" in out
-    counts = planned("--profile", "profiles/slurm", "all", cwd=fresh)
-    assert counts["train"] == 5
-    cells = counts["evaluate_selection"] + counts["evaluate_nominal"]  # single cells; an evaluate job goes alone
+    assert "Job stats:" in out and out.count("\nrule train:") == 5
+    jobs = Counter(j.rule for j in Plan(workflow_config()).jobs("all"))
+    cells = jobs["evaluate_selection"] + jobs["evaluate_nominal"]  # single cells; an evaluate job goes alone
     assert out.count("Group job cells") == math.ceil(cells / 20)  # 20 cells to one cluster job
     lint = snakemake("--lint", cwd=fresh)
     assert "Congratulations" in lint.stdout + lint.stderr

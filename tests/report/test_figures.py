@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hjcp.report import figures
+from hjcp.report.figures import FIGURES, base, cells, drawing, known_answer
 
 
 def _summary(rates):
@@ -21,12 +21,37 @@ def _summary(rates):
 def test_radar_rings_step_as_the_caption_says(largest_violation, rings):
     summary = _summary({"m": ([0.01, 0.02, 0.03, largest_violation], [0.5, 0.7, 0.9, 0.95]),
                         "s": ([0.0, 0.01, 0.02, 0.02], [0.4, 0.6, 0.8, 0.9])})
-    fig = figures.strategies(summary, {"multiple": "m", "single": "s"})
+    fig = cells.strategies(summary, {"multiple": "m", "single": "s"})
     success_radar, violation_radar = (ax for ax in fig.axes if ax.name == "polar")
     assert np.allclose(success_radar.get_yticks(), [0.2, 0.4, 0.6, 0.8, 1.0])
     assert np.allclose(violation_radar.get_yticks(), rings)
     assert [t.get_text() for t in violation_radar.get_yticklabels()] == [f"{r:.2f}" for r in rings]
-    figures.plt.close(fig)
+    base.plt.close(fig)
+
+
+def test_a_radar_with_many_rings_labels_a_few_of_them_from_the_outermost_in():
+    """At small alphas every violation is near 1, and 25 rings of 0.04 labelled each overlapped into
+    "0.040.080.12..."; the rings stay, and at most five are labelled, the outermost always."""
+    summary = _summary({"m": ([0.9, 0.95, 0.97, 0.99], [0.1, 0.05, 0.03, 0.01])})
+    fig = cells.strategies(summary, {"multiple": "m"})
+    violation_radar = [ax for ax in fig.axes if ax.name == "polar"][1]
+    rings = violation_radar.get_yticks()
+    assert np.allclose(rings, np.arange(1, 26) * 0.04)  # the paper's step, to the top
+    labels = [t.get_text() for t in violation_radar.get_yticklabels()]
+    assert labels[-1] == "1.00" and [x for x in labels if x] == ["0.20", "0.40", "0.60", "0.80", "1.00"]
+    base.plt.close(fig)
+    assert cells.ring_labels([0.2, 0.4, 0.6]) == ["0.20", "0.40", "0.60"]
+    assert cells.ring_labels([0.1 * k for k in range(1, 7)], most=2) == ["", "", "0.30", "", "", "0.60"]
+
+
+def test_every_registered_figure_has_a_drawing_function_and_a_caption():
+    import inspect
+
+    for name, entry in FIGURES.items():
+        function = drawing(name)
+        assert callable(function) and entry.caption.strip() and entry.category, name
+        if entry.cells:  # the generic rule calls it with the summary first, then the plan's arguments
+            assert list(inspect.signature(function).parameters)[0] == "summary", name
 
 
 def test_safe_sets_draws_each_members_zero_levels_where_they_lie():
@@ -35,7 +60,7 @@ def test_safe_sets_draws_each_members_zero_levels_where_they_lie():
     p = v = np.linspace(-1.5, 1.5, 121)
     radius = np.hypot(*np.meshgrid(p, v, indexing="ij"))
     value = 0.8 - radius
-    fig = figures.safe_sets(p, v, radius <= 1.0, 1.0 - radius, {7: (value, 0.2, 0.64), 9: (value, 0.0, 0.64)},
+    fig = known_answer.safe_sets(p, v, radius <= 1.0, 1.0 - radius, {7: (value, 0.2, 0.64), 9: (value, 0.0, 0.64)},
                             alpha=0.06)
     first, second = fig.axes[:2]
     assert first.get_title() == "member 7: IoU 0.640, q̂ = 0.200"
@@ -48,10 +73,10 @@ def test_safe_sets_draws_each_members_zero_levels_where_they_lie():
         assert paths, color
         return np.concatenate([np.hypot(*path.vertices.T) for path in paths])
 
-    assert np.allclose(radii(first, figures.VIOLATION), 0.8, atol=0.02)
-    assert np.allclose(radii(first, figures.SUCCESS), 0.6, atol=0.02)
-    assert np.allclose(radii(second, figures.SUCCESS), 0.8, atol=0.02)  # q_hat = 0: the bound is V itself
+    assert np.allclose(radii(first, base.VIOLATION), 0.8, atol=0.02)
+    assert np.allclose(radii(first, base.SUCCESS), 0.6, atol=0.02)
+    assert np.allclose(radii(second, base.SUCCESS), 0.8, atol=0.02)  # q_hat = 0: the bound is V itself
     assert np.allclose(radii(first, "k"), 1.0, atol=0.03)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert labels[:3] == ["true safe set", "its boundary", "grid value = 0"]
-    figures.plt.close(fig)
+    base.plt.close(fig)

@@ -3,6 +3,7 @@
 import inspect
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -14,7 +15,8 @@ from hjcp.safety.filters import SwitchingFilter
 from hjcp.evaluate.known_answer import has_known_answer, iou, member_report
 from hjcp.learn.member import load_member, read_checkpoint, save_member
 from hjcp.core.nominal import NominalController
-from hjcp.core.rollout import simulate
+from hjcp.core.protocols import NOMINAL
+from hjcp.core.rollout import ENDED, simulate
 from hjcp.core.seeding import stream
 from hjcp.systems import (KNOWN_ANSWER_SYSTEMS, RECIPE_HOOKS, SCENE_FIGURE_SYSTEMS, SYSTEM_HOOKS, SYSTEM_OPTIONS, SYSTEMS, check_options, env_spec, hook_name, make_env, system_class)
 from hjcp.core.protocols import Env
@@ -228,12 +230,24 @@ def test_short_run_end_to_end():
     plausible = coverage_distribution(n_cal, alpha).ppf(1e-3)
     assert report["coverage_own_high"] >= plausible
     assert report["coverage_own_p"] >= 1e-3
-    assert all(0 <= report[k] <= 1 for k in ("iou_true", "iou_grid", "iou_grid_true"))
+    # The IoU with the true safe set, counted here on the same grid from the closed form p + max(v, 0)^2 / (2 a_max)
+    # <= wall and the member's own values, independently of the report's code.
+    (p_lo, v_lo), (p_hi, v_hi) = env.training_box
+    p, v = np.meshgrid(np.linspace(p_lo, p_hi, 100), np.linspace(v_lo, v_hi, 100), indexing="ij")
+    truth = p + np.maximum(v, 0.0) ** 2 / (2 * env.a_max) <= env.wall
+    grid = torch.tensor(np.stack([p.ravel(), v.ravel()], axis=1), dtype=torch.float32)
+    learned = (member.value(grid) > 0).numpy().reshape(truth.shape)
+    assert report["iou_true"] == pytest.approx((learned & truth).sum() / (learned | truth).sum(), abs=1e-12)
 
     x0 = env.sample_initial(500, generator=stream("evaluation", 0))
     nominal = simulate(env, NominalController(env), x0)
-    filtered = simulate(env, SwitchingFilter(member, q_hat, env=env), x0)
+    filtered = simulate(env, SwitchingFilter(member, q_hat, env=env), x0, record=True)
     assert nominal.violated.float().mean() > 0.9  # pi_nom alone drives into the wall
-    # The filter hands control to pi_safe where the bound says so; whether that saves the trial depends on a
-    # trained pi_safe, which 1,500 updates do not give (the full config's report measures it).
-    assert int(filtered.safe_steps.sum()) > 0 and len(filtered) == 500
+    # Algorithm 1 step by step: at every step of every trial pi_safe acted exactly where the bound on pi_nom's next
+    # state, V(f(x, pi_nom(x))) - q_hat, was not positive (whether that saves the trial depends on a trained
+    # pi_safe, which 1,500 updates do not give; the full config's report measures it).
+    acted = filtered.sources != ENDED
+    states = filtered.states[:-1][acted]
+    released = member.value(env.step(states, env.nominal_action(states))) - q_hat > 0
+    assert torch.equal(filtered.sources[acted] == NOMINAL, released)
+    assert int(filtered.safe_steps.sum()) == int((~released).sum()) > 0

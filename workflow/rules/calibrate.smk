@@ -3,14 +3,13 @@ rule calibrate:
     fresh calibration-like states of the member (kind (a); their own streams), which take about 1 s beside a
     job's start of about 3 s."""
     input:
-        member=member_file("{seed}"),
+        unpack(inputs("calibrate")),
     output:
-        calibration=f"{R}/calibration/seed{{seed}}.csv",
-        fresh=f"{R}/coverage/fresh/seed{{seed}}.csv",
+        **outputs("calibrate", "seed"),
     log:
-        f"{R}/logs/calibrate/seed{{seed}}.log",
+        L.log("calibrate", "seed{seed}"),
     benchmark:
-        f"{R}/benchmarks/calibrate/seed{{seed}}.tsv"
+        L.benchmark("calibrate", "seed{seed}")
     # Every quantile and cell of a member waits for its calibration.
     priority: 1
     conda:

@@ -1,13 +1,13 @@
 rule certify:
     """Theorem 1 for one policy at certify.alpha, on fresh trials for each N_cert."""
     input:
-        unpack(policy_inputs),
+        unpack(inputs("certify")),
     output:
-        f"{R}/certify/{{controller}}_alpha{{alpha}}.csv",
+        **outputs("certify", "controller", "alpha"),
     log:
-        f"{R}/logs/certify/{{controller}}_alpha{{alpha}}.log",
+        L.log("certify", "{controller}_alpha{alpha}"),
     benchmark:
-        f"{R}/benchmarks/certify/{{controller}}_alpha{{alpha}}.tsv"
+        L.benchmark("certify", "{controller}_alpha{alpha}")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
@@ -24,13 +24,13 @@ rule certify:
 
 rule certify_summary:
     input:
-        [f"{R}/certify/{p}_alpha{CERT_ALPHA}.csv" for p in CERT_POLICIES],
+        unpack(inputs("certify_summary")),
     output:
-        report(f"{R}/certify/summary.csv", category="Certification", caption="../report/certify.rst"),
+        summary=report(outputs("certify_summary")["summary"], category="Certification", caption="../report/certify.rst"),
     log:
-        f"{R}/logs/certify/summary.log",
+        L.log("certify", "summary"),
     benchmark:
-        f"{R}/benchmarks/certify/summary.tsv"
+        L.benchmark("certify", "summary")
     conda:
         "../envs/hjcp.yaml"
     threads: 1

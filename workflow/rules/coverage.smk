@@ -1,27 +1,25 @@
 # The coverage audit (hjcp.evaluate.coverage): how often the bound that released pi_nom held, on fresh
 # calibration-like states (a) and at deployment (b), for members and the full ensemble per mode.
 
-STAGE_OUTPUTS += [f"{R}/coverage/summary.{ext}" for ext in ("csv", "md")]
-
 
 rule joint_residuals:
     """An ensemble's residuals at its own q = 0 switching states: the joint mode's calibration set, and fresh
     states for the ensemble's coverage (a)."""
     input:
-        lambda wc: [member_file(s) for s in parse_subset(wc.subset)],
+        unpack(inputs("joint_residuals")),
     output:
-        joint_residuals_file("{subset}"),
+        **outputs("joint_residuals", "subset"),
     log:
-        f"{R}/logs/calibration/joint_{{subset}}.log",
+        L.log("calibration", "joint_{subset}"),
     benchmark:
-        f"{R}/benchmarks/calibration/joint_{{subset}}.tsv"
+        L.benchmark("calibration", "joint_{subset}")
     wildcard_constraints:
-        subset=SUBSET_PATTERN,
+        **rule_patterns("joint_residuals"),
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        seeds=lambda wc: list(parse_subset(wc.subset)),
+        seeds=lambda wildcards: PLAN.subset_seeds(wildcards.subset),
         n_cal=config["calibration"]["n_cal"],
         n_fresh=config["coverage"]["n_fresh"],
         horizon=config["calibration"]["horizon"],
@@ -38,28 +36,20 @@ rule coverage_audit:
     alpha reruns every evaluate job, and with it every alpha's (b) states, so a job per alpha would rerun no
     less; and one job computes a member's V* of a state once where several policies deployed at it."""
     input:
-        members=[member_file(s) for s in SEEDS],
-        calibrations=[f"{R}/calibration/seed{s}.csv" for s in SEEDS],
-        fresh=[f"{R}/coverage/fresh/seed{s}.csv" for s in SEEDS],
-        joint=joint_residuals_file(FULL),
-        deployed=[f for by_policy in audit_deployed().values() for f in by_policy.values()],
-        stored=[f for by_owner in audit_stored(EVAL_MODES).values() for f in by_owner.values()],
+        unpack(inputs("coverage_audit")),
     output:
-        [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
+        **outputs("coverage_audit"),
     log:
-        f"{R}/logs/coverage/audit.log",
+        L.log("coverage", "audit"),
     benchmark:
-        f"{R}/benchmarks/coverage/audit.tsv"
+        L.benchmark("coverage", "audit")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        deployed=audit_deployed(),
-        stored=audit_stored(EVAL_MODES),
-        outs={float(a): f"{R}/coverage/alpha{a}.csv" for a in ALPHAS},
-        seeds=SEEDS,
-        strategies=TABLE_STRATEGIES,
-        modes=EVAL_MODES,
+        seeds=PLAN.seeds,
+        strategies=PLAN.table_strategies,
+        modes=PLAN.eval_modes,
         paper_rows=True,
         n_cal=config["calibration"]["n_cal"],
         horizon=config["calibration"]["horizon"],
@@ -73,18 +63,18 @@ rule coverage_audit:
 rule coverage_summary:
     """Every alpha's audit in one table, and its Markdown view at tables.alpha."""
     input:
-        [f"{R}/coverage/alpha{a}.csv" for a in ALPHAS],
+        unpack(inputs("coverage_summary")),
     output:
-        report(multiext(f"{R}/coverage/summary", ".csv", ".md"), category="Coverage", caption="../report/coverage.rst"),
+        summary=report(outputs("coverage_summary")["summary"], category="Coverage", caption="../report/coverage.rst"),
     log:
-        f"{R}/logs/coverage/summary.log",
+        L.log("coverage", "summary"),
     benchmark:
-        f"{R}/benchmarks/coverage/summary.tsv"
+        L.benchmark("coverage", "summary")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        alpha=float(TABLE_ALPHA),
+        alpha=float(PLAN.table_alpha),
         code=library_code("hjcp.pipeline.report_jobs:coverage_summary_job"),
     script:
         "../scripts/coverage_summary.py"
@@ -93,17 +83,18 @@ rule coverage_summary:
 rule coverage_validity:
     """The validity figure: coverage against 1 - alpha, the diagonal drawn."""
     input:
-        f"{R}/coverage/summary.csv",
+        unpack(inputs("coverage_validity")),
     output:
-        figure_files(f"{R}/figures/coverage_validity", category="Coverage", caption="../report/coverage.rst"),
+        figure=reported_figure(outputs("coverage_validity")["figure"], "coverage_validity"),
     log:
-        f"{R}/logs/figures/coverage_validity.log",
+        L.log("figures", "coverage_validity"),
     benchmark:
-        f"{R}/benchmarks/figures/coverage_validity.tsv"
+        L.benchmark("figures", "coverage_validity")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
+        caption=caption("coverage_validity"),
         code=library_code("hjcp.pipeline.report_jobs:validity_figure_job"),
     script:
         "../scripts/fig_validity.py"

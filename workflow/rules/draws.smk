@@ -6,27 +6,26 @@
 rule draw_cells:
     """One job's draws: Algorithm 2 in every mode and strategy on the evaluation trials, per-trial outcomes kept."""
     input:
-        members=lambda wc: [member_file(s) for s in draw_job_seeds(wc)],
-        calibrations=lambda wc: [f"{R}/calibration/seed{s}.csv" for s in draw_job_seeds(wc)],
+        unpack(inputs("draw_cells")),
     output:
-        f"{R}/draws/job{{index}}.csv",
+        **outputs("draw_cells", "index"),
     log:
-        f"{R}/logs/draws/job{{index}}.log",
+        L.log("draws", "job{index}"),
     benchmark:
-        f"{R}/benchmarks/draws/job{{index}}.tsv"
+        L.benchmark("draws", "job{index}")
     wildcard_constraints:
-        index=r"\d+",
+        **rule_patterns("draw_cells"),
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        seeds=draw_job_seeds,
-        draws=lambda wc: [list(d) for d in DRAW_JOBS[int(wc.index)]],
-        alpha=float(TABLE_ALPHA),
-        trials=TRIALS,
+        seeds=lambda wildcards: PLAN.draw_job_seeds(wildcards.index),
+        draws=lambda wildcards: PLAN.draws_of_job(wildcards.index),
+        alpha=float(PLAN.table_alpha),
+        trials=PLAN.trials,
         evaluation_seed=config["evaluation"]["seed"],
-        strategies=TABLE_STRATEGIES,
-        modes=in_mode_order(config["draws"]["modes"]),
+        strategies=PLAN.table_strategies,
+        modes=PLAN.draw_modes,
         n_joint=config["subsets"]["n_joint"],
         closed_loop=config["deployment"],
         horizon=config["calibration"]["horizon"],
@@ -41,26 +40,22 @@ rule draw_cells:
 rule draws_table:
     """Every draw against its best member, the summary over draws and its figure."""
     input:
-        cells=[f"{R}/draws/job{i}.csv" for i in range(len(DRAW_JOBS))],
-        members=[cell_file(f"member{s}", TABLE_ALPHA) for s in DRAW_POOL],
-        selection=[f"{R}/eval/selection/member{s}/alpha{TABLE_ALPHA}.csv" for s in DRAW_POOL],
+        unpack(inputs("draws_table")),
     output:
-        draws=f"{R}/draws/draws.csv",
-        table=multiext(f"{R}/tables/draws", ".csv", ".md"),
-        figure=multiext(f"{R}/figures/draws", ".pdf", ".png"),
+        **outputs("draws_table"),
     log:
-        f"{R}/logs/tables/draws.log",
+        L.log("tables", "draws"),
     benchmark:
-        f"{R}/benchmarks/tables/draws.tsv"
+        L.benchmark("tables", "draws")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        pool=DRAW_POOL,
+        pool=PLAN.draw_pool,
         max_violation=config["quality"]["max_violation"],
         margins=config["subsets"]["margins"],
         seed=config["draws"]["seed"],
-        trials=TRIALS,
+        trials=PLAN.trials,
         code=library_code("hjcp.pipeline.report_jobs:draws_table_job"),
     script:
         "../scripts/draws_table.py"
@@ -69,4 +64,4 @@ rule draws_table:
 rule draws:
     """The draws target: `snakemake -c2 draws`."""
     input:
-        rules.draws_table.output,
+        unpack(inputs("draws")),

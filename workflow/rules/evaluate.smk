@@ -1,11 +1,11 @@
 rule evaluate_nominal:
     """pi_nom alone on the evaluation trials; it does not depend on alpha."""
     output:
-        cell_file("nominal", None),
+        **outputs("evaluate_nominal"),
     log:
-        f"{R}/logs/eval/nominal.log",
+        L.log("eval", "nominal"),
     benchmark:
-        f"{R}/benchmarks/eval/nominal.tsv"
+        L.benchmark("eval", "nominal")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
@@ -26,21 +26,17 @@ rule evaluate:
     per controller, not per cell: a cell's rollouts take about 1 s, and a job's start (torch's import) about
     2 s more. Adding an alpha therefore reruns every controller's job, and what reads its cells."""
     input:
-        unpack(controller_inputs),
+        unpack(inputs("evaluate")),
     output:
-        cells=[cell_file("{controller}", alpha) for alpha in ALPHAS],
-        deployed=[deployed_file("{controller}", alpha) for alpha in ALPHAS],
+        **outputs("evaluate", "controller"),
     log:
-        f"{R}/logs/eval/{{controller}}.log",
+        L.log("eval", "{controller}"),
     benchmark:
-        f"{R}/benchmarks/eval/{{controller}}.tsv"
+        L.benchmark("eval", "{controller}")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        quantiles=lambda wc: quantiles_by_alpha(wc.controller),
-        cells=lambda wc: cells_by_alpha(wc.controller),
-        deployed=lambda wc: deployed_by_alpha(wc.controller),
         trials=config["evaluation"]["trials"],
         seed=config["evaluation"]["seed"],
         env=ENV,
@@ -54,13 +50,13 @@ rule evaluate_selection:
     """A member at one alpha on the selection stream: trials disjoint from the evaluation cells, on which
     Table 2 chooses each group's best member before it reports that member's evaluation cells."""
     input:
-        unpack(policy_inputs),
+        unpack(inputs("evaluate_selection")),
     output:
-        f"{R}/eval/selection/{{controller}}/alpha{{alpha}}.csv",
+        **outputs("evaluate_selection", "controller", "alpha"),
     log:
-        f"{R}/logs/eval/selection_{{controller}}_alpha{{alpha}}.log",
+        L.log("eval", "selection_{controller}_alpha{alpha}"),
     benchmark:
-        f"{R}/benchmarks/eval/selection_{{controller}}_alpha{{alpha}}.tsv"
+        L.benchmark("eval", "selection_{controller}_alpha{alpha}")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
@@ -78,18 +74,18 @@ rule evaluate_selection:
 rule eval_summary:
     """One row per cell with Wilson intervals."""
     input:
-        evaluation_cells(),
+        unpack(inputs("eval_summary")),
     output:
-        report(f"{R}/eval/summary.csv", category="Evaluation", caption="../report/summary.rst"),
+        summary=report(outputs("eval_summary")["summary"], category="Evaluation", caption="../report/summary.rst"),
     log:
-        f"{R}/logs/eval/summary.log",
+        L.log("eval", "summary"),
     benchmark:
-        f"{R}/benchmarks/eval/summary.tsv"
+        L.benchmark("eval", "summary")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        trials=TRIALS,
+        trials=PLAN.trials,
         code=library_code("hjcp.pipeline.jobs:summary_job"),
     script:
         "../scripts/summarize.py"

@@ -1,19 +1,17 @@
 # The results page: every table and figure that `all` builds, on one self-contained HTML page
-# (its inputs: page_tables and page_figures in common.smk).
+# (hjcp.pipeline.plan.Plan.page_tables and page_figures).
 
 
 rule results_page:
     """One HTML page with every table and figure of the run, its commit, its config and the machine."""
     input:
-        tables=page_tables,
-        figures=page_figures,
-        template="src/hjcp/templates/results.html.j2",  # not code, so no code digest sees it change
+        unpack(inputs("results_page")),
     output:
-        RESULTS_PAGE,
+        **outputs("results_page"),
     log:
-        f"{R}/logs/results_page.log",
+        L.log("page", "results_page"),
     benchmark:
-        f"{R}/benchmarks/results_page.tsv"
+        L.benchmark("page", "results_page")
     conda:
         "../envs/hjcp.yaml"
     threads: 1

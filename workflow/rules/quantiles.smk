@@ -1,18 +1,18 @@
 rule quantile:
     """q_hat(alpha) of one member at one alpha; one file per alpha so that a new alpha adds jobs only."""
     input:
-        f"{R}/calibration/seed{{seed}}.csv",
+        unpack(inputs("quantile")),
     output:
-        quantile_file("{seed}", "{alpha}"),
+        **outputs("quantile", "seed", "alpha"),
     log:
-        f"{R}/logs/quantiles/seed{{seed}}_alpha{{alpha}}.log",
+        L.log("quantiles", "seed{seed}_alpha{alpha}"),
     benchmark:
-        f"{R}/benchmarks/quantiles/seed{{seed}}_alpha{{alpha}}.tsv"
+        L.benchmark("quantiles", "seed{seed}_alpha{alpha}")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        alpha=lambda wc: float(wc.alpha),
+        alpha=lambda wildcards: float(wildcards.alpha),
         n_cal=config["calibration"]["n_cal"],
         code=library_code("hjcp.pipeline.jobs:quantile_job"),
     script:
@@ -22,13 +22,13 @@ rule quantile:
 rule quantiles:
     """All of one member's quantiles in one JSON file, with Lemma 1's coverage law."""
     input:
-        lambda wc: [quantile_file(wc.seed, a) for a in ALPHAS],
+        unpack(inputs("quantiles")),
     output:
-        f"{R}/quantiles/seed{{seed}}.json",
+        **outputs("quantiles", "seed"),
     log:
-        f"{R}/logs/quantiles/seed{{seed}}.log",
+        L.log("quantiles", "seed{seed}"),
     benchmark:
-        f"{R}/benchmarks/quantiles/seed{{seed}}.tsv"
+        L.benchmark("quantiles", "seed{seed}")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
@@ -42,21 +42,20 @@ rule ensemble_quantiles:
     """One ensemble's quantiles in a calibration mode other than the paper's, at one alpha (one file each,
     as for the members, so that a new alpha adds jobs only)."""
     input:
-        unpack(ensemble_quantile_inputs),
+        unpack(inputs("ensemble_quantiles")),
     output:
-        ensemble_quantile_file("{subset}", "{mode}", "{alpha}"),
+        **outputs("ensemble_quantiles", "subset", "mode", "alpha"),
     log:
-        f"{R}/logs/quantiles/ensemble{{subset}}_{{mode}}_alpha{{alpha}}.log",
+        L.log("quantiles", "ensemble{subset}_{mode}_alpha{alpha}"),
     benchmark:
-        f"{R}/benchmarks/quantiles/ensemble{{subset}}_{{mode}}_alpha{{alpha}}.tsv"
+        L.benchmark("quantiles", "ensemble{subset}_{mode}_alpha{alpha}")
     wildcard_constraints:
-        subset=SUBSET_PATTERN,
-        mode=SCORE_MODE_PATTERN,
+        **rule_patterns("ensemble_quantiles"),
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        seeds=lambda wc: list(parse_subset(wc.subset)),
+        seeds=lambda wildcards: PLAN.subset_seeds(wildcards.subset),
         n_cal=config["calibration"]["n_cal"],
         code=library_code("hjcp.pipeline.jobs:ensemble_quantiles_job"),
     script:
@@ -67,26 +66,20 @@ rule closed_loop_quantiles:
     """One member's or the full ensemble's quantiles in a mode calibrated by rollouts of the deployed filter
     (hjcp.safety.closed_loop), at every alpha: one job, so that torch and the members load once."""
     input:
-        unpack(rollout_quantile_inputs),
+        unpack(inputs("closed_loop_quantiles")),
     output:
-        [owner_quantile_file("{owner}_{mode}", alpha) for alpha in ALPHAS],
+        **outputs("closed_loop_quantiles", "owner", "mode"),
     log:
-        f"{R}/logs/quantiles/{{owner}}_{{mode}}.log",
+        L.log("quantiles", "{owner}_{mode}"),
     benchmark:
-        f"{R}/benchmarks/quantiles/{{owner}}_{{mode}}.tsv"
+        L.benchmark("quantiles", "{owner}_{mode}")
     wildcard_constraints:
-        owner=rf"member\d+|ensemble{SUBSET_PATTERN}",
-        mode=ROLLOUT_MODE_PATTERN,
+        **rule_patterns("closed_loop_quantiles"),
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        seeds=lambda wc: (
-            controller_seeds(wc.owner)
-            if wc.owner.startswith("member")
-            else list(parse_subset(wc.owner[len("ensemble") :]))
-        ),
-        outs=lambda wc: {float(a): owner_quantile_file(f"{wc.owner}_{wc.mode}", a) for a in ALPHAS},
+        seeds=lambda wildcards: PLAN.rollout_seeds(wildcards.owner),
         settings=config["deployment"],
         horizon=config["calibration"]["horizon"],
         n_cal=config["calibration"]["n_cal"],

@@ -3,29 +3,26 @@
 # filter on a fresh stream; for every member, and the full ensemble under every configured strategy and
 # calibration mode.
 
-STAGE_OUTPUTS += [f"{R}/tables/risk.{ext}" for ext in ("csv", "md")]
-
 
 rule risk:
     """Every policy's risk-controlled alpha and its certificate, one file each. One job: each policy's part
     takes a few seconds, about as long as a job's start."""
     input:
-        unpack(risk_inputs),
+        unpack(inputs("risk")),
     output:
-        [f"{R}/risk/{policy}.csv" for policy in RISK_POLICIES],
+        **outputs("risk"),
     log:
-        f"{R}/logs/risk/risk.log",
+        L.log("risk", "risk"),
     benchmark:
-        f"{R}/benchmarks/risk/risk.tsv"
+        L.benchmark("risk", "risk")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        plan=risk_plan,
         epsilon=config["risk"]["epsilon"],
         delta=config["risk"]["delta"],
         n_cert=config["risk"]["n_cert"],
-        trials=TRIALS,
+        trials=PLAN.trials,
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:risk_jobs"),
@@ -36,13 +33,13 @@ rule risk:
 rule risk_table:
     """Every policy's risk-controlled alpha in one table."""
     input:
-        [f"{R}/risk/{policy}.csv" for policy in RISK_POLICIES],
+        unpack(inputs("risk_table")),
     output:
-        report(multiext(f"{R}/tables/risk", ".csv", ".md"), category="Tables", caption="../report/risk.rst"),
+        table=report(outputs("risk_table")["table"], category="Tables", caption="../report/risk.rst"),
     log:
-        f"{R}/logs/tables/risk.log",
+        L.log("tables", "risk"),
     benchmark:
-        f"{R}/benchmarks/tables/risk.tsv"
+        L.benchmark("tables", "risk")
     conda:
         "../envs/hjcp.yaml"
     threads: 1

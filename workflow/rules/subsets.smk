@@ -1,42 +1,32 @@
 # Every ensemble of two or more members (26 for five seeds) at tables.alpha, in every calibration mode and
-# strategy, on the member cells' evaluation trials; set against each subset's mean and best member.
-
-if SUBSET_JOBS:
-    STAGE_OUTPUTS += [f"{R}/tables/subsets.{ext}" for ext in ("csv", "md")] + [
-        f"{R}/figures/subsets.{ext}" for ext in ("pdf", "png")
-    ]
+# strategy, on the member cells' evaluation trials; set against each subset's mean and best member. In `all`
+# unless subsets.all is false (hjcp.pipeline.plan.Plan.all_outputs).
 
 
 rule subset_cells:
     """Algorithm 2 for every subset of one size whose highest seed is ``last``; the ensembles that the evaluate
     stage has at tables.alpha are read from its cells, not run again."""
     input:
-        members=lambda wc: [member_file(s) for s in subset_job_seeds(wc)],
-        calibrations=lambda wc: [f"{R}/calibration/seed{s}.csv" for s in subset_job_seeds(wc)],
-        joint=lambda wc: list(subset_job_joints(wc).values()),
-        cells=lambda wc: list(subset_job_cells(wc).values()),
+        unpack(inputs("subset_cells")),
     output:
-        subset_job_file("{size}", "{last}"),
+        **outputs("subset_cells", "size", "last"),
     log:
-        f"{R}/logs/subsets/size{{size}}_last{{last}}.log",
+        L.log("subsets", "size{size}_last{last}"),
     benchmark:
-        f"{R}/benchmarks/subsets/size{{size}}_last{{last}}.tsv"
+        L.benchmark("subsets", "size{size}_last{last}")
     wildcard_constraints:
-        size=r"\d+",
-        last=r"\d+",
+        **rule_patterns("subset_cells"),
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        seeds=subset_job_seeds,
-        alpha=float(TABLE_ALPHA),
-        trials=TRIALS,
+        seeds=lambda wildcards: PLAN.subset_job_seeds(wildcards.last),
+        alpha=float(PLAN.table_alpha),
+        trials=PLAN.trials,
         evaluation_seed=config["evaluation"]["seed"],
-        strategies=TABLE_STRATEGIES,
-        modes=SCORE_MODES,
+        strategies=PLAN.table_strategies,
+        modes=PLAN.score_modes,
         n_joint=config["subsets"]["n_joint"],
-        joint_csvs=subset_job_joints,
-        cells=subset_job_cells,
         horizon=config["calibration"]["horizon"],
         n_cal=config["calibration"]["n_cal"],
         env=ENV,
@@ -49,23 +39,22 @@ rule subset_cells:
 rule subsets_table:
     """Every subset's ensemble against its members: the table and its figure."""
     input:
-        cells=[subset_job_file(n, last) for n, last in SUBSET_JOBS],
-        members=[cell_file(f"member{s}", TABLE_ALPHA) for s in SEEDS],
-        selection=[f"{R}/eval/selection/member{s}/alpha{TABLE_ALPHA}.csv" for s in SEEDS],
+        unpack(inputs("subsets_table")),
     output:
-        report(multiext(f"{R}/tables/subsets", ".csv", ".md"), category="Tables", caption="../report/subsets.rst"),
-        figure_files(f"{R}/figures/subsets", category="Figures", caption="../report/subsets.rst"),
+        table=report(outputs("subsets_table")["table"], category="Tables", caption="../report/subsets.rst"),
+        figure=reported_figure(outputs("subsets_table")["figure"], "subsets"),
     log:
-        f"{R}/logs/tables/subsets.log",
+        L.log("tables", "subsets"),
     benchmark:
-        f"{R}/benchmarks/tables/subsets.tsv"
+        L.benchmark("tables", "subsets")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
     params:
         max_violation=config["quality"]["max_violation"],
         margins=config["subsets"]["margins"],
-        trials=TRIALS,
+        trials=PLAN.trials,
+        caption=caption("subsets"),
         code=library_code("hjcp.pipeline.report_jobs:subsets_table_job"),
     script:
         "../scripts/subsets_table.py"

@@ -1,15 +1,14 @@
 rule train:
     """One ensemble member per seed: DDPG on the discounted HJ safety backup."""
     output:
-        member=f"{R}/members/seed{{seed}}.pt",
-        curve=f"{R}/members/seed{{seed}}.train.csv",
+        **outputs("train", "seed"),
     log:
-        f"{R}/logs/train/seed{{seed}}.log",
+        L.log("train", "seed{seed}"),
     benchmark:
-        f"{R}/benchmarks/train/seed{{seed}}.tsv"
+        L.benchmark("train", "seed{seed}")
     # Members gate every later stage, so a free core trains the next one before it does anything else; they
     # train in seed order, so that the subsets jobs without the highest seeds start while those train.
-    priority: train_priority
+    priority: lambda wildcards: PLAN.train_priority(wildcards.seed)
     conda:
         "../envs/hjcp.yaml"
     threads: 1

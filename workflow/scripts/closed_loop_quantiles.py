@@ -3,5 +3,5 @@ from hjcp.pipeline.jobs import job
 
 with job(snakemake, uses_torch=True):
     i, p = snakemake.input, snakemake.params
-    closed_loop_job(i.members, i.calibrations, (i.joint or [None])[0], p.outs, seeds=p.seeds, mode=snakemake.wildcards.mode,
+    closed_loop_job(i.members, i.calibrations, (i.joint or [None])[0], snakemake.output.quantiles, seeds=p.seeds, mode=snakemake.wildcards.mode,
                     settings=p.settings, horizon=p.horizon, n_cal=p.n_cal, env=p.env, device=p.device)

@@ -3,5 +3,5 @@ from hjcp.pipeline.report_jobs import deployment_table_job
 
 with job(snakemake):
     i, p = snakemake.input, snakemake.params
-    deployment_table_job(i.cells, i.coverage, stem(snakemake.output[0]), alpha=p.alpha, margins=p.margins,
+    deployment_table_job(i.cells, i.coverage, stem(snakemake.output.table[0]), alpha=p.alpha, margins=p.margins,
                          trials=p.trials)

@@ -2,5 +2,5 @@ from hjcp.pipeline.jobs import stem, job
 from hjcp.pipeline.report_jobs import certificate_figure_job
 
 with job(snakemake):
-    certificate_figure_job(snakemake.input[0], stem(snakemake.output[0]), policy=snakemake.params.policy,
+    certificate_figure_job(snakemake.input.certificate[0], stem(snakemake.output.figure[0]), policy=snakemake.params.policy,
                            n_cert=snakemake.params.n_cert)

@@ -1,4 +1,4 @@
 from hjcp.pipeline.jobs import job, quantiles_job
 
 with job(snakemake):
-    quantiles_job(list(snakemake.input), snakemake.output[0], seed=int(snakemake.wildcards.seed))
+    quantiles_job(snakemake.input.quantiles, snakemake.output.quantiles, seed=int(snakemake.wildcards.seed))

@@ -3,5 +3,5 @@ from hjcp.report.page import results_page_job
 
 with job(snakemake):
     p = snakemake.params
-    results_page_job(snakemake.input.tables, snakemake.input.figures, snakemake.output[0], config=snakemake.config,
+    results_page_job(snakemake.input.tables, snakemake.input.figures, snakemake.output.page, config=snakemake.config,
                      code=p.commit)

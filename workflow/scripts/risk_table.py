@@ -2,4 +2,4 @@ from hjcp.pipeline.jobs import job, stem
 from hjcp.pipeline.report_jobs import risk_table_job
 
 with job(snakemake):
-    risk_table_job(list(snakemake.input), stem(snakemake.output[0]))
+    risk_table_job(snakemake.input.risks, stem(snakemake.output.table[0]))

@@ -57,7 +57,8 @@ def _resolve(schema: dict) -> dict:
 
 
 def unknown_keys(config: dict) -> list[str]:
-    """One short line per key that the schema does not know: where it is, and the three nearest keys it does.
+    """One short line per key that the schema does not know: where it is, and the three nearest keys it does, or,
+    for a key that moved (a section's ``x-moved``), where it lives now.
 
     Checked before the schema's own validation, whose message for an unknown key quotes the whole section.
     """
@@ -77,6 +78,8 @@ def unknown_keys(config: dict) -> list[str]:
                 walk(value, known[key], path)
             elif isinstance(extra, dict):
                 walk(value, extra, path)
+            elif key in schema.get("x-moved", {}):
+                found.append(f"{path}: now {where}.{schema['x-moved'][key]}")
             elif extra is False:
                 near = difflib.get_close_matches(str(key), list(known), n=3, cutoff=0.0)
                 found.append(f"{path}: no such key in {where or 'the config'}; the nearest are "

@@ -93,7 +93,7 @@ def grid_values(env, members: dict) -> dict:
 
 @torch.inference_mode()
 def safe_set_slices(env, members: dict, grids: dict, points: int = 200) -> dict:
-    """What ``hjcp.report.figures.safe_sets`` draws, on a ``points x points`` grid of the training box, as numpy:
+    """What ``hjcp.report.figures.known_answer.safe_sets`` draws, on a ``points x points`` grid of the training box, as numpy:
     ``p`` and ``v`` (the axes), ``truth``, ``grid_value`` and each member's ``values`` (indexed ``[p, v]``)."""
     x = dense_grid(env, points)
     shape = (points, points)

@@ -1,4 +1,4 @@
-"""Controller names: the grammar by which a file name says what ran, and the labels of subsets and alphas.
+"""Controller names: the grammar by which a file name says what ran, its one formatter, and subset labels.
 
 * ``nominal``: pi_nom alone;
 * ``member3``: Algorithm 1 with the member of seed 3;
@@ -23,8 +23,9 @@ from dataclasses import dataclass
 from hjcp.safety.modes import MODES, PAPER_MODE, member_suffix_pattern, suffix, suffix_pattern
 from hjcp.safety.strategies import pattern as strategy_pattern
 
+SUBSET_PATTERN = r"\d+(?:(?:-|\+)\d+)*"  # a subset label: "1-5", "1+3+5"
 CONTROLLER_PATTERN = (rf"nominal|member\d+(?:_(?:{member_suffix_pattern()}))?"
-                      rf"|ensemble\d+(?:(?:-|\+)\d+)*_(?:{strategy_pattern()})(?:_(?:{suffix_pattern()}))?")
+                      rf"|ensemble{SUBSET_PATTERN}_(?:{strategy_pattern()})(?:_(?:{suffix_pattern()}))?")
 
 
 def _ensemble_name(name: str):
@@ -42,11 +43,7 @@ class ControllerSpec:
 
     @property
     def name(self) -> str:
-        if self.kind == "nominal":
-            return "nominal"
-        if self.kind == "member":
-            return f"member{self.members[0]}{suffix(self.mode)}"
-        return f"ensemble{subset_label(self.members)}_{self.configuration}"
+        return controller_name(self.kind, self.members, self.strategy, self.mode)
 
     @property
     def configuration(self) -> str:
@@ -63,8 +60,7 @@ class ControllerSpec:
         alpha: ``member3_closed_loop``, ``ensemble1-5_joint`` (an ensemble's serve every strategy)."""
         if self.mode == PAPER_MODE:
             raise ValueError(f"{self.name}: the paper's mode keeps one quantile file per member")
-        what = f"member{self.members[0]}" if self.kind == "member" else f"ensemble{self.members_label}"
-        return f"{what}_{self.mode}"
+        return owner_name(self.kind, self.members, self.mode)
 
     @property
     def quantiles_per_member(self) -> bool:
@@ -72,17 +68,75 @@ class ControllerSpec:
         return self.mode == PAPER_MODE
 
 
+NOMINAL_NAME = "nominal"
+
+
+def controller_name(kind: str, members: Sequence[int] = (), strategy: str = "", mode: str = PAPER_MODE) -> str:
+    """The one formatter of controller names, the inverse of ``parse_controller``: ``nominal``, ``member3``,
+    ``member3_closed_loop``, ``ensemble1-5_multiple``, ``ensemble1+3_single_joint``."""
+    if kind == "nominal":
+        return NOMINAL_NAME
+    members = tuple(members)
+    if kind == "member":  # its seed, or a Snakemake wildcard such as "{seed}"
+        if len(members) != 1:
+            raise ValueError(f"a member controller has one seed, got {list(members)}")
+        return f"member{members[0]}{suffix(mode)}"
+    if kind == "ensemble":
+        if not strategy:
+            raise ValueError("an ensemble controller names its strategy")
+        return f"ensemble{subset_label(members)}_{configuration(strategy, mode)}"
+    raise ValueError(f"controller kind {kind!r}: expected 'nominal', 'member' or 'ensemble'")
+
+
+def member_name(seed: int, mode: str = PAPER_MODE) -> str:
+    """``member3`` (Algorithm 1 with the member of seed 3), or ``member3_closed_loop`` in another mode."""
+    return controller_name("member", (seed,), mode=mode)
+
+
+def ensemble_name(members: Sequence[int], strategy: str, mode: str = PAPER_MODE) -> str:
+    """``ensemble1-5_multiple``, ``ensemble1-5_multiple_joint``: Algorithm 2 over ``members``."""
+    return controller_name("ensemble", members, strategy, mode)
+
+
+def owner_name(kind: str, members: Sequence[int] | str, mode: str | None = None) -> str:
+    """Whose quantiles a mode other than the paper's keeps in one file per alpha: ``member3_closed_loop``,
+    ``ensemble1-5_joint`` (an ensemble's serve every strategy). Without ``mode``: ``member3``, ``ensemble1-5``,
+    the owner as the closed-loop rule's wildcard names it."""
+    label = members if isinstance(members, str) else subset_label(members)  # a label, or a "{subset}" pattern
+    if kind not in ("member", "ensemble") or kind == "member" and not re.fullmatch(r"\d+", label):
+        raise ValueError(f"a quantile owner is one member or an ensemble, got {kind} {label}")
+    what = f"{kind}{label}"
+    return what if mode is None else f"{what}_{mode}"
+
+
+def parse_owner(owner: str) -> tuple[str, tuple[int, ...]]:
+    """``member3`` -> ``("member", (3,))``; ``ensemble1-5`` -> ``("ensemble", (1, 2, 3, 4, 5))``."""
+    member = re.fullmatch(r"member(\d+)", owner)
+    if member:
+        return "member", (int(member.group(1)),)
+    if owner.startswith("ensemble"):
+        return "ensemble", parse_subset(owner[len("ensemble"):])
+    raise ValueError(f"quantile owner {owner!r}: expected 'member<seed>' or 'ensemble<subset>'")
+
+
 def configuration(strategy: str, mode: str = PAPER_MODE) -> str:
     """The key of an ensemble configuration: the strategy, then the mode's suffix (none for the paper's)."""
     return f"{strategy}{suffix(mode)}"
 
 
+def parse_configuration(key: str) -> tuple[str, str]:
+    """``multiple_joint`` -> ``("multiple", "joint")``; ``multiple`` -> ``("multiple", "per_member")``: the
+    inverse of ``configuration``."""
+    for mode in sorted(MODES, key=lambda m: -len(suffix(m))):  # closed_loop_tested before closed_loop
+        if suffix(mode) and key.endswith(suffix(mode)):
+            return key[:-len(suffix(mode))], mode
+    return key, PAPER_MODE
+
+
 def configuration_label(key: str) -> str:
     """``multiple_joint`` -> ``multiple, joint``: a configuration key as tables and legends print it."""
-    for mode in MODES:
-        if suffix(mode) and key.endswith(suffix(mode)):
-            return f"{key[:-len(suffix(mode))]}, {mode}"
-    return key
+    strategy, mode = parse_configuration(key)
+    return strategy if mode == PAPER_MODE else f"{strategy}, {mode}"
 
 
 def subset_label(seeds: Sequence[int]) -> str:
@@ -112,7 +166,7 @@ def parse_subset(label: str | Sequence[int]) -> tuple[int, ...]:
 
 
 def parse_controller(name: str) -> ControllerSpec:
-    if name == "nominal":
+    if name == NOMINAL_NAME:
         return ControllerSpec("nominal")
     member = re.fullmatch(rf"member(?P<seed>\d+)(?:_(?P<mode>{member_suffix_pattern()}))?", name)
     if member:
@@ -124,8 +178,3 @@ def parse_controller(name: str) -> ControllerSpec:
     raise ValueError(f"controller {name!r}: expected 'nominal', 'member<seed>', 'member<seed>_<mode>', "
                      f"'ensemble<subset>_<strategy>' or "
                      f"'ensemble<subset>_<strategy>_<mode>' (modes: {suffix_pattern().replace('|', ', ')})")
-
-
-def alpha_label(alpha: float) -> str:
-    """The canonical text of an alpha in file names and tables: ``0.06``, ``0.1``."""
-    return repr(float(alpha))

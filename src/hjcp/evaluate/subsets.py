@@ -166,7 +166,7 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
     rates read from the evaluation cells) and the paired non-inferiority tests against that member."""
     from hjcp.core.inference import holm, noninferiority_p_value
     from hjcp.evaluate.cells import summarize
-    from hjcp.evaluate.names import parse_subset
+    from hjcp.evaluate.names import member_name, parse_subset
     from hjcp.evaluate.quality import best_member
 
     margins = {**MARGINS, **(margins or {})}
@@ -175,7 +175,7 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
     chosen_on = summarize(selection_cells).set_index("controller")
     out = []
     for r in ensembles.itertuples(index=False):
-        names = [f"member{s}" for s in parse_subset(r.subset)]
+        names = [member_name(s) for s in parse_subset(r.subset)]
         best = members[best_member(chosen_on.loc[names].reset_index(), max_violation)]
         trials = per_trial[best.controller]
         if len(trials) != r.trials or list(trials.trial) != list(range(int(r.trials))):

@@ -21,6 +21,7 @@ from hjcp.pipeline.arguments import seed as seed_number
 from hjcp.core.paper import PAPER_ALPHA
 from hjcp.core.rollout import simulate
 from hjcp.core.seeding import stream
+from hjcp.evaluate.names import member_name
 from hjcp.evaluate.quality import CURVE_ALPHAS, MAX_VIOLATION
 from hjcp.lab.bench import highway_recipe
 from hjcp.safety.filters import EnsembleFilter
@@ -187,7 +188,7 @@ def probe_failures(args) -> None:
         print(f"Algorithm 2's two choices apart, alpha {args.alpha:g}, {args.trials} trials (95% Wilson intervals); "
               "'any' and 'argmax' are the paper's multiple")
         def name(j, paper):
-            return paper if j is None else f"member{seeds[j]}"
+            return paper if j is None else member_name(seeds[j])
 
         for row in decompose(env, members, qs, x0):
             lo, hi = wilson_interval(row["violated"], row["trials"])
@@ -199,7 +200,7 @@ def probe_failures(args) -> None:
     alone = [EnsembleFilter([m], [q], env=env) for m, q in zip(members, qs)]
     for strategy in args.strategies:
         d = diagnose(env, EnsembleFilter(members, qs, strategy, env=env), alone, x0, args.window)
-        by_seed = ", ".join(f"member{seeds[j]} {d.releases.get(j, 0)}" for j in range(len(seeds)))
+        by_seed = ", ".join(f"{member_name(seeds[j])} {d.releases.get(j, 0)}" for j in range(len(seeds)))
         print(f"{strategy}: {d.trials} of {args.trials} trials fail under the ensemble while every member alone "
               f"passes; in their last {d.window} steps pi_nom was released {d.released_steps} times, by {by_seed}; "
               f"{d.switches} policy switches and {d.member_changes} changes of the active member over those trials; "

@@ -11,6 +11,59 @@ from hjcp.core.paper import PAPER_ALPHA
 # Fields set by the job that runs the training, not by the config's `train:` section.
 RUNTIME_FIELDS = ("threads", "device")
 
+# A config's `validation:` section of a recipe (how checkpoints are validated and chosen), key by key, and the
+# DDPGConfig field that each key sets. `alphas` applies to the curve rule only; `alpha` and `threshold` (one of
+# the two) to the success rule only: `threshold` validates at that fixed q, with no calibration (eval_alpha None).
+VALIDATION_FIELDS = {"rule": "select_by", "alphas": "eval_alphas", "alpha": "eval_alpha",
+                     "threshold": "eval_threshold", "every": "eval_every", "trials": "eval_trials",
+                     "calibration": "eval_calibration", "after": "select_after"}
+_RULE_KEYS = {"curve": ("alphas",), "success": ("alpha", "threshold")}
+
+
+def recipe_fields(recipe: dict, where: str = "train") -> dict:
+    """A config recipe (``train:`` or ``recipes.<system>``, with its ``validation:`` section) as DDPGConfig's
+    fields, the form a checkpoint stores: each validation key becomes its field (``VALIDATION_FIELDS``), and a
+    key the recipe leaves out stays out. A key of the other rule than the recipe's is an error naming it, unless
+    it is null (how a config laid over another clears it)."""
+    fields = {k: v for k, v in recipe.items() if k != "validation"}
+    section = dict(recipe.get("validation") or {})
+    unknown = sorted(set(section) - set(VALIDATION_FIELDS))
+    if unknown:
+        raise ValueError(f"{where}.validation: unknown keys {unknown}; its keys are {sorted(VALIDATION_FIELDS)}")
+    rule = section.get("rule", DDPGConfig.__dataclass_fields__["select_by"].default)
+    for other, keys in _RULE_KEYS.items():
+        for key in keys:
+            if other != rule and section.get(key) is not None:
+                raise ValueError(f"{where}.validation.{key} applies to the {other} rule only, and the rule here is "
+                                 f"{rule!r}: set {key}: null, or rule: {other}")
+    if section.get("alpha") is not None and section.get("threshold") is not None:
+        raise ValueError(f"{where}.validation: alpha and threshold are both set; the success rule validates at "
+                         "q_hat(alpha), or at the fixed q = threshold without calibration: set one of them")
+    for key, value in section.items():
+        if key == "alphas" and rule != "curve" or value is None and key != "alphas":
+            continue  # the other rule's key, or a key cleared by a config laid over another: the default stands
+        fields[VALIDATION_FIELDS[key]] = value
+    if section.get("threshold") is not None:
+        fields["eval_alpha"] = None  # a fixed threshold: the validation filter is not calibrated
+    return fields
+
+
+def recipe_section(fields: dict) -> dict:
+    """DDPGConfig's fields as a config recipe, the inverse of ``recipe_fields`` where the fields are a whole
+    DDPGConfig's: the validation fields that its rule reads gathered into ``validation``."""
+    out = {k: v for k, v in fields.items() if k not in VALIDATION_FIELDS.values()}
+    rule = fields["select_by"]
+    section = {"rule": rule}
+    for key in ("every", "trials", "calibration", "after"):
+        section[key] = fields[VALIDATION_FIELDS[key]]
+    if rule == "curve":
+        section["alphas"] = fields["eval_alphas"]
+    elif fields["eval_alpha"] is None:
+        section["threshold"] = fields["eval_threshold"]
+    else:
+        section["alpha"] = fields["eval_alpha"]
+    return {**out, "validation": section}
+
 
 @dataclass
 class DDPGConfig:
@@ -93,8 +146,8 @@ class DDPGConfig:
 
         if not isinstance(self.threads, int) or isinstance(self.threads, bool) or self.threads < 1:
             raise ValueError(f"train.threads must be a positive integer, got {self.threads!r}")
-        check_section("train", {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                                if f.name not in RUNTIME_FIELDS})
+        check_section("train", recipe_section({f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                                               if f.name not in RUNTIME_FIELDS}))
         if self.wide_reset_fraction and self.hard_reset_fraction:
             raise ValueError("train.wide_reset_fraction and train.hard_reset_fraction are both set; training "
                              "resets draw from one training box, so set one of them to 0")

@@ -49,7 +49,8 @@ def config_problems(config: dict) -> list[str]:
     subsets and policies name but ``seeds`` lacks.
     """
     from hjcp.safety.modes import MODES, config_problems as mode_problems
-    from hjcp.evaluate.names import alpha_label, parse_controller, parse_subset
+    from hjcp.core.layout import alpha_label
+    from hjcp.evaluate.names import parse_controller, parse_subset
     from hjcp.safety.strategies import config_problems as strategy_problems
     from hjcp.systems import SYSTEMS, check_options
 

@@ -14,12 +14,12 @@ import pandas as pd
 
 from hjcp.artifacts import (artifact_error, read_ensemble_quantiles, read_joint_residuals, read_scores, read_table,
                             write_csv, write_json)
-from hjcp.pipeline.declared import check_declared, same_alphas as _same_alphas
+from hjcp.core.layout import by_alpha, one_by_alpha, parse_path, same_alphas
 
 
 def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_csv, outs, *, seeds, settings: dict,
                     mode: str = "closed_loop", horizon=None, n_cal=None, env: dict, device: str) -> None:
-    """One member's or the ensemble's closed-loop quantiles at every alpha of ``outs`` (alpha -> its file)."""
+    """One member's or the ensemble's closed-loop quantiles at the alpha of each file of ``outs``."""
     from hjcp.core.device import resolve_device
     from hjcp.learn.member import load_member
     from hjcp.safety.closed_loop import ClosedLoopSettings, closed_loop_quantiles
@@ -27,6 +27,7 @@ def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_c
     from hjcp.systems import make_env
 
     device = resolve_device(device)
+    outs = one_by_alpha(outs)
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = read_scores(calibrations[0], n_cal) if len(seeds) == 1 else None
     joint = joint_calibration(read_joint_residuals(joint_csv, seeds)["calibration"]) if len(seeds) > 1 else None
@@ -38,13 +39,15 @@ def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_c
 
 
 def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
-                       deployed, outs, *, seeds, strategies, modes=None, n_cal=None, env: dict, device: str,
-                       stored=None, horizon=None, paper_rows: bool = True, declared=None) -> None:
-    """The coverage audit at every alpha of ``outs`` (alpha -> its output file; ``hjcp.evaluate.coverage.audit``):
-    members, and the full ensemble in every mode. ``deployed`` maps each alpha to policy -> the (b) states that
-    the policy's evaluate job wrote, for every policy of ``hjcp.evaluate.coverage.audit_policies``, and
-    ``stored`` each alpha to policy -> the quantile file of a mode calibrated by rollouts. One ``SafeReturns``
-    serves every alpha, so each member's V* of a state is computed once."""
+                       deployed: Sequence[str], outs: Sequence[str], *, seeds, strategies, modes=None, n_cal=None,
+                       env: dict, device: str, stored: Sequence[str] = (), horizon=None,
+                       paper_rows: bool = True) -> None:
+    """The coverage audit at the alpha of each file of ``outs`` (``hjcp.evaluate.coverage.audit``): members, and
+    the full ensemble in every mode. ``deployed`` holds the (b) states that each policy's evaluate job wrote at
+    each alpha, for every policy of ``hjcp.evaluate.coverage.audit_policies``, and ``stored`` the quantile files
+    of the modes calibrated by rollouts; whose and at which alpha each file is comes from its name (the results
+    layout, ``hjcp.core.layout``). One ``SafeReturns`` serves every alpha, so each member's V* of a state is
+    computed once."""
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.coverage import SafeReturns, audit, audit_policies, deployment_columns, deployment_from_frame
     from hjcp.safety.modes import joint_calibration
@@ -54,15 +57,12 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     device = resolve_device(device)
     environment = make_env(env)
     policies = audit_policies(seeds, strategies, modes, paper_rows)
-    alphas = _same_alphas("the coverage audit", outs=outs, deployed=deployed)
+    outs, deployed, stored = one_by_alpha(outs), by_alpha(deployed, "controller"), by_alpha(stored, "owner")
+    alphas = same_alphas("the coverage audit", outs=outs, deployed=deployed)
     missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas}
     missing = {a: names for a, names in missing.items() if names}
     if missing:
         raise ValueError(f"the coverage audit has no deployment states of {missing} (alpha -> policies)")
-    stored = stored or {}
-    check_declared([*members, *calibrations, *fresh, joint_csv, *outs.values(),
-                    *(deployed[a][p] for a in alphas for p in policies),
-                    *(f for a in stored for f in stored[a].values())], declared, "the coverage audit")
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
     fresh_scores = {int(s): read_scores(p, rule="calibrate") for s, p in zip(seeds, fresh)}
@@ -101,12 +101,13 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
 
 def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, size: int, last: int,
                      alpha: float, trials: int, evaluation_seed: int, strategies, n_joint: int, modes=None,
-                     n_cal=None, env: dict, device: str, joint_csvs=None, horizon=None, cells=None) -> None:
+                     n_cal=None, env: dict, device: str, joint_csvs: Sequence[str] = (), horizon=None,
+                     cells: Sequence[str] = ()) -> None:
     """Algorithm 2 for every subset of ``size`` of the members ``seeds`` whose highest seed is ``last``
     (``hjcp.evaluate.subsets.subsets_of_job``), in every mode and strategy, on the evaluation trials.
-    ``joint_csvs`` maps a subset's label to the joint residuals it already has (the full ensemble's), so that
-    it is calibrated jointly on the same states here as everywhere else in the run. ``cells`` maps a
-    controller to the evaluate stage's cell at ``alpha``: those ensembles are read, not run again."""
+    ``joint_csvs`` are the joint residuals the run already has for a subset (the full ensemble's), so that it
+    is calibrated jointly on the same states here as everywhere else in the run; ``cells`` are the evaluate
+    stage's cells at ``alpha`` of some of these ensembles, which are read, not run again."""
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.names import parse_subset
     from hjcp.safety.modes import MODES, joint_calibration
@@ -115,26 +116,25 @@ def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_cs
     from hjcp.evaluate.subsets import evaluate_subsets, known_outcomes, subsets_of_job
     from hjcp.systems import make_env
 
+    cells = {parse_path(p).fields["controller"]: p for p in cells}
     device = resolve_device(device)
     environment = make_env(env)
     loaded = {int(s): load_member(p, device) for s, p in zip(seeds, members)}
     scores = {int(s): read_scores(p, n_cal) for s, p in zip(seeds, calibrations)}
     chosen = subsets_of_job(seeds, size, last)
     joints = {}
-    for label, path in (joint_csvs or {}).items():
-        subset = parse_subset(label)
+    for path in joint_csvs:
+        subset = parse_subset(parse_path(path).fields["subset"])
         joints[subset] = joint_calibration(read_joint_residuals(path, subset)["calibration"])
     x0 = TrialSet.evaluation(evaluation_seed, trials).initial_states(environment, device)
     known = known_outcomes({c: read_table(p, ("trial", "alpha", "violated", "success"), "evaluate")
-                            for c, p in (cells or {}).items()}, alpha, trials)
+                            for c, p in cells.items()}, alpha, trials)
     table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
                              modes=list(modes or MODES), n_joint=n_joint, joints=joints, horizon=horizon,
                              known=known)
-    print(f"read {len(known)} cells from the evaluate stage: {', '.join(sorted(cells or {}))}")
+    print(f"read {len(known)} cells from the evaluate stage: {', '.join(sorted(cells))}")
     write_csv(out_csv, table)
     print(table.round(4).to_string(index=False))
-
-
 
 
 def draw_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv, *, seeds, draws, alpha: float,

@@ -17,8 +17,8 @@ import pandas as pd
 from hjcp.artifacts import (read_cells, read_certificate, read_joint_residuals,
                             read_quantile, read_scores, write_csv, write_csv_markdown, write_json)
 from hjcp.core.device import pin_torch
+from hjcp.core.layout import by_alpha, one_by_alpha, parse_path, same_alphas
 from hjcp.core.progress import Progress
-from hjcp.pipeline.declared import check_declared, same_alphas as _same_alphas
 
 
 @contextlib.contextmanager
@@ -81,7 +81,7 @@ def quantile_job(calibration_csv, out_json, *, seed: int, alpha: float, n_cal: i
 def quantiles_job(inputs: Sequence[str], out_json, *, seed: int) -> None:
     """Gather one member's per-alpha quantiles, adding Lemma 1's Beta law of the conditional coverage."""
     from hjcp.artifacts import quantile_entry
-    from hjcp.evaluate.names import alpha_label
+    from hjcp.core.layout import alpha_label
 
     quantiles = {}
     for path in inputs:
@@ -142,18 +142,19 @@ def _write_cell(out_csv, controller, alpha, frame) -> None:
           f"successes, {int(frame.timed_out.sum())} timeouts in {len(frame)} trials")
 
 
-def evaluate_controller_job(controller, members, quantiles, cells, *, trials, seed, env, device, deployed=None,
-                            declared=None) -> None:
-    """One controller's cells at every alpha: ``quantiles`` maps each alpha to its quantile files (as
-    ``evaluate_job`` takes them at one alpha), ``cells`` each alpha to its output cell, and ``deployed`` (if
-    given) each alpha to the file of that cell's coverage (b) states (``hjcp.evaluate.cells.run_cells``)."""
+def evaluate_controller_job(controller, members, quantiles, cells, *, trials, seed, env, device,
+                            deployed=None) -> None:
+    """One controller's cells at every alpha (``hjcp.evaluate.cells.run_cells``), from the files the workflow
+    declares: its members, its quantile files at every alpha, its output cell at every alpha and, if given,
+    the file of each cell's coverage (b) states. Which alpha a file is at is read from its name (the results
+    layout, ``hjcp.core.layout``)."""
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.cells import run_cells
     from hjcp.evaluate.trials import TrialSet
 
-    alphas = _same_alphas(controller, quantiles=quantiles, cells=cells, deployed=deployed)
-    check_declared([*members, *(q for qs in quantiles.values() for q in qs), *cells.values(),
-                    *(deployed or {}).values()], declared, f"evaluate {controller}")
+    quantiles, cells = by_alpha(quantiles), one_by_alpha(cells)
+    deployed = None if deployed is None else one_by_alpha(deployed)
+    alphas = same_alphas(controller, quantiles=quantiles, cells=cells, deployed=deployed)
     sources = {alpha: _quantile_source(controller, quantiles[alpha]) for alpha in alphas}
     items = run_cells(controller, _seeded(controller, members), sources, trials=TrialSet.evaluation(seed, trials),
                       env_options=env, device=resolve_device(device), deployed=deployed is not None)
@@ -189,12 +190,13 @@ def certify_summary_job(inputs: Sequence[str], out_csv, *, n_cert: Sequence[int]
 def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], nominal_cell, out_stem,
                      figure_stem, *, seeds, alpha, n_cal, horizon, trials, evaluation_seed, env, device) -> None:
     """The members against their system's known answer (``hjcp.evaluate.known_answer``): csv and md at ``out_stem``,
-    and the safe sets' figure (``hjcp.report.figures.safe_sets``) at ``figure_stem``, from the same grid values;
+    and the safe sets' figure (``hjcp.report.figures.known_answer.safe_sets``) at ``figure_stem``, from the same grid values;
     ``n_cal`` calibration states, their V* rolled out over ``horizon`` steps, stand behind each quantile."""
-    from hjcp.report import figures
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.known_answer import grid_values, report, report_markdown, safe_set_slices
     from hjcp.learn.member import load_member
+    from hjcp.report.figures.base import save
+    from hjcp.report.figures.known_answer import safe_sets
     from hjcp.systems import make_env
 
     device = resolve_device(device)
@@ -211,8 +213,8 @@ def known_answer_job(members: Sequence[str], quantiles: Sequence[str], cells: Se
     slices = safe_set_slices(environment, loaded, grids)
     ious = dict(zip(table.member, table.iou_true))
     members_drawn = {s: (value, qs[s], ious[s]) for s, value in slices["values"].items()}
-    figures.save(figures.safe_sets(slices["p"], slices["v"], slices["truth"], slices["grid_value"], members_drawn,
-                                   alpha), figure_stem)
+    save(safe_sets(slices["p"], slices["v"], slices["truth"], slices["grid_value"], members_drawn, alpha),
+         figure_stem)
 
 
 # -- coverage audit ------------------------------------------------------------------------------
@@ -266,7 +268,7 @@ def risk_job(controller: str, members: Sequence[str], quantiles, cells, out_csv,
     from hjcp.systems import make_env
 
     spec = parse_controller(controller)
-    alphas = _same_alphas(controller, cells=cells, quantiles=quantiles)
+    alphas = same_alphas(controller, cells=cells, quantiles=quantiles)
     device = resolve_device(device)
 
     def controller_at(alpha):  # called once, at the chosen alpha
@@ -279,18 +281,30 @@ def risk_job(controller: str, members: Sequence[str], quantiles, cells, out_csv,
     print(row)
 
 
-def risk_jobs(plan: dict, outs: Sequence[str], *, inputs: Sequence[str] | None = None, **options) -> None:
-    """``risk_job`` for each policy of ``plan`` (policy -> its ``members``, ``quantiles`` and ``cells``), written
-    to ``outs`` in the plan's order. With ``inputs``, the files the job declares: each planned file must be one,
-    so that no file is read that the workflow does not track."""
-    outs = list(outs)
-    if len(outs) != len(plan):
-        raise ValueError(f"risk control plans {len(plan)} policies ({', '.join(plan)}) but writes {len(outs)} files")
-    check_declared([p for entry in plan.values()
-                    for p in [*entry["members"], *entry["cells"].values(), *(q for qs in entry["quantiles"].values()
-                                                                           for q in qs)]], inputs, "risk control")
-    for (policy, entry), out_csv in zip(plan.items(), outs):
-        risk_job(policy, entry["members"], entry["quantiles"], entry["cells"], out_csv, **options)
+def risk_jobs(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], outs: Sequence[str],
+              **options) -> None:
+    """``risk_job`` for each policy whose output (``risk/<policy>.csv``) is among ``outs``, in their order, from
+    the files the workflow declares once each: every policy's members, quantile files and evaluation cells.
+    Whose and at which alpha each file is comes from its name (the results layout, ``hjcp.core.layout``)."""
+    from hjcp.evaluate.names import parse_controller
+
+    member_of = {parse_path(p).fields["seed"]: p for p in members}
+    cells_of = by_alpha(cells, "controller")
+    quantile_of = {}
+    for path in quantiles:
+        found = parse_path(path)
+        quantile_of[(found.fields.get("seed", found.fields.get("owner")), found.fields["alpha"])] = path
+    for out_csv in outs:
+        policy = parse_path(out_csv).fields["policy"]
+        spec = parse_controller(policy)
+        owners = spec.members if spec.quantiles_per_member else [spec.quantile_owner]
+        policy_cells = {a: by_policy[policy] for a, by_policy in cells_of.items() if policy in by_policy}
+        try:
+            policy_quantiles = {a: [quantile_of[(o, a)] for o in owners] for a in policy_cells}
+            policy_members = [member_of[s] for s in spec.members]
+        except KeyError as missing:
+            raise ValueError(f"risk control of {policy}: no declared file of {missing.args[0]}") from None
+        risk_job(policy, policy_members, policy_quantiles, policy_cells, out_csv, **options)
 
 
 def stem(path: str) -> str:

@@ -60,9 +60,10 @@ SUBSET_COLUMNS = ("subset", "size", "mode", "strategy", "alpha", "trials", "viol
 def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], selection_cells: Sequence[str], out_stem,
                       figure_stem, *, max_violation: float, margins=None, trials=None) -> None:
     """All subsets against their members (csv, md) and the figure."""
-    from hjcp.report import figures
     from hjcp.evaluate.names import parse_subset
     from hjcp.evaluate.subsets import compare, summary_markdown
+    from hjcp.report.figures.audits import subsets
+    from hjcp.report.figures.base import save
 
     ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "subset_cells", dtype={"violated_trials": str,
                                                                                 "success_trials": str})
@@ -78,7 +79,7 @@ def subsets_table_job(inputs: Sequence[str], member_cells: Sequence[str], select
                     margins)
     markdown = summary_markdown(table)
     write_csv_markdown(out_stem, table, markdown)
-    figures.save(figures.subsets(table), figure_stem)
+    save(subsets(table), figure_stem)
     print(markdown)
 
 
@@ -88,7 +89,8 @@ def draws_table_job(inputs: Sequence[str], member_cells: Sequence[str], selectio
     """Every draw against its best member (``draws_csv``), the summary over draws (csv, md) and its figure."""
     from hjcp.evaluate.draws import across_draws, draws_markdown
     from hjcp.evaluate.subsets import MARGINS, compare
-    from hjcp.report import figures
+    from hjcp.report.figures.audits import draws
+    from hjcp.report.figures.base import save
 
     margins = {**MARGINS, **(margins or {})}
     ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "draw_cells", dtype={"violated_trials": str,
@@ -100,7 +102,7 @@ def draws_table_job(inputs: Sequence[str], member_cells: Sequence[str], selectio
     summary = across_draws(table, margins, seed)
     markdown = draws_markdown(summary, table, margins, pool)
     write_csv_markdown(out_stem, summary, markdown)
-    figures.save(figures.draws(table, margins), figure_stem)
+    save(draws(table, margins), figure_stem)
     print(markdown)
 
 
@@ -127,26 +129,33 @@ def table2_job(cells: Sequence[str], selection: Sequence[str], out_stem, *, subs
     print(table2_markdown(t))
 
 
-def cell_figure_job(cells: Sequence[str], out_stem, *, draw: str, args: dict, trials=None) -> None:
-    """A figure of ``hjcp.report.figures.CELL_FIGURES``: ``draw``'s function on the summary of ``cells``."""
+def cell_figure_job(cells: Sequence[str], out_stem, *, figure: str, args: dict, trials=None) -> None:
+    """A figure drawn from evaluation cells (``hjcp.report.figures.cell_figures``): its drawing function on the
+    summary of ``cells``, with ``args``."""
     from hjcp.evaluate.cells import summarize
-    from hjcp.report import figures
+    from hjcp.report.figures import cell_figures, drawing
+    from hjcp.report.figures.base import save
 
-    figures.save(figures.cell_figure(draw)(summarize(read_cells(cells, trials)), **args), out_stem)
+    if figure not in cell_figures():
+        raise ValueError(f"{figure!r} is not a figure drawn from evaluation cells; those are {cell_figures()}")
+    save(drawing(figure)(summarize(read_cells(cells, trials)), **args), out_stem)
 
 
 def certificate_figure_job(cert_csv, out_stem, *, policy, n_cert=None) -> None:
-    from hjcp.report import figures
+    from hjcp.report.figures.audits import certificate
+    from hjcp.report.figures.base import save
 
-    figures.save(figures.certificate(read_certificate(cert_csv, n_cert), policy), out_stem)
+    save(certificate(read_certificate(cert_csv, n_cert), policy), out_stem)
 
 
 def environment_figure_job(members: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha,
                            strategy, env, figure_seed, device) -> None:
     """Fig. 4 on the first sampled initial state where pi_nom fails (the case a filter is for)."""
-    from hjcp.report import figures
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.names import subset_label
+    from hjcp.evaluate.scene import scene_runs
+    from hjcp.report.figures.base import save
+    from hjcp.report.figures.scene import environment
     from hjcp.safety.filters import EnsembleFilter
     from hjcp.learn.member import load_member
     from hjcp.core.nominal import NominalController
@@ -154,14 +163,13 @@ def environment_figure_job(members: Sequence[str], quantiles: Sequence[str], out
     from hjcp.systems import make_env
 
     device = resolve_device(device)
-    environment = make_env(env)
+    system = make_env(env)
     loaded = [load_member(p, device) for p in members]
-    filt = EnsembleFilter(loaded, [read_quantile(p, alpha) for p in quantiles], strategy, env=environment)
-    candidates = environment.sample_initial(256, generator=stream("figure", figure_seed, device=device))
-    x0, runs = figures.scene_runs(environment, {r"$\pi^{nom}$ only": NominalController(environment),
-                                                f"ensemble {subset_label(seeds)} ({strategy}), α={alpha:g}": filt},
-                                  candidates)
-    figures.save(figures.environment(x0, runs, environment.road, environment.goal_y), out_stem)
+    filt = EnsembleFilter(loaded, [read_quantile(p, alpha) for p in quantiles], strategy, env=system)
+    candidates = system.sample_initial(256, generator=stream("figure", figure_seed, device=device))
+    x0, runs = scene_runs(system, {r"$\pi^{nom}$ only": NominalController(system),
+                                   f"ensemble {subset_label(seeds)} ({strategy}), α={alpha:g}": filt}, candidates)
+    save(environment(x0, runs, system.road, system.goal_y), out_stem)
 
 
 def value_slice_job(members: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, env,
@@ -176,7 +184,8 @@ def value_slice_job(members: Sequence[str], quantiles: Sequence[str], out_stem, 
     from hjcp.core.seeding import stream
     from hjcp.evaluate.value_slice import value_slice
     from hjcp.learn.member import load_member
-    from hjcp.report import figures
+    from hjcp.report.figures.base import save
+    from hjcp.report.figures.scene import value_slice as draw_value_slice
     from hjcp.systems import make_env
 
     device = resolve_device(device)
@@ -188,7 +197,7 @@ def value_slice_job(members: Sequence[str], quantiles: Sequence[str], out_stem, 
     road = environment.road
     data = value_slice(environment, loaded, q_hat, scene, x_values=np.linspace(road[0], road[1], grid[0]),
                        y_values=np.linspace(0.0, 16.0, grid[1]), horizon=horizon)
-    figures.save(figures.value_slice(data, road, environment.goal_y), out_stem)
+    save(draw_value_slice(data, road, environment.goal_y), out_stem)
     for i, s in enumerate(data.seeds):
         released = (data.released[i] > 0) & (data.margin > 0)
         unsafe_release = released & (data.rollout[i] <= 0)
@@ -198,21 +207,23 @@ def value_slice_job(members: Sequence[str], quantiles: Sequence[str], out_stem, 
 
 def member_figures_job(member_path, history_csv, calibration_csv, quantiles_json, training_stem, scores_stem,
                        *, seed) -> None:
-    from hjcp.report import figures
     from hjcp.learn.member import read_checkpoint
+    from hjcp.report.figures.base import save
+    from hjcp.report.figures.members import score_histogram, training_curves
 
     checkpoint = read_checkpoint(member_path)
     history = read_table(history_csv, ("update", "critic_loss", "val_violation"), "train")
-    figures.save(figures.training_curves(history, int(checkpoint["selected_update"]), seed,
-                                         checkpoint.get("training_stop")), training_stem)
+    save(training_curves(history, int(checkpoint["selected_update"]), seed, checkpoint.get("training_stop")),
+         training_stem)
     record = json.loads(Path(quantiles_json).read_text())
     qs = {a: float(v["q_hat"]) for a, v in record["quantiles"].items()}
     scores = read_scores(calibration_csv)
-    figures.save(figures.score_histogram(scores, qs, seed), scores_stem)
+    save(score_histogram(scores, qs, seed), scores_stem)
 
 
 def validity_figure_job(summary_csv, out_stem) -> None:
-    from hjcp.report import figures
     from hjcp.evaluate.coverage import AUDIT_COLUMNS
+    from hjcp.report.figures.audits import coverage_validity
+    from hjcp.report.figures.base import save
 
-    figures.save(figures.coverage_validity(read_table(summary_csv, AUDIT_COLUMNS, "coverage_summary")), out_stem)
+    save(coverage_validity(read_table(summary_csv, AUDIT_COLUMNS, "coverage_summary")), out_stem)

@@ -73,7 +73,8 @@ def _curve(env: Env, cfg: DDPGConfig, seed: int, *, alphas, max_violation):
     return validate, best_quality
 
 
-# ``train.select_by``: a validate step and its checkpoint ranking. A new rule is one entry here (and the schema's enum).
+# ``validation.rule`` (``DDPGConfig.select_by``): a validate step and its checkpoint ranking. A new rule is one entry here
+# (and the enum of the schema's ``train.validation.rule``).
 SELECTORS = {"success": _success, "curve": _curve}
 
 
@@ -126,7 +127,7 @@ def train_member(
     log=None,
 ) -> dict:
     """Train the member ``seed`` and write ``out`` (the checkpoint) and ``csv`` (the training log);
-    ``selection`` is the config's ``checkpoint_selection`` (the alpha curve that ``select_by: curve`` judges).
+    ``selection`` is the config's ``checkpoint_selection`` (the alpha curve that the curve rule judges).
 
     Returns the timing: ``{"wall_s", "updates_per_s", "selected_update"}``;
     timings go to the log, not into the checkpoint, so that the same seed and

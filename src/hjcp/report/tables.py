@@ -11,7 +11,8 @@ import jinja2
 import numpy as np
 import pandas as pd
 
-from hjcp.evaluate.names import configuration_label, parse_controller, subset_label
+from hjcp.evaluate.names import (configuration_label, ensemble_name, member_name, parse_configuration, parse_controller,
+                                 subset_label)
 from hjcp.evaluate.cells import summarize
 from hjcp.core.files import atomic_write
 from hjcp.core.paper import PAPER_TRIALS, TABLE1, TABLE2
@@ -54,9 +55,9 @@ def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[
     """
     summary, compare = _cell_rows(cells), paper
     full = subset_label(seeds)
-    order = [(f"member{s}", f"{s}", f"member{s}") for s in seeds]
-    order += [(f"ensemble{full}_{c}", f"ensemble {full} {configuration_label(c)}", f"ensemble_{c}")
-              for c in configurations]
+    order = [(member_name(s), f"{s}", member_name(s)) for s in seeds]
+    order += [(ensemble_name(seeds, *parse_configuration(c)), f"ensemble {full} {configuration_label(c)}",
+               f"ensemble_{c}") for c in configurations]
     order += [("nominal", "pi_nom only", "nominal")]
     rows = []
     for controller, label, paper_key in order:
@@ -140,7 +141,7 @@ def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Seque
     rows = []
     for seeds in subsets:
         label = subset_label(seeds)
-        names = [f"member{s}" for s in seeds]
+        names = [member_name(s) for s in seeds]
         missing = [n for n in names if n not in set(chosen_on.controller)]
         if missing:
             raise ValueError(f"table2: no selection cells for {missing}")
@@ -155,7 +156,7 @@ def table2(cells: pd.DataFrame, selection: pd.DataFrame, subsets: Sequence[Seque
             row[f"{metric}_best"] = best[f"{metric}_rate"]
             row[f"{metric}_best_low"], row[f"{metric}_best_high"] = best[f"{metric}_low"], best[f"{metric}_high"]
             for strategy in configurations:
-                e = summary[f"ensemble{label}_{strategy}"]
+                e = summary[ensemble_name(seeds, strategy)]
                 row[f"{metric}_{strategy}"] = e[f"{metric}_rate"]
                 row[f"{metric}_{strategy}_low"] = e[f"{metric}_low"]
                 row[f"{metric}_{strategy}_high"] = e[f"{metric}_high"]

@@ -40,10 +40,15 @@ properties:
         default: highway
   recipes:
     description: >
-      each system's training recipe (hjcp.DDPGConfig fields) by system name; a run takes its env.system's
-      only, so one system's tuning never reaches another. A name that is no system is an error
+      each system's training recipe (hjcp.DDPGConfig fields, validation as one section) by system name; a run
+      takes its env.system's only, so one system's tuning never reaches another. A name that is no system is an
+      error. The default is the highway's recipe, config.yaml's
     type: object
-    default: {}
+    default:
+      highway: {total_updates: 55000, actor_lr: 0.0002, policy_delay: 2, progress_weight: 0.15,
+                hard_reset_fraction: 0.25, fused_adamw: true,
+                validation: {rule: curve, alphas: [0.005, 0.02, 0.06, 0.1, 0.2], trials: 1000, after: 0.18},
+                stop_quality: 0.97, stop_plateau: 4}
     additionalProperties: {$ref: "#/properties/train"}
   train:
     description: >
@@ -51,50 +56,66 @@ properties:
       the hjcp.DDPGConfig defaults
     type: object
     additionalProperties: false
+    # keys that were once train: keys of their own, and where they live now
+    x-moved: {select_by: validation.rule, eval_alphas: validation.alphas, eval_alpha: validation.alpha,
+              eval_threshold: validation.threshold, eval_every: validation.every, eval_trials: validation.trials,
+              eval_calibration: validation.calibration, select_after: validation.after}
     default: {}
     properties:
-      hidden_sizes: {type: array, items: {type: integer, minimum: 1}, minItems: 1}
-      gamma: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
-      gamma_start: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
-      gamma_anneal_fraction: {type: number, minimum: 0, maximum: 1}
-      actor_lr: {type: number, exclusiveMinimum: 0}
-      critic_lr: {type: number, exclusiveMinimum: 0}
-      weight_decay: {type: number, minimum: 0}
+      hidden_sizes: {description: "ReLU layers of actor and critic", type: array, items: {type: integer, minimum: 1}, minItems: 1}
+      gamma: {description: "discount of the safety backup", type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+      gamma_start: {description: "if set, gamma rises linearly from this to gamma over gamma_anneal_fraction of training", type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
+      gamma_anneal_fraction: {description: "the share of training over which gamma rises from gamma_start", type: number, minimum: 0, maximum: 1}
+      actor_lr: {description: "AdamW learning rate of the actor at the start of the schedule", type: number, exclusiveMinimum: 0}
+      critic_lr: {description: "AdamW learning rate of the critic at the start of the schedule", type: number, exclusiveMinimum: 0}
+      weight_decay: {description: "AdamW's decoupled weight decay, both networks", type: number, minimum: 0}
       fused_adamw: {description: "torch's fused AdamW kernel (the same update up to rounding, faster)", type: boolean}
-      lr_schedule: {type: string, enum: [constant, cosine]}
-      lr_final_fraction: {type: number, minimum: 0, maximum: 1}
-      tau: {type: number, minimum: 0, maximum: 1}
-      batch_size: {type: integer, minimum: 1}
-      buffer_size: {type: integer, minimum: 1}
-      n_envs: {type: integer, minimum: 1}
-      switching_fraction: {type: number, minimum: 0, maximum: 1}
-      switching_threshold_max: {type: number, minimum: 0}
-      wide_reset_fraction: {type: number, minimum: 0, maximum: 1}
+      lr_schedule: {description: "constant, or cosine decay to lr_final_fraction of the first rate", type: string, enum: [constant, cosine]}
+      lr_final_fraction: {description: "the cosine schedule's last learning rate, as a share of the first", type: number, minimum: 0, maximum: 1}
+      tau: {description: "soft target update per update", type: number, minimum: 0, maximum: 1}
+      batch_size: {description: "transitions per gradient update", type: integer, minimum: 1}
+      buffer_size: {description: "replay capacity in transitions", type: integer, minimum: 1}
+      n_envs: {description: "environments stepped in one batch by the collector", type: integer, minimum: 1}
+      switching_fraction: {description: "share of environments that run the switching rule, with q ~ U[0, switching_threshold_max] per episode", type: number, minimum: 0, maximum: 1}
+      switching_threshold_max: {description: "the switching environments' largest threshold q (0: the paper's q = 0)", type: number, minimum: 0}
+      wide_reset_fraction: {description: "share of resets from the system's wide training box (exclusive with hard_reset_fraction)", type: number, minimum: 0, maximum: 1}
       hard_reset_fraction: {description: "share of training resets from the system's hard_reset box (exclusive with wide_reset_fraction)", type: number, minimum: 0, maximum: 1}
-      updates_per_step: {type: integer, minimum: 1}
+      updates_per_step: {description: "gradient updates per batched environment step", type: integer, minimum: 1}
       policy_delay: {description: "the actor steps on every policy_delay-th update (TD3); 1 is plain DDPG", type: integer, minimum: 1}
-      total_updates: {type: integer, minimum: 1}
-      warmup_steps: {type: integer, minimum: 0}
-      exploration_noise: {type: number, minimum: 0}
-      random_action_prob: {type: number, minimum: 0, maximum: 1}
-      grad_clip: {type: number, minimum: 0}
-      twin_critics: {type: boolean}
+      total_updates: {description: "the budget: the cap of training, and the horizon of the schedules", type: integer, minimum: 1}
+      warmup_steps: {description: "batched steps of nominal and random data before the first update", type: integer, minimum: 0}
+      exploration_noise: {description: "std of the Gaussian noise on pi_safe in the exploring environments", type: number, minimum: 0}
+      random_action_prob: {description: "chance that an exploring environment takes a uniform random action", type: number, minimum: 0, maximum: 1}
+      grad_clip: {description: "largest gradient norm (0: none)", type: number, minimum: 0}
+      twin_critics: {description: "clipped double-Q as in TD3", type: boolean}
       progress_weight: {description: "weight of forward speed in pi_safe's objective (0: pure safety)", type: number, minimum: 0}
       progress_above: {description: "the progress term acts only where Q(x, pi_safe(x)) exceeds this (null: everywhere)", type: ["number", "null"]}
-      eval_every: {type: integer, minimum: 1}
-      eval_trials: {type: integer, minimum: 1}
-      eval_threshold: {type: number}
-      eval_alpha: {type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
-      eval_calibration: {type: integer, minimum: 1}
-      select_after: {type: number, minimum: 0, maximum: 1}
-      select_by: {description: "hjcp.pipeline.train_member.SELECTORS", enum: [success, curve]}
-      stop_quality: {description: "hjcp.learn.stopping; null trains to total_updates", type: [number, "null"], minimum: 0, maximum: 1}
-      stop_patience: {type: integer, minimum: 1}
-      stop_plateau: {type: [integer, "null"], minimum: 1}
-      eval_alphas: {description: "null: the workflow's alphas", type: [array, "null"], minItems: 1, items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}}
-      log_every: {description: "logging only, not a parameter; changing it reruns nothing", type: integer, minimum: 1}
-      probe_states: {type: integer, minimum: 1}
+      validation:
+        description: >-
+          how training validates and chooses a member's checkpoint: every `every` updates from the share `after` of
+          training on, on `trials` held-out trials behind `calibration` calibration trajectories, ranked by `rule`
+          (hjcp.pipeline.train_member.SELECTORS). `curve`: the member's quality on its alpha curve over `alphas`
+          (null: the workflow's alphas), its best success among them with violation at most quality.max_violation.
+          `success`: Algorithm 1's success at q_hat(`alpha`), or at the fixed q = `threshold` without calibration
+          when `threshold` is set instead
+        type: object
+        additionalProperties: false
+        properties:
+          rule: {description: "curve or success (hjcp.pipeline.train_member.SELECTORS)", enum: [success, curve]}
+          alphas: {description: "curve: the alphas of each validation's curve (null: the workflow's alphas)", type: [array, "null"], minItems: 1, items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}}
+          alpha: {description: "success: validate at q_hat(alpha)", type: [number, "null"], exclusiveMinimum: 0, exclusiveMaximum: 1}
+          threshold: {description: "success: validate at this fixed q instead, without calibration", type: [number, "null"]}
+          every: {description: updates between validations, type: integer, minimum: 1}
+          trials: {description: held-out trials of each validation, type: integer, minimum: 1}
+          calibration: {description: calibration trajectories behind each validation's q_hat, type: integer, minimum: 1}
+          after: {description: share of training before a checkpoint can be chosen, type: number, minimum: 0, maximum: 1}
+      stop_quality: {description: "train to quality (hjcp.learn.stopping): stop once the validated quality is at least this at stop_patience validations in a row; null trains to total_updates", type: [number, "null"], minimum: 0, maximum: 1}
+      stop_patience: {description: "validations in a row at stop_quality before training stops", type: integer, minimum: 1}
+      stop_plateau: {description: "stop once a positive best quality has not risen for this many validations (null: never)", type: [integer, "null"], minimum: 1}
+      log_every: {description: "updates between training-log rows (logging only, not a parameter: changing it reruns nothing)", type: integer, minimum: 1}
+      probe_states: {description: "fixed states whose mean V is logged and whose |V| the divergence guard bounds", type: integer, minimum: 1}
   calibration:
+    description: "Phase 1's calibration set of each member (Section 4.1.1)"
     type: object
     additionalProperties: false
     default: {}
@@ -124,8 +145,9 @@ properties:
     items: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
     minItems: 1
     uniqueItems: true
-    default: [0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2]
+    default: [0.001, 0.002, 0.005, 0.01, 0.02, 0.04, 0.06, 0.08, 0.1, 0.15, 0.2, 0.3, 0.4]
   evaluation:
+    description: "the evaluation cells: every controller at every alpha on the same trials"
     type: object
     additionalProperties: false
     default: {}
@@ -207,32 +229,36 @@ properties:
         uniqueItems: true
         default: [per_member, bonferroni, joint, closed_loop_tested]
   tables:
+    description: "the paper's Tables 1 and 2"
     type: object
     additionalProperties: false
     default: {}
     properties:
       alpha: {description: the alpha of Tables 1 and 2, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.06}
   certify:
+    description: "Phase 2 (Theorem 1): certificates of the switched policies on fresh trials"
     type: object
     additionalProperties: false
     default: {}
     properties:
-      alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.06}
+      alpha: {description: the alpha of the certified filters, type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.06}
       policies:
         description: controller names; "members" expands to every member under Algorithm 1
         type: array
         items: {type: string, pattern: "^(members|nominal|member[0-9]+|ensemble[0-9]+((-|\\+)[0-9]+)*_[a-z_]+)$"}
         minItems: 1
-        default: ["ensemble1-5_multiple", "members"]
+        default: ["ensemble1-5_multiple", "ensemble1-5_multiple_bonferroni", "ensemble1-5_multiple_joint", "members"]
       n_cert:
+        description: "N_cert: fresh trials of each certificate, one certificate for each"
         type: array
         items: {type: integer, minimum: 1}
         minItems: 1
         uniqueItems: true
         default: [50, 100, 500, 1000, 5000]
-      delta: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
-      seed: {type: integer, minimum: 0, default: 0}
+      delta: {description: "the certificate's lower bound is at confidence 1 - delta", type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
+      seed: {description: seed of the certificates' trials, type: integer, minimum: 0, default: 0}
   quality:
+    description: "a member's quality on its alpha curve (training's curve rule, Table 2's best member)"
     type: object
     additionalProperties: false
     default: {}
@@ -244,6 +270,7 @@ properties:
         maximum: 1
         default: 0.05
   figures:
+    description: "the figures' own draws"
     type: object
     additionalProperties: false
     default: {}

@@ -1,5 +1,5 @@
 """The highway scene as Fig. 4 draws it: the road and its shoulders, the goal line, the other two vehicles and
-the ego, and the paths so far. ``hjcp.report.figures.environment`` draws its panels with ``draw_scene``, and the
+the ego, and the paths so far. ``hjcp.report.figures.scene.environment`` draws its panels with ``draw_scene``, and the
 gymnasium view's ``render()`` returns ``scene_image`` of the current episode, so both show one geometry."""
 
 from __future__ import annotations
