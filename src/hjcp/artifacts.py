@@ -18,7 +18,6 @@ import pandas as pd
 
 from hjcp.core.conformal import conformal_quantile, conformal_rank, coverage_distribution
 from hjcp.core.files import atomic_write
-from hjcp.core.layout import parse_path
 
 
 class ArtifactError(ValueError):
@@ -176,9 +175,12 @@ CELL_RULES = {"cell": "evaluate", "nominal_cell": "evaluate_nominal", "selection
 def cell_identity(path: str | os.PathLike) -> tuple[str, float | None]:
     """``.../cells/member3/alpha0.06.csv`` -> ``("member3", 0.06)``; ``.../cells/nominal.csv`` -> ``("nominal", None)``
     (a selection cell likewise): what the results layout (``hjcp.core.layout``) says a cell's path holds."""
+    from hjcp.core.layout import parse_path
+
     found = parse_path(path)
     if found.kind not in CELL_RULES:
-        raise ValueError(f"{path}: not an evaluation cell path (cells/<controller>/alpha<A>.csv or cells/nominal.csv)")
+        raise ValueError(f"{path}: not an evaluation cell path (eval/cells/<controller>/alpha<A>.csv, "
+                         "eval/cells/nominal.csv or eval/selection/<controller>/alpha<A>.csv)")
     if found.kind == "nominal_cell":
         return "nominal", None
     return found.fields["controller"], found.fields["alpha"]
@@ -186,6 +188,8 @@ def cell_identity(path: str | os.PathLike) -> tuple[str, float | None]:
 
 def read_cell(path: str | os.PathLike, trials: int | None = None) -> pd.DataFrame:
     """One evaluation cell: exactly ``trials`` trials, each once, one outcome each, and the path's controller and alpha."""
+    from hjcp.core.layout import parse_path
+
     controller, alpha = cell_identity(path)
     rule = CELL_RULES[parse_path(path).kind]
     frame = read_table(path, CELL_COLUMNS, rule, keep_default_na=False, na_values=[""])

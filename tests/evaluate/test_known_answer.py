@@ -15,6 +15,7 @@ import yaml
 
 from conftest import KNOWN_ANSWER, ROOT, workflow_config
 from hjcp.pipeline.config import training_recipe
+from hjcp.pipeline.config_checks import validate_config
 from hjcp.learn.config import RUNTIME_FIELDS, DDPGConfig, recipe_fields
 from hjcp.learn.member import read_checkpoint
 
@@ -38,7 +39,8 @@ def test_each_system_trains_on_its_own_recipe_alone():
     # The highway's tuning keys stay the highway's: none that the double integrator's recipe leaves out reaches it.
     leaked = set(recipe_fields(highway_recipe)) - set(recipe_fields(own))
     assert leaked and not leaked & set(training_recipe(workflow_config(CONFIG)))
-    assert training_recipe({}) == {}  # a file that names no recipe, unvalidated: the dataclass defaults
+    # a minimal file (the CLI's) trains on config.yaml's recipe, the schema's default, as the workflow does
+    assert training_recipe(validate_config({})) == training_recipe(workflow_config())
 
 
 @pytest.fixture(scope="module")

@@ -102,3 +102,6 @@ def test_the_risk_job_finds_each_policys_files_by_their_names_and_refuses_an_und
          {a: L.cell("ensemble1-2_single_joint", a) for a in (0.06, 0.2)}, L.risk("ensemble1-2_single_joint"))]
     with pytest.raises(ValueError, match=r"risk control of member2: no declared file of \(2, 0.2\)"):
         jobs.risk_jobs(members, [q for q in quantiles if q != L.quantile(2, 0.2)], cells, [L.risk("member2")])
+    # a policy whose cell at one of the run's alphas is missing is refused, not controlled over fewer alphas
+    with pytest.raises(ValueError, match=r"risk control of member2: no declared cell at alphas \[0.2\]"):
+        jobs.risk_jobs(members, quantiles, [c for c in cells if c != L.cell("member2", 0.2)], [L.risk("member2")])

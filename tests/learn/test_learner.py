@@ -227,7 +227,9 @@ def test_config_fields_and_schema_keys_agree():
     for bad, where in (({"gamma": 0.0}, "gamma"), ({"batch_size": 0}, "batch_size"), ({"tau": 1.5}, "tau"),
                        ({"eval_alpha": 1.0}, "validation.alpha"), ({"total_updates": 10.0}, "total_updates"),
                        ({"twin_critics": "yes"}, "twin_critics"), ({"lr_schedule": "linear"}, "lr_schedule"),
-                       ({"select_by": "best"}, "validation.rule"), ({"eval_every": 0}, "validation.every")):
+                       ({"select_by": "best"}, "validation.rule"), ({"eval_every": 0}, "validation.every"),
+                       # a field the recipe's rule never reads is still bounded
+                       ({"select_by": "curve", "eval_alpha": 5.0}, "validation.alpha")):
         with pytest.raises(ValueError, match=f"train.{where}: .*schema rule"):
             DDPGConfig(**bad)
 

@@ -45,7 +45,8 @@ def test_an_old_validation_key_is_refused_in_one_line_that_names_its_new_place(o
     override = {"train": {old: value}} if section == "train" else {"recipes": {"highway": {old: value}}}
     with pytest.raises(ConfigError) as caught:
         workflow_config(overrides=override)
-    assert str(caught.value) == f"config: {section}.{old}: now {section}.validation.{new}"
+    assert str(caught.value).startswith(f"config: {section}.{old}: now {section}.validation.{new}")
+    assert "\n" not in str(caught.value)
     assert VALIDATION_FIELDS[new] == old  # the field it sets in a checkpoint is the one it was
 
 
@@ -74,10 +75,13 @@ def test_validation_is_one_section_mapped_onto_the_checkpoints_fields():
     {"eval_alpha": None, "eval_threshold": 0.25}, {"eval_alpha": 0.2, "eval_every": 7, "select_after": 0.0}])
 def test_a_recipes_section_and_its_checkpoint_fields_round_trip(fields):
     whole = {k: v for k, v in dataclasses.asdict(DDPGConfig(**fields)).items() if k not in RUNTIME_FIELDS}
-    back = {**whole, **recipe_fields(recipe_section(whole))}
-    assert back == whole
-    # and the run's recipe is the one it was: the configs' recipes give the same fields as before
-    assert DDPGConfig.from_dict(recipe_fields(recipe_section(whole))) == DDPGConfig(**fields)
+    back = recipe_fields(recipe_section(whole))
+    # what the section leaves out is the other rule's fields, at their defaults; the rest comes back as it was
+    dropped = set(whole) - set(back)
+    assert {k: back[k] for k in back} == {k: whole[k] for k in back}
+    assert dropped <= {"eval_alphas", "eval_alpha", "eval_threshold"}
+    assert all(whole[k] == DDPGConfig.__dataclass_fields__[k].default for k in dropped)
+    assert DDPGConfig.from_dict(back) == DDPGConfig(**fields)
 
 
 def test_train_overrides_a_recipes_validation_key_by_key():

@@ -49,7 +49,7 @@ def test_every_path_of_every_job_is_a_layout_path_that_round_trips(plan):
 def test_the_plans_of_the_configs_write_every_kind_of_file_of_the_layout():
     written = {parse_path(p).kind for overlays in CONFIGS.values()
                for job in Plan(workflow_config(*overlays)).jobs(*TARGETS) for p in job.outputs}
-    assert written == set(TEMPLATES) - {"log", "benchmark"}
+    assert written == set(TEMPLATES) - {"log", "benchmark", "run_log", "run_benchmark"}
 
 
 def test_a_path_of_no_known_kind_is_refused_and_a_field_keeps_its_type():

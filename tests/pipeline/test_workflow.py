@@ -15,14 +15,14 @@ from hjcp.pipeline.plan import Plan
 
 
 def dry_run(*args, cwd=ROOT) -> dict[tuple[str, tuple[str, ...]], dict]:
-    """Every job of a dry run, read from its job blocks: (rule, its sorted outputs) -> its sorted inputs, its
+    """Every job of a dry run, read from its job blocks: (rule, its sorted outputs) -> its inputs in order, its
     wildcards and its priority."""
     out = snakemake("-n", *args, cwd=cwd).stdout
     jobs = {}
     for rule, block in re.findall(r"^(?:local)?rule (\w+):\n((?:    .*\n)+)", out, flags=re.M):
         fields = dict(re.findall(r"^    (\w+): (.*)$", block, flags=re.M))
         outputs = tuple(sorted(fields["output"].split(", "))) if "output" in fields else ()
-        jobs[(rule, outputs)] = {"inputs": tuple(sorted(fields["input"].split(", "))) if "input" in fields else (),
+        jobs[(rule, outputs)] = {"inputs": tuple(fields["input"].split(", ")) if "input" in fields else (),
                                  "wildcards": fields.get("wildcards", ""),
                                  "priority": int(fields.get("priority", 0))}
     return jobs
@@ -44,7 +44,7 @@ def test_the_snakefile_plans_exactly_the_jobs_of_the_plan(fresh, name):
     overlays = DRY_RUNS[name]
     plan = Plan(workflow_config(*overlays))
     targets = ("all", "deployment", "draws")
-    planned = {(j.rule, tuple(sorted(j.outputs))): tuple(sorted(j.inputs)) for j in plan.jobs(*targets)}
+    planned = {(j.rule, tuple(sorted(j.outputs))): j.inputs for j in plan.jobs(*targets)}  # inputs in order
     args = [a for overlay in overlays for a in ("--configfile", str(ROOT / overlay))]
     found = dry_run(*targets, *args, cwd=fresh)
     assert {k: v["inputs"] for k, v in found.items()} == planned

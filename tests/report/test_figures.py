@@ -50,8 +50,29 @@ def test_every_registered_figure_has_a_drawing_function_and_a_caption():
     for name, entry in FIGURES.items():
         function = drawing(name)
         assert callable(function) and entry.caption.strip() and entry.category, name
-        if entry.cells:  # the generic rule calls it with the summary first, then the plan's arguments
-            assert list(inspect.signature(function).parameters)[0] == "summary", name
+        if entry.cells:  # the generic rule calls a function of cells with the summary, then the plan's arguments
+            assert entry.draw.startswith("cells.") and list(inspect.signature(function).parameters)[0] == "summary"
+
+
+def test_the_reports_caption_files_are_the_registrys():
+    """workflow/report/figures holds each figure's caption as the registry states it, and nothing else, so a
+    caption is no rule parameter: editing one reruns no job (`python -m hjcp.report.figures` writes them)."""
+    from pathlib import Path
+
+    from hjcp.report.figures import CAPTIONS, caption_files
+
+    folder = Path(__file__).resolve().parents[2] / CAPTIONS
+    kept = {p.name: p.read_text() for p in folder.glob("*.rst")}
+    assert kept == caption_files(), "run: python -m hjcp.report.figures"
+    import jinja2
+
+    class Job:  # what the report's template sees of a cell_figure job
+        def __init__(self, figure):
+            self.wildcards = type("W", (), {"figure": figure})
+
+    template = jinja2.Template(kept["cell_figure.rst"])
+    for name in ("fig2_robustness", "member_curves", "fig3a_strategies"):
+        assert template.render(snakemake=Job(name)).strip() == FIGURES[name].caption
 
 
 def test_safe_sets_draws_each_members_zero_levels_where_they_lie():

@@ -43,21 +43,13 @@ def outputs(rule, *wildcards):
     return PLAN.outputs(rule, **{name: f"{{{name}}}" for name in wildcards})
 
 
-def reported_figure(files, *figures, caption_file="../report/figure.rst"):
-    """A figure's pdf and png, the png in the report (so that each figure shows there once) under the category
-    that the registry entries ``figures`` (hjcp.report.figures.FIGURES) share, with the caption that
-    ``caption_file`` shows: by default the rule's ``caption`` parameter (``caption``)."""
-    (category, subcategory), *others = {
-        (registered_figure(f).category, registered_figure(f).subcategory) for f in figures
-    }
-    if others:
-        raise ValueError(f"the figures {figures} of one rule are in different report categories")
+def reported_figure(files, figure, caption=None):
+    """A figure's pdf and png, the png in the report (so that each figure shows there once) under its registry
+    entry's category (hjcp.report.figures.FIGURES) and caption file (hjcp.report.figures.caption_files; a
+    rule that draws several figures names its own)."""
+    entry = registered_figure(figure)
+    caption = caption or f"../report/figures/{figure}.rst"
     return [
-        f if f.endswith(".pdf") else report(f, category=category, subcategory=subcategory, caption=caption_file)
+        f if f.endswith(".pdf") else report(f, category=entry.category, subcategory=entry.subcategory, caption=caption)
         for f in files
     ]
-
-
-def caption(figure):
-    """A figure rule's ``caption`` parameter: its registry entry's caption, which the report shows."""
-    return registered_figure(figure).caption

@@ -94,7 +94,6 @@ rule coverage_validity:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        caption=caption("coverage_validity"),
         code=library_code("hjcp.pipeline.report_jobs:validity_figure_job"),
     script:
         "../scripts/fig_validity.py"

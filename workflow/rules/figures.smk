@@ -8,7 +8,9 @@ rule cell_figure:
     input:
         unpack(inputs("cell_figure")),
     output:
-        figure=reported_figure(outputs("cell_figure", "figure")["figure"], *PLAN.cell_figures()),
+        figure=reported_figure(
+            outputs("cell_figure", "figure")["figure"], "fig2_robustness", caption="../report/figures/cell_figure.rst"
+        ),
     log:
         L.log("figures", "{figure}"),
     benchmark:
@@ -20,7 +22,6 @@ rule cell_figure:
     threads: 1
     params:
         args=lambda wildcards: PLAN.cell_figures()[wildcards.figure]["args"],
-        caption=lambda wildcards: caption(wildcards.figure),
         trials=PLAN.trials,
         code=library_code("hjcp.pipeline.report_jobs:cell_figure_job"),
     script:
@@ -42,7 +43,6 @@ rule fig3b_certificate:
     params:
         policy=PLAN.ensemble_main,
         n_cert=config["certify"]["n_cert"],
-        caption=caption("fig3b_certificate"),
         code=library_code("hjcp.pipeline.report_jobs:certificate_figure_job"),
     script:
         "../scripts/fig_certificate.py"
@@ -67,7 +67,6 @@ rule fig4_env:
         env=ENV,
         figure_seed=config["figures"]["env_seed"],
         device=DEVICE,
-        caption=caption("fig4_env"),
         code=library_code("hjcp.pipeline.report_jobs:environment_figure_job"),
     script:
         "../scripts/fig_env.py"
@@ -93,7 +92,6 @@ rule value_slice:
         figure_seed=config["figures"]["env_seed"],
         horizon=config["calibration"]["horizon"],
         device=DEVICE,
-        caption=caption("value_slice"),
         code=library_code("hjcp.pipeline.report_jobs:value_slice_job"),
     script:
         "../scripts/fig_value_slice.py"
@@ -106,14 +104,8 @@ rule member_figures:
     input:
         unpack(inputs("member_figures")),
     output:
-        training=reported_figure(
-            outputs("member_figures", "seed")["training"],
-            "member_training",
-            caption_file="../report/member_training.rst",
-        ),
-        scores=reported_figure(
-            outputs("member_figures", "seed")["scores"], "member_scores", caption_file="../report/member_scores.rst"
-        ),
+        training=reported_figure(outputs("member_figures", "seed")["training"], "member_training"),
+        scores=reported_figure(outputs("member_figures", "seed")["scores"], "member_scores"),
     log:
         L.log("figures", "member{seed}"),
     benchmark:
@@ -122,7 +114,6 @@ rule member_figures:
         "../envs/hjcp.yaml"
     threads: 1
     params:
-        captions={"training": caption("member_training"), "scores": caption("member_scores")},
         code=library_code("hjcp.pipeline.report_jobs:member_figures_job"),
     script:
         "../scripts/fig_member.py"

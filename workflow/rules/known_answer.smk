@@ -14,9 +14,9 @@ rule known_answer:
         ),
         figure=reported_figure(outputs("known_answer")["figure"], "safe_sets"),
     log:
-        L.log("known_answer", "summary"),
+        L.log(None, "known_answer"),
     benchmark:
-        L.benchmark("known_answer", "summary")
+        L.benchmark(None, "known_answer")
     conda:
         "../envs/hjcp.yaml"
     threads: 1
@@ -29,7 +29,6 @@ rule known_answer:
         evaluation_seed=config["evaluation"]["seed"],
         env=ENV,
         device=DEVICE,
-        caption=caption("safe_sets"),
         code=library_code("hjcp.pipeline.jobs:known_answer_job"),
     script:
         "../scripts/known_answer.py"

@@ -9,9 +9,9 @@ rule results_page:
     output:
         **outputs("results_page"),
     log:
-        L.log("page", "results_page"),
+        L.log(None, "results_page"),
     benchmark:
-        L.benchmark("page", "results_page")
+        L.benchmark(None, "results_page")
     conda:
         "../envs/hjcp.yaml"
     threads: 1

@@ -54,7 +54,6 @@ rule subsets_table:
         max_violation=config["quality"]["max_violation"],
         margins=config["subsets"]["margins"],
         trials=PLAN.trials,
-        caption=caption("subsets"),
         code=library_code("hjcp.pipeline.report_jobs:subsets_table_job"),
     script:
         "../scripts/subsets_table.py"

@@ -53,10 +53,14 @@ TEMPLATES = {
     "page": "index.html",
     "log": "logs/{stage}/{name}.log",
     "benchmark": "benchmarks/{stage}/{name}.tsv",
+    "run_log": "logs/{name}.log",  # a job of its own stage (the results page, the known answer)
+    "run_benchmark": "benchmarks/{name}.tsv",
 }
 
-_FIELD = {"seed": r"\d+", "size": r"\d+", "last": r"\d+", "index": r"\d+", "alpha": r"\d+(?:\.\d+)?(?:e-?\d+)?",
-          "ext": r"[a-z]+", "subset": r"\d+(?:(?:-|\+)\d+)*"}
+# What each field may be, as a regular expression (a field not named here is any name without a slash); the
+# controller names' grammar (hjcp.evaluate.names) and the workflow's wildcards use the same.
+FIELD_PATTERNS = {"seed": r"\d+", "size": r"\d+", "last": r"\d+", "index": r"\d+",
+                  "alpha": r"\d+(?:\.\d+)?(?:e-?\d+)?", "ext": r"[a-z]+", "subset": r"\d+(?:(?:-|\+)\d+)*"}
 _INTEGER = {"seed", "size", "last", "index"}
 
 
@@ -65,7 +69,7 @@ def _regex(template: str) -> re.Pattern:
     for found in re.finditer(r"\{(\w+)\}", template):
         parts.append(re.escape(template[last:found.start()]))
         name = found.group(1)
-        parts.append(f"(?P<{name}>{_FIELD.get(name, r'[^/]+?')})")
+        parts.append(f"(?P<{name}>{FIELD_PATTERNS.get(name, r'[^/]+?')})")
         last = found.end()
     parts.append(re.escape(template[last:]))
     return re.compile("".join(parts))
@@ -76,7 +80,8 @@ _SUFFIXES = {kind: re.compile(r"(?:.*/)?(?:" + pattern.pattern + ")") for kind, 
 # Where two templates match one path, the one first here wins: a member's own quantile directory is seed<S>,
 # never an owner, and pi_nom's cell is no controller's alpha file.
 _PARSE_ORDER = sorted(TEMPLATES, key=lambda kind: ("{" in TEMPLATES[kind], kind in ("owner_quantile", "log",
-                                                                                  "benchmark")))
+                                                                                  "benchmark", "run_log",
+                                                                                  "run_benchmark")))
 
 
 @dataclass(frozen=True)
@@ -95,10 +100,10 @@ class Parsed:
             raise AttributeError(name) from None
 
 
-def _text(name: str, value) -> str:
-    if isinstance(value, str):
-        return value  # a label already, or a Snakemake wildcard such as "{alpha}"
-    if name == "alpha":
+def field_text(value) -> str:
+    """A field as a path writes it: an alpha (a float) by ``alpha_label``; a string as it is (a label already, or
+    a Snakemake wildcard such as ``"{alpha}"``); an integer in decimal."""
+    if isinstance(value, float):
         return alpha_label(value)
     return str(value)
 
@@ -169,7 +174,7 @@ class Layout:
         self.root = os.fspath(root).rstrip("/")
 
     def path(self, kind: str, **fields) -> str:
-        return f"{self.root}/" + TEMPLATES[kind].format(**{k: _text(k, v) for k, v in fields.items()})
+        return f"{self.root}/" + TEMPLATES[kind].format(**{k: field_text(v) for k, v in fields.items()})
 
     def parse(self, path: str | os.PathLike) -> Parsed:
         return parse_path(path, self.root)
@@ -261,8 +266,9 @@ class Layout:
     def page(self):
         return self.path("page")
 
-    def log(self, stage: str, name: str):
-        return self.path("log", stage=stage, name=name)
+    def log(self, stage: str | None, name: str):
+        """A job's log, in its stage's folder (``logs/<stage>/<name>.log``), or with ``stage`` None at the top."""
+        return self.path("log", stage=stage, name=name) if stage else self.path("run_log", name=name)
 
-    def benchmark(self, stage: str, name: str):
-        return self.path("benchmark", stage=stage, name=name)
+    def benchmark(self, stage: str | None, name: str):
+        return self.path("benchmark", stage=stage, name=name) if stage else self.path("run_benchmark", name=name)

@@ -20,17 +20,18 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from hjcp.core.layout import FIELD_PATTERNS
 from hjcp.safety.modes import MODES, PAPER_MODE, member_suffix_pattern, suffix, suffix_pattern
 from hjcp.safety.strategies import pattern as strategy_pattern
 
-SUBSET_PATTERN = r"\d+(?:(?:-|\+)\d+)*"  # a subset label: "1-5", "1+3+5"
+SUBSET_PATTERN = FIELD_PATTERNS["subset"]  # a subset label: "1-5", "1+3+5"
 CONTROLLER_PATTERN = (rf"nominal|member\d+(?:_(?:{member_suffix_pattern()}))?"
                       rf"|ensemble{SUBSET_PATTERN}_(?:{strategy_pattern()})(?:_(?:{suffix_pattern()}))?")
 
 
 def _ensemble_name(name: str):
     # Built on each call (it is cheap), so that a strategy or mode registered at run time is a valid name too.
-    return re.fullmatch(rf"ensemble(?P<subset>\d+(?:(?:-|\+)\d+)*)_(?P<strategy>{strategy_pattern()})"
+    return re.fullmatch(rf"ensemble(?P<subset>{SUBSET_PATTERN})_(?P<strategy>{strategy_pattern()})"
                         rf"(?:_(?P<mode>{suffix_pattern()}))?", name)
 
 
@@ -127,7 +128,7 @@ def configuration(strategy: str, mode: str = PAPER_MODE) -> str:
 def parse_configuration(key: str) -> tuple[str, str]:
     """``multiple_joint`` -> ``("multiple", "joint")``; ``multiple`` -> ``("multiple", "per_member")``: the
     inverse of ``configuration``."""
-    for mode in sorted(MODES, key=lambda m: -len(suffix(m))):  # closed_loop_tested before closed_loop
+    for mode in MODES:
         if suffix(mode) and key.endswith(suffix(mode)):
             return key[:-len(suffix(mode))], mode
     return key, PAPER_MODE

@@ -146,8 +146,10 @@ class DDPGConfig:
 
         if not isinstance(self.threads, int) or isinstance(self.threads, bool) or self.threads < 1:
             raise ValueError(f"train.threads must be a positive integer, got {self.threads!r}")
-        check_section("train", recipe_section({f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                                               if f.name not in RUNTIME_FIELDS}))
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in RUNTIME_FIELDS}
+        # every validation field's bounds, also those of the other rule than this recipe's (which it never reads)
+        section = {key: fields.pop(field) for key, field in VALIDATION_FIELDS.items()}
+        check_section("train", {**fields, "validation": section})
         if self.wide_reset_fraction and self.hard_reset_fraction:
             raise ValueError("train.wide_reset_fraction and train.hard_reset_fraction are both set; training "
                              "resets draw from one training box, so set one of them to 0")

@@ -36,11 +36,13 @@ def training_recipe(config: dict) -> dict:
 
     Only the running system's recipe is read, so a key tuned for one system
     never reaches another. A config without a recipe for the running system is
-    an error, as its members would silently train on the dataclass defaults;
-    only a config that gives no recipes at all and runs the default system (a
-    minimal file for the CLI) trains on those defaults. A key that needs a method
-    the system lacks (``hjcp.systems.RECIPE_HOOKS``), such as ``progress_weight``
-    on a system without ``progress(x, u)``, is an error too.
+    an error, as its members would silently train on the dataclass defaults. A
+    validated config always has recipes (the schema's default is config.yaml's
+    highway recipe, so a minimal file for the CLI trains as the workflow does);
+    only an unvalidated mapping with none, of the default system, gives the
+    dataclass defaults. A key that needs a method the system lacks
+    (``hjcp.systems.RECIPE_HOOKS``), such as ``progress_weight`` on a system
+    without ``progress(x, u)``, is an error too.
     """
     from hjcp.learn.config import recipe_fields
     from hjcp.systems import DEFAULT_SYSTEM, recipe_problems

@@ -17,7 +17,6 @@ import pandas as pd
 from hjcp.artifacts import (read_cells, read_certificate, read_joint_residuals,
                             read_quantile, read_scores, write_csv, write_csv_markdown, write_json)
 from hjcp.core.device import pin_torch
-from hjcp.core.layout import by_alpha, one_by_alpha, parse_path, same_alphas
 from hjcp.core.progress import Progress
 
 
@@ -149,6 +148,7 @@ def evaluate_controller_job(controller, members, quantiles, cells, *, trials, se
     the file of each cell's coverage (b) states. Which alpha a file is at is read from its name (the results
     layout, ``hjcp.core.layout``)."""
     from hjcp.core.device import resolve_device
+    from hjcp.core.layout import by_alpha, one_by_alpha, same_alphas
     from hjcp.evaluate.cells import run_cells
     from hjcp.evaluate.trials import TrialSet
 
@@ -261,6 +261,7 @@ def risk_job(controller: str, members: Sequence[str], quantiles, cells, out_csv,
     chosen alpha (``hjcp.evaluate.risk.policy_risk``). ``quantiles`` maps each alpha to its quantile files, as
     the evaluate job takes them."""
     from hjcp.core.device import resolve_device
+    from hjcp.core.layout import same_alphas
     from hjcp.evaluate.cells import summarize
     from hjcp.evaluate.controllers import load_controller
     from hjcp.evaluate.names import parse_controller
@@ -286,10 +287,11 @@ def risk_jobs(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[
     """``risk_job`` for each policy whose output (``risk/<policy>.csv``) is among ``outs``, in their order, from
     the files the workflow declares once each: every policy's members, quantile files and evaluation cells.
     Whose and at which alpha each file is comes from its name (the results layout, ``hjcp.core.layout``)."""
+    from hjcp.core.layout import by_alpha, parse_path
     from hjcp.evaluate.names import parse_controller
 
     member_of = {parse_path(p).fields["seed"]: p for p in members}
-    cells_of = by_alpha(cells, "controller")
+    cells_of = by_alpha(cells, "controller")  # every policy is controlled over every alpha of the cells
     quantile_of = {}
     for path in quantiles:
         found = parse_path(path)
@@ -298,8 +300,11 @@ def risk_jobs(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[
         policy = parse_path(out_csv).fields["policy"]
         spec = parse_controller(policy)
         owners = spec.members if spec.quantiles_per_member else [spec.quantile_owner]
-        policy_cells = {a: by_policy[policy] for a, by_policy in cells_of.items() if policy in by_policy}
+        missing = [a for a, by_policy in cells_of.items() if policy not in by_policy]
+        if missing:
+            raise ValueError(f"risk control of {policy}: no declared cell at alphas {missing}")
         try:
+            policy_cells = {a: by_policy[policy] for a, by_policy in cells_of.items()}
             policy_quantiles = {a: [quantile_of[(o, a)] for o in owners] for a in policy_cells}
             policy_members = [member_of[s] for s in spec.members]
         except KeyError as missing:

@@ -67,8 +67,10 @@ class Plan:
         self.score_modes = score_modes(self.eval_modes)
         # The deployment target's modes: rollout modes, for every member and the full ensemble, outside `all`.
         self.deploy_modes = [m for m in in_mode_order(c["deployment"]["modes"]) if m not in self.eval_modes]
-        # Each ensemble configuration (a strategy in a mode) as tables and figures name it, mode by mode.
-        self.configurations = [configuration(st, m) for m in self.eval_modes for st in self.table_strategies]
+        # Each ensemble configuration (a strategy in a mode), mode by mode: its key as tables name it, and the full
+        # ensemble under it (Table 1, Fig. 3a).
+        pairs = [(st, m) for m in self.eval_modes for st in self.table_strategies]
+        self.configurations = [configuration(st, m) for st, m in pairs]
         self.full = subset_label(self.seeds)
         self.trials = c["evaluation"]["trials"]
         self.system = c["env"]["system"]
@@ -83,8 +85,7 @@ class Plan:
         self.ensemble_controllers = (
             [ensemble_name(parse_subset(sub), st) for sub in self.subsets for st in self.strategies]
             + [ensemble_name(self.seeds, st, m) for m in self.other_modes for st in self.strategies])
-        # Each ensemble configuration (a strategy in a mode) of the full ensemble, mode by mode, as tables name it.
-        self.full_ensembles = [ensemble_name(self.seeds, st, m) for m in self.eval_modes for st in self.table_strategies]
+        self.full_ensembles = [ensemble_name(self.seeds, st, m) for st, m in pairs]
         self.ensemble_main = ensemble_name(self.seeds, self.main_strategy)
         # One subsets job per size and highest seed: each waits only for the members it uses.
         self.subset_jobs = subset_jobs(self.seeds) if c["subsets"]["all"] else []
@@ -132,8 +133,7 @@ class Plan:
         """The figures drawn from evaluation cells: figure -> the controllers whose cells it reads (``read``) and
         the arguments of its drawing function (``args``)."""
         seeds, full, main = self.seeds, self.full, self.main_strategy
-        by_configuration = {configuration_label(configuration(st, m)): ensemble_name(seeds, st, m)
-                            for m in self.eval_modes for st in self.table_strategies}
+        by_configuration = {configuration_label(key): name for key, name in zip(self.configurations, self.full_ensembles)}
         return {
             "fig2_robustness": {"read": [self.ensemble_main] + self.member_controllers,
                                 "args": {"controllers": [self.ensemble_main] + self.member_controllers,
@@ -183,27 +183,23 @@ class Plan:
         """The members a subsets job loads: every seed up to its highest."""
         return [s for s in self.seeds if s <= int(last)]
 
-    def subset_job_joints(self, size, last) -> dict[str, str]:
+    def subset_job_joints(self, size, last) -> list[str]:
         """The joint residuals a subsets job reads: the full ensemble's, in the job that holds it (every other
         subset is calibrated jointly on states of its own)."""
         if (int(size) == len(self.seeds) and int(last) == max(self.seeds)
                 and any(MODES[m].needs_joint for m in self.score_modes)):
-            return {self.full: self.layout.joint_residuals(self.full)}
-        return {}
+            return [self.layout.joint_residuals(self.full)]
+        return []
 
-    def subset_job_cells(self, size, last) -> dict[str, str]:
+    def subset_job_cells(self, size, last) -> list[str]:
         """The evaluate stage's cells at tables.alpha that a subsets job reads instead of running them again:
         every ensemble of the job that the evaluate stage has, in each mode and strategy of the subsets table."""
         if self.table_alpha not in self.alphas:
-            return {}
-        cells = {}
-        for subset in subsets_of_job(self.seeds, int(size), int(last)):
-            for mode in self.score_modes:
-                for strategy in self.table_strategies:
-                    controller = ensemble_name(subset, strategy, mode)
-                    if controller in self.ensemble_controllers:
-                        cells[controller] = self.layout.cell(controller, self.table_alpha)
-        return cells
+            return []
+        return [self.layout.cell(controller, self.table_alpha)
+                for subset in subsets_of_job(self.seeds, int(size), int(last)) for mode in self.score_modes
+                for strategy in self.table_strategies
+                if (controller := ensemble_name(subset, strategy, mode)) in self.ensemble_controllers]
 
     def draw_job_seeds(self, index) -> list[int]:
         """The pool members that one draws job loads: every seed of its draws."""

@@ -133,12 +133,13 @@ def cell_figure_job(cells: Sequence[str], out_stem, *, figure: str, args: dict, 
     """A figure drawn from evaluation cells (``hjcp.report.figures.cell_figures``): its drawing function on the
     summary of ``cells``, with ``args``."""
     from hjcp.evaluate.cells import summarize
-    from hjcp.report.figures import cell_figures, drawing
+    from hjcp.report.figures import cell_figures, cells as drawings, figure as registered
     from hjcp.report.figures.base import save
 
     if figure not in cell_figures():
         raise ValueError(f"{figure!r} is not a figure drawn from evaluation cells; those are {cell_figures()}")
-    save(drawing(figure)(summarize(read_cells(cells, trials)), **args), out_stem)
+    draw = getattr(drawings, registered(figure).draw.removeprefix("cells."))
+    save(draw(summarize(read_cells(cells, trials)), **args), out_stem)
 
 
 def certificate_figure_job(cert_csv, out_stem, *, policy, n_cert=None) -> None:

@@ -12,11 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from hjcp.core.layout import alpha_label
+from hjcp.core.layout import FIELD_PATTERNS, field_text
 from hjcp.evaluate.names import (CONTROLLER_PATTERN, SUBSET_PATTERN, ensemble_name, member_name, owner_name,
-                                 parse_subset, subset_label)
+                                 parse_controller, parse_owner, parse_subset, subset_label)
 from hjcp.report import figures as figure_registry
-from hjcp.safety.modes import MODES, PAPER_MODE
+from hjcp.safety.modes import MODES, PAPER_MODE, score_modes
 
 FIGURE_EXTS = ("pdf", "png")
 SUMMARY_EXTS = ("csv", "md")
@@ -220,8 +220,8 @@ RULES = {
         lambda p, size, last: {"cells": p.layout.subset_job(size, last)},
         lambda p, size, last: {"members": _member_inputs(p, p.subset_job_seeds(last)),
                                "calibrations": _calibrations(p, p.subset_job_seeds(last)),
-                               "joint": list(p.subset_job_joints(size, last).values()),
-                               "cells": list(p.subset_job_cells(size, last).values())}),
+                               "joint": p.subset_job_joints(size, last),
+                               "cells": p.subset_job_cells(size, last)}),
     "subsets_table": Rule(
         lambda p: {"table": [p.layout.table("subsets", e) for e in SUMMARY_EXTS], "figure": _figure(p, "subsets")},
         lambda p: {"cells": [p.layout.subset_job(n, last) for n, last in p.subset_jobs],
@@ -255,19 +255,19 @@ RULES = {
 TARGETS = tuple(name for name, rule in RULES.items() if rule.outputs is None)  # rules that only gather others
 
 # What each wildcard may match: the workflow's (seed, alpha, controller), and those of the rules that have more.
-WILDCARD_PATTERNS = {"seed": r"\d+", "alpha": r"\d+(\.\d+)?(e-?\d+)?", "controller": CONTROLLER_PATTERN}
+WILDCARD_PATTERNS = {"seed": FIELD_PATTERNS["seed"], "alpha": FIELD_PATTERNS["alpha"], "controller": CONTROLLER_PATTERN}
 
 
 def rule_patterns(rule: str) -> dict[str, str]:
     """The wildcard constraints of one rule beyond ``WILDCARD_PATTERNS``."""
-    score = "|".join(m for m in MODES if m != PAPER_MODE and not MODES[m].closed_loop) or "(?!)"
+    score = "|".join(m for m in score_modes(MODES) if m != PAPER_MODE) or "(?!)"
     rollout = "|".join(m for m in MODES if MODES[m].closed_loop) or "(?!)"
     return {"ensemble_quantiles": {"subset": SUBSET_PATTERN, "mode": score},
             "closed_loop_quantiles": {"owner": rf"member\d+|ensemble{SUBSET_PATTERN}", "mode": rollout},
             "joint_residuals": {"subset": SUBSET_PATTERN},
             "cell_figure": {"figure": "|".join(figure_registry.cell_figures())},
-            "subset_cells": {"size": r"\d+", "last": r"\d+"},
-            "draw_cells": {"index": r"\d+"}}[rule]
+            "subset_cells": {"size": FIELD_PATTERNS["size"], "last": FIELD_PATTERNS["last"]},
+            "draw_cells": {"index": FIELD_PATTERNS["index"]}}[rule]
 
 # Figures by name that a rule of their own draws (the cell figures go to cell_figure, a member's to
 # member_figures); tables likewise.
@@ -290,31 +290,29 @@ _WILDCARDS = {"train": ("seed",), "calibrate": ("seed",), "quantile": ("seed", "
               "draw_cells": ("index",)}
 
 
-def _text(value) -> str:
-    return alpha_label(value) if isinstance(value, float) else str(value)
-
-
 def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:
     """The rule and the wildcards (sorted ``(name, text)`` pairs) of the job that writes ``path``."""
     found = plan.layout.parse(path)
     kind, fields = found.kind, found.fields
     if kind == "owner_quantile":
-        owner, alpha = fields["owner"], _text(fields["alpha"])
+        owner, alpha = fields["owner"], field_text(fields["alpha"])
         for mode in MODES:
             if mode != PAPER_MODE and owner.endswith(f"_{mode}"):
                 who = owner[: -len(mode) - 1]
                 if MODES[mode].closed_loop:
                     return "closed_loop_quantiles", (("mode", mode), ("owner", who))
-                return "ensemble_quantiles", (("alpha", alpha), ("mode", mode), ("subset", who[len("ensemble"):]))
+                subset = subset_label(parse_owner(who)[1])
+                return "ensemble_quantiles", (("alpha", alpha), ("mode", mode), ("subset", subset))
         raise ValueError(f"{path}: no calibration mode writes the quantiles of {owner!r}")
     if kind == "figure":
         name = fields["name"]
         if name in figure_registry.cell_figures():
             return "cell_figure", (("figure", name),)
-        if name.startswith("member") and name.rpartition("_")[2] in ("training", "scores"):
-            return "member_figures", (("seed", name[len("member"):].rpartition("_")[0]),)
+        controller, _, figure = name.rpartition("_")
+        if figure in ("training", "scores"):  # a member's figure: member_figure(seed, kind)
+            return "member_figures", (("seed", str(parse_controller(controller).members[0])),)
         return _FIGURE_RULES[name], ()
     if kind == "table":
         return _TABLE_RULES[fields["name"]], ()
     rule = _BY_KIND[kind]
-    return rule, tuple(sorted((name, _text(fields[name])) for name in _WILDCARDS.get(rule, ())))
+    return rule, tuple(sorted((name, field_text(fields[name])) for name in _WILDCARDS.get(rule, ())))

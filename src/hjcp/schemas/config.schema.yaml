@@ -57,7 +57,8 @@ properties:
     type: object
     additionalProperties: false
     # keys that were once train: keys of their own, and where they live now
-    x-moved: {select_by: validation.rule, eval_alphas: validation.alphas, eval_alpha: validation.alpha,
+    x-moved: {select_by: validation.rule, eval_alphas: validation.alphas,
+              eval_alpha: "validation.alpha (eval_alpha: null, a fixed q without calibration, is validation.threshold)",
               eval_threshold: validation.threshold, eval_every: validation.every, eval_trials: validation.trials,
               eval_calibration: validation.calibration, select_after: validation.after}
     default: {}
