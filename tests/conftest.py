@@ -1,5 +1,6 @@
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -263,6 +264,22 @@ def outcome_cells(rates: dict[str, int], trials: int = 20, alpha: float = 0.06):
                          "alpha": alpha, "trial": t, "violated": t < violations, "success": t >= violations,
                          "timed_out": False, "safe_fraction": 0.5})
     return pd.DataFrame(rows)
+
+
+RULE = re.compile(r"^rule (\w+):(.*?)(?=^rule |\Z)", re.S | re.M)
+
+
+def rule_entries() -> dict[str, tuple[str, str]]:
+    """Each workflow rule's code entry, read from the rule files, with the script it runs."""
+    entries = {}
+    for path in sorted((ROOT / "workflow/rules").glob("*.smk")):
+        for name, body in RULE.findall(path.read_text()):
+            code = re.search(r'code=library_code\("([^"]+)"\)', body)
+            script = re.search(r'script:\s*\n\s*"\.\./scripts/([\w.]+)"', body)
+            if script:  # `rule all` runs nothing
+                assert code, f"rule {name} has no code parameter: an edit to its library code would rerun nothing"
+                entries[name] = (code.group(1), script.group(1))
+    return entries
 
 
 def edited_digests(tmp_path: Path, entries, edits) -> dict:

@@ -12,7 +12,6 @@ import importlib
 import importlib.util
 import inspect
 import json
-import re
 import shutil
 import subprocess
 import sys
@@ -21,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import edited_digests
+from conftest import edited_digests, rule_entries
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -128,22 +127,6 @@ def test_an_edit_changes_exactly_the_digests_that_reach_it(tree, tmp_path):
 
 
 # -- the real package ---------------------------------------------------------------------------------------
-
-RULE = re.compile(r"^rule (\w+):(.*?)(?=^rule |\Z)", re.S | re.M)
-
-
-def rule_entries() -> dict[str, str]:
-    """Each workflow rule's code entry, read from the rule files, with the script it runs."""
-    entries = {}
-    for path in sorted((ROOT / "workflow/rules").glob("*.smk")):
-        for name, body in RULE.findall(path.read_text()):
-            code = re.search(r'code=library_code\("([^"]+)"\)', body)
-            script = re.search(r'script:\s*\n\s*"\.\./scripts/([\w.]+)"', body)
-            if script:  # `rule all` runs nothing
-                assert code, f"rule {name} has no code parameter: an edit to its library code would rerun nothing"
-                entries[name] = (code.group(1), script.group(1))
-    return entries
-
 
 def test_every_rule_s_code_parameter_names_what_its_script_calls():
     """The digest covers the entry a rule names, so the entry must be what the rule's script calls."""

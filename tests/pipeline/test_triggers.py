@@ -8,30 +8,20 @@ the train rule tracks. Every case is checked against the model in milliseconds, 
 dry run on a copy of the smoke run, so that the model is Snakemake's.
 """
 
-import re
 import shutil
 
 import pytest
 import yaml
 
-from conftest import (ROOT, SMOKE, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS, edited_digests, snakemake,
+from conftest import (SMOKE, SMOKE_RESULTS, SMOKE_SEEDS, SMOKE_SUBSETS, edited_digests, rule_entries, snakemake,
                       workflow_config)
 from hjcp.pipeline.config import checkpoint_selection, training_recipe
 from hjcp.pipeline.plan import Plan
 from hjcp.pipeline.provenance import tracked
 
-RULE = re.compile(r"^rule (\w+):(.*?)(?=^rule |\Z)", re.S | re.M)
-
-
-def rule_entries() -> dict[str, str]:
-    """Each rule's code entry, read from the rule files."""
-    entries = {}
-    for path in sorted((ROOT / "workflow/rules").glob("*.smk")):
-        for name, body in RULE.findall(path.read_text()):
-            code = re.search(r'code=library_code\("([^"]+)"\)', body)
-            if code:
-                entries[name] = code.group(1)
-    return entries
+def code_entries() -> dict[str, str]:
+    """Each rule's code entry (conftest.rule_entries, without the scripts)."""
+    return {rule: entry for rule, (entry, _) in rule_entries().items()}
 
 
 def rerun_jobs(before: Plan, after: Plan, changed_rules=(), targets=("all",)) -> list:
@@ -94,7 +84,7 @@ CODE_EDITS = {name: edit for name, (edit, _) in TRIGGERS.items() if isinstance(e
 
 @pytest.fixture(scope="session")
 def digests(tmp_path_factory):
-    return edited_digests(tmp_path_factory.mktemp("digests"), set(rule_entries().values()), CODE_EDITS)
+    return edited_digests(tmp_path_factory.mktemp("digests"), set(code_entries().values()), CODE_EDITS)
 
 
 def modelled_reruns(change: str, digests: dict) -> set[str]:
@@ -103,7 +93,7 @@ def modelled_reruns(change: str, digests: dict) -> set[str]:
     after = workflow_config("tests/smoke.yaml", overrides=edit if isinstance(edit, dict) else None)
     changed = config_changed_rules(before, after)
     if change in CODE_EDITS:
-        changed |= {rule for rule, entry in rule_entries().items()
+        changed |= {rule for rule, entry in code_entries().items()
                     if digests[change][entry] != digests["before"][entry]}
     return reruns(Plan(before), Plan(after), changed)
 

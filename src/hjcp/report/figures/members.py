@@ -63,7 +63,7 @@ def score_histogram(scores: np.ndarray, quantiles: Mapping[str, float], seed: in
     ax.set_ylabel("count (log)")
     ax.set_title(f"Member {seed}: {len(scores)} calibration scores, {np.mean(scores == 0):.0%} are 0 "
                  "(not drawn)", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside: the tail shows
     fig.tight_layout()
     return fig
 
