@@ -138,8 +138,9 @@ class WorkflowRun:
     """A real workflow run that the session starts in the background, in a fresh copy of the workflow, as soon
     as its tests are collected; the fixture that needs it waits for it (and starts it if nothing did)."""
 
-    def __init__(self, name: str, args, fixtures, prepare=None, nice: int = 0):
+    def __init__(self, name: str, args, fixtures, prepare=None, nice: int = 0, record_streams: bool = False):
         self.name, self.args, self.fixtures, self.prepare, self.nice = name, list(args), set(fixtures), prepare, nice
+        self.record_streams = record_streams  # every random stream its jobs draw, in <work>/streams.log
         self.proc = self.work = self.log = None
 
     def start(self) -> None:
@@ -155,9 +156,14 @@ class WorkflowRun:
         cmd = [sys.executable, "-m", "snakemake", *self.args]
         if self.nice:
             cmd = ["nice", "-n", str(self.nice), *cmd]  # behind the unit tests and the other run, on 2 cores
+        env = dict(os.environ)
+        if self.record_streams:
+            from hjcp.core.seeding import STREAM_LOG
+
+            env[STREAM_LOG] = str(self.work / "streams.log")
         with open(self.log, "w") as log:
             self.proc = subprocess.Popen(cmd, cwd=self.work, stdout=log, stderr=subprocess.STDOUT,
-                                         start_new_session=True)
+                                         start_new_session=True, env=env)
 
     def wait(self) -> Path:
         self.start()
@@ -187,7 +193,7 @@ def _prepare_smoke(work: Path) -> None:
 KNOWN_ANSWER = ("configs/double_integrator.yaml", "tests/known_answer_members.yaml")
 RUNS = {
     "smoke": WorkflowRun("smoke", ["-c2", "all", "deployment", "draws", "--configfile", "smoke.yaml"],
-                         {"smoke_run", "smoke_report", "trigger_run"}, _prepare_smoke),
+                         {"smoke_run", "smoke_report", "trigger_run"}, _prepare_smoke, record_streams=True),
     "known answer": WorkflowRun("known_answer", ["-c2", "known_answer", "--configfile",
                                                  *(str(ROOT / path) for path in KNOWN_ANSWER)],
                                 {"known_answer_run"}, nice=10),

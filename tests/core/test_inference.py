@@ -80,28 +80,77 @@ def test_paired_test_rejects_clear_cases_and_keeps_unclear_ones():
     assert worse.p_value > 0.99 and worse.low > 0.01
 
 
-def _enumerate(n, p10, p01, margin):
-    """Exactly over every trinomial outcome: P(reject at 0.05) and P(the 95% interval holds p10 - p01)."""
-    reject = cover = 0.0
-    for worse in range(n + 1):
-        for better in range(n + 1 - worse):
-            prob = stats.multinomial.pmf([worse, better, n - worse - better], n, [p10, p01, 1 - p10 - p01])
-            if prob < 1e-12:
-                continue
-            t = paired_noninferiority(*_pair(n, worse, better), margin)
-            reject += prob * (t.p_value <= 0.05)
-            cover += prob * (t.low <= p10 - p01 <= t.high)
-    return reject, cover
+# Where the paired test is checked, by exact enumeration (hjcp.core.inference.paired_rejection): null boundaries
+# at n = 100 and 300, margins 0.005 and 0.01 (the config's), the reference's rate of being bad alone from 0.005 to
+# 0.045, each in both orders (the test of the candidate, and the same test with the two swapped, the interval's
+# other side); the coverage of the 95% interval at its true difference; and two alternatives where a valid test
+# of that size must find the difference (the exact test's power there is 0.95 and 0.93).
+NULLS = [(n, p01 + margin, p01, margin) for n in (100, 300) for margin in (0.005, 0.01) for p01 in (0.005, 0.045)]
+TRUTHS = [(n, p10, p01) for n in (100, 300) for p10, p01 in ((0.005, 0.005), (0.045, 0.01), (0.01, 0.045))]
+ALTERNATIVES = [((300, 0.005, 0.045, 0.01), 0.9), ((300, 0.005, 0.05, 0.005), 0.9)]
 
 
-@pytest.mark.parametrize("p01", [0.0, 0.2])
-def test_paired_test_holds_its_level_on_the_boundary_and_its_interval_its_coverage(p01):
-    """On the null's boundary, p10 - p01 = margin, the exact test rejects with probability <= 0.05 whatever
-    the nuisance; the interval holds the true difference with probability >= 0.95 (both by enumeration)."""
-    n, margin = 10, 0.1
-    reject, cover = _enumerate(n, p01 + margin, p01, margin)
-    assert reject <= 0.05
-    assert cover >= 0.95
+def problems(p_value, level=0.05) -> list[str]:
+    """What is wrong with a paired test ``p_value(n, worse, better, margin)``: its level on the null boundaries
+    (both sides), its interval's coverage (the test inverted at level / 2 on each side) and its power."""
+    from hjcp.core.inference import paired_rejection
+
+    found = []
+    for n, p10, p01, margin in NULLS:
+        for a, b in ((p10, p01), (p01, p10)):
+            m = margin if a > b else -margin  # the boundary of "a - b >= m", from either side
+            size = paired_rejection(n, a, b, m, level, p_value)
+            if size > level:
+                found.append(f"level {size:.4f} > {level} at n={n}, p10={a}, p01={b}, margin={m}")
+    for n, p10, p01 in TRUTHS:
+        d = p10 - p01
+        miss = (paired_rejection(n, p10, p01, d, level / 2, p_value)
+                + paired_rejection(n, p01, p10, -d, level / 2, p_value))
+        if miss > level:
+            found.append(f"the interval misses the true difference {d:+.3f} with probability {miss:.4f} at n={n}")
+    for (n, p10, p01, margin), floor in ALTERNATIVES:
+        power = paired_rejection(n, p10, p01, margin, level, p_value)
+        if power < floor:
+            found.append(f"power {power:.3f} < {floor} at n={n}, p10={p10}, p01={p01}, margin={margin}")
+    return found
+
+
+def test_the_paired_test_holds_its_level_its_interval_covers_and_it_has_power_by_enumeration():
+    from hjcp.core.inference import paired_p_value
+
+    assert problems(paired_p_value) == []
+
+
+def test_the_check_of_the_paired_test_fails_a_test_that_never_rejects_and_one_that_always_does():
+    never = problems(lambda n, worse, better, margin: 1.0)
+    always = problems(lambda n, worse, better, margin: 0.0)
+    assert never and all(p.startswith("power") for p in never)
+    assert always and any(p.startswith("level") for p in always) and any("misses" in p for p in always)
+
+
+def test_enumeration_by_discordant_counts_equals_the_sum_over_every_outcome():
+    """paired_rejection sums the critical region count by count; here every trinomial outcome is summed by
+    brute force at a small n, the same answer."""
+    from hjcp.core.inference import paired_p_value, paired_rejection
+
+    n, p10, p01, margin = 60, 0.04, 0.02, 0.01
+    brute = sum(stats.multinomial.pmf([w, b, n - w - b], n, [p10, p01, 1 - p10 - p01])
+                for w in range(n + 1) for b in range(n + 1 - w) if paired_p_value(n, w, b, margin) <= 0.2)
+    assert paired_rejection(n, p10, p01, margin, 0.2) == pytest.approx(brute, abs=1e-9)
+
+
+def test_power_sets_the_paired_trials_and_agreement_bounds_the_smallest_p():
+    from hjcp.core.inference import agreement_p, paired_power, paired_rejection
+
+    # At 1,000 trials and a 0.005 margin, two controllers that agree on every trial give p = 0.0425: no family of
+    # more than one such comparison can reject at 0.05 after Holm.
+    assert agreement_p(1000, 0.005) == pytest.approx(0.0425, abs=1e-4)
+    assert agreement_p(16000, 0.005) < 0.001 + 1e-6 < 0.05 / 8
+    n, power = paired_power(0.02, 0.01, 0.05 / 8, grid=[1000, 2000, 4000, 8000])
+    assert power >= 0.8 and n in (1000, 2000, 4000, 8000)
+    smaller = [m for m in (1000, 2000, 4000, 8000) if m < n]
+    assert all(paired_rejection(m, 0.01, 0.01, 0.01, 0.05 / 8) < 0.8 for m in smaller)  # the fewest that do
+    assert paired_power(0.02, 0.01, 0.05 / 8, grid=[100])[0] is None
 
 
 def test_intersection_union_takes_the_larger_p_value():

@@ -85,7 +85,7 @@ def test_paired_tests_use_the_shared_trials_and_holm_over_the_family():
                     evaluation, selection, max_violation=0.05, margins={"violation": 0.01, "success": 0.02})
     first, second = table.iloc[0], table.iloc[1]
     assert first.best_member == "member2" and first.violation_discordant == "0/20"
-    expected = paired_noninferiority(clear[0], best_violated, 0.01)
+    expected = paired_noninferiority(clear[0], best_violated, 0.01, confidence=0.9)  # each end a one-sided 95% bound
     assert first.violation_p == expected.p_value and first.violation_difference == pytest.approx(-0.05)
     assert (first.violation_difference_low, first.violation_difference_high) == (expected.low, expected.high)
     # success differences are ensemble minus member: +0.05 here, from the failures' -0.05

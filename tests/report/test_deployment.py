@@ -34,7 +34,7 @@ def test_each_mode_is_set_beside_the_paper_mode_of_the_same_policy():
     assert np.isnan(paper.violation_difference)
     assert closed.violation_difference == pytest.approx(-0.02) and closed.success_difference == pytest.approx(-0.025)
     v = paired_noninferiority(_cell("member1_closed_loop", 2, 185).violated.to_numpy(),
-                              _cell("member1", 6, 190).violated.to_numpy(), 0.005)
+                              _cell("member1", 6, 190).violated.to_numpy(), 0.005, confidence=0.9)
     assert (closed.violation_difference_low, closed.violation_difference_high, closed.violation_p) == (
         v.low, v.high, v.p_value)
     assert paper.alphas_rejected == 1 and closed.alphas_rejected == 0 and closed.alphas_tested == 1

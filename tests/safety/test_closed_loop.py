@@ -117,12 +117,26 @@ def test_tested_thresholds_stop_at_the_first_that_fails_its_test():
         x = release_states(env, make(s.q), env.sample_initial(200, generator=initial), pick)
         covered = int((simultaneous_scores(env, [m], [1.0], x, 30) <= s.q).sum())
         assert (s.states, s.covered) == (x.shape[0], covered)
-        # a threshold that releases nowhere applies no bound: it passes vacuously
-        expected = stats.binom.sf(covered - 1, x.shape[0], 0.9) if x.shape[0] else 0.0
+        # a threshold whose stream releases nowhere shows nothing of its coverage: p = 1, it does not pass
+        expected = stats.binom.sf(covered - 1, x.shape[0], 0.9) if x.shape[0] else 1.0
         assert s.value == pytest.approx(expected)
     # A sequence whose first threshold fails deploys +inf: pi_nom is never released
     hopeless = tested_calibration(env, make, [m], [1.0], 0.1, [0.0], settings, _generators, horizon=30)
     assert hopeless.q_hat == float("inf") and not hopeless.converged
+
+
+def test_a_tested_threshold_without_release_states_is_not_passed_on_no_evidence():
+    from hjcp.safety.closed_loop import tested_calibration
+
+    env = Highway()
+    m = member()
+    make = lambda q: SwitchingFilter(m, q, env=env)  # noqa: E731
+    settings = ClosedLoopSettings(trials=60, delta=0.05)
+    # 1e6 releases pi_nom nowhere; 0.0 (released wherever V > 0) comes second and is never reached
+    result = tested_calibration(env, make, [m], [1.0], 0.1, [1e6, 0.0], settings, _generators, horizon=30)
+    (first,) = result.steps
+    assert (first.q, first.states, first.value) == (1e6, 0, 1.0)
+    assert result.q_hat == float("inf") and not result.converged  # pi_nom is never released: no unsafe release
 
 
 def test_a_threshold_that_never_releases_stands():

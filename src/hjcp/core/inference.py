@@ -207,6 +207,73 @@ def paired_noninferiority(candidate_bad, reference_bad, margin: float, confidenc
                       p_value=float(upper(float(margin))))
 
 
+@functools.lru_cache(maxsize=65536)
+def paired_p_value(n: int, worse: int, better: int, margin: float) -> float:
+    """``paired_noninferiority``'s p-value of "the candidate is worse by ``margin`` or more" from the counts alone
+    (``worse`` trials bad for the candidate only, ``better`` for the reference only, of ``n``)."""
+    return _p_value(int(n), int(worse), int(better), float(margin), NUISANCE_GAMMA)
+
+
+def paired_rejection(n: int, p10: float, p01: float, margin: float, level: float, p_value=paired_p_value,
+                     tail: float = 1e-12) -> float:
+    """The exact probability that a paired test rejects "worse by ``margin`` or more" at ``level`` when a trial
+    is bad for the candidate only with probability ``p10`` and for the reference only with ``p01``.
+
+    Exact by enumeration: the discordant count ``D = N10 + N01`` is ``Binomial(n, p10 + p01)`` and, given
+    ``D``, ``N10`` is ``Binomial(D, p10 / (p10 + p01))``; at each ``D`` the test rejects the smallest ``N10``
+    (``p_value(n, N10, D - N10, margin)`` grows with ``N10``), up to a critical count found by bisection.
+    Counts of ``D`` less likely than ``tail`` are left out (at most ``2 tail`` in all). At
+    ``p10 - p01 = margin`` this is the test's level; below it, its power."""
+    n = int(n)
+    if not (0 <= p10 and 0 <= p01 and p10 + p01 <= 1):
+        raise ValueError(f"p10 and p01 must be probabilities with p10 + p01 <= 1, got {p10!r} and {p01!r}")
+    discordance = p10 + p01
+    share = p10 / discordance if discordance > 0 else 0.0
+    low, high = (int(stats.binom.ppf(tail, n, discordance)), int(stats.binom.isf(tail, n, discordance)) + 1)
+    total = 0.0
+    for d in range(max(low, 0), min(high, n) + 1):
+        p_d = float(stats.binom.pmf(d, n, discordance))
+        if p_d < tail:
+            continue
+        if p_value(n, 0, d, margin) > level:
+            continue  # not even the most favourable split of d is rejected
+        lo, hi = 0, d  # the largest N10 that is rejected: p_value(lo) <= level, and p_value grows with N10
+        while lo < hi:
+            mid = (lo + hi + 1) // 2
+            if p_value(n, mid, d - mid, margin) <= level:
+                lo = mid
+            else:
+                hi = mid - 1
+        total += p_d * float(stats.binom.cdf(lo, d, share))
+    return min(total, 1.0)
+
+
+def paired_power(p_discordant: float, margin: float, level: float, power: float = 0.8,
+                 difference: float = 0.0, grid: Sequence[int] | None = None) -> tuple[int | None, float]:
+    """The fewest paired trials (of ``grid``, increasing) at which the exact paired test of "worse by ``margin``
+    or more" rejects at ``level`` with probability ``power`` when the true difference is ``difference`` and a
+    trial is discordant with probability ``p_discordant``: ``(n, its power)``, or ``(None, the power at the
+    largest n)`` when none reaches it."""
+    p10, p01 = (p_discordant + difference) / 2, (p_discordant - difference) / 2
+    if not 0 <= p01 <= p10 + p01 <= 1 or p10 < 0:
+        raise ValueError(f"a difference of {difference!r} needs a discordance of at least its size, got "
+                         f"{p_discordant!r}")
+    grid = list(grid or [250 * 2 ** k for k in range(10)])  # 250 to 128,000
+    achieved = 0.0
+    for n in grid:
+        achieved = paired_rejection(n, p10, p01, margin, level)
+        if achieved >= power:
+            return int(n), achieved
+    return None, achieved
+
+
+def agreement_p(n: int, margin: float) -> float:
+    """The p-value of "worse by ``margin`` or more" for a candidate that agrees with its reference on every one
+    of ``n`` trials: the best a comparison of two controllers that behave alike can reach (an ensemble that is
+    no better than its best member, say), and so what a family's threshold must be compared with."""
+    return paired_p_value(n, 0, 0, margin)
+
+
 def noninferiority_p_value(tests: Sequence[PairedTest]) -> float:
     """The intersection-union p-value of "non-inferior on every event": the largest of the tests' (Berger,
     1982); the candidate is non-inferior at level a when it is at most a."""

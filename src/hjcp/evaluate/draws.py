@@ -14,20 +14,15 @@ which is what the question asks (a new draw from the same pool), and its interva
 from __future__ import annotations
 
 import math
-import zlib
 from collections.abc import Sequence
 from itertools import combinations
 
 import numpy as np
 import pandas as pd
 
+from hjcp.core.seeding import numpy_stream
+
 DRAW_LEVEL = 0.05  # per draw: the level of its own paired test
-
-
-def _rng(name: str, *keys: int) -> np.random.Generator:
-    # hjcp.core.seeding's streams are torch generators and importing torch costs the Snakefile 2 s; these
-    # numpy streams are named the same way, so that no two share a seed
-    return np.random.default_rng(np.random.SeedSequence([zlib.crc32(name.encode()), *map(int, keys)]))
 
 
 def choose_draws(pool: Sequence[int], size: int, count: int, seed: int) -> list[tuple[int, ...]]:
@@ -43,7 +38,7 @@ def choose_draws(pool: Sequence[int], size: int, count: int, seed: int) -> list[
     every = list(combinations(pool, int(size)))
     if int(count) >= len(every):
         return every
-    rng = _rng("draws", int(seed))
+    rng = numpy_stream("draws", int(seed))
     return [every[i] for i in rng.choice(len(every), size=int(count), replace=False)]
 
 
@@ -79,7 +74,7 @@ def across_draws(table: pd.DataFrame, margins: dict, seed: int = 0) -> pd.DataFr
         row = {"mode": mode, "strategy": strategy, "draws": n}
         for event in ("violation", "success"):
             d = g[f"{event}_difference"].to_numpy(float)
-            low, high = _bootstrap_mean(d, _rng("draws-bootstrap", int(seed), k, int(event == "success")))
+            low, high = _bootstrap_mean(d, numpy_stream("draws-bootstrap", int(seed), k, int(event == "success")))
             row.update({f"{event}_difference": float(d.mean()), f"{event}_difference_low": low,
                         f"{event}_difference_high": high, f"{event}_difference_median": float(np.median(d)),
                         f"{event}_difference_worst": float(d.max() if event == "violation" else d.min())})

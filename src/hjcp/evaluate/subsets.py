@@ -22,6 +22,9 @@ from hjcp.core.conformal import wilson_interval
 
 MARGINS = {"violation": 0.005, "success": 0.01}  # the config's subsets.margins by default
 FAMILY_LEVEL = 0.05
+# The paired differences' intervals: two-sided 90%, so that each end is the one-sided 95% bound of the one-sided
+# tests (at 0.05) whose verdicts the tables print beside them.
+INTERVAL = 0.90
 
 
 def all_subsets(seeds: Sequence[int], min_size: int = 2) -> list[tuple[int, ...]]:
@@ -75,7 +78,8 @@ def paired_differences(candidate, reference, margins: dict) -> tuple[dict, dict]
            "success": lambda c: ~np.asarray(c["success"], dtype=bool)}
     tests, columns = {}, {}
     for event, sign in (("violation", 1), ("success", -1)):
-        t = tests[event] = paired_noninferiority(bad[event](candidate), bad[event](reference), margins[event])
+        t = tests[event] = paired_noninferiority(bad[event](candidate), bad[event](reference), margins[event],
+                                                 confidence=INTERVAL)
         low, high = sorted((sign * t.low + 0.0, sign * t.high + 0.0))  # + 0.0: no negative zero
         columns.update({f"{event}_difference": sign * t.difference + 0.0, f"{event}_difference_low": low,
                         f"{event}_difference_high": high, f"{event}_p": t.p_value})
@@ -205,13 +209,13 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
 
 def summary_markdown(table: pd.DataFrame) -> str:
     """Per mode and strategy: how many subsets are non-inferior to their best member after Holm, and the rows
-    with each difference's exact 95% interval and p-value."""
+    with each difference's exact 90% interval (each end a one-sided 95% bound) and p-value."""
     first = table.iloc[0]
     v_margin, s_margin = float(first.violation_margin), float(first.success_margin)
     lines = [f"All {table.subset.nunique()} ensembles of two or more members at alpha = {first.alpha:g}, "
              f"{int(first.trials)} trials each, paired with their best member on the same trials (the best member "
              "chosen by Table 2's rule on the selection stream). Differences are ensemble minus member with exact "
-             "95% intervals; discordant: trials bad for the ensemble only / for the member only. Non-inferior: the "
+             "90% intervals, each end a one-sided 95% bound (the level of the one-sided tests); discordant: trials bad for the ensemble only / for the member only. Non-inferior: the "
              f"exact paired tests reject a violation rate higher by {v_margin:g} or more and a success rate lower "
              f"by {s_margin:g} or more (intersection-union: p is the larger of the two), at family-wise "
              f"{FAMILY_LEVEL:g} after Holm over all {len(table)} rows.", "",

@@ -60,7 +60,8 @@ def deployment_markdown(t: pd.DataFrame, margins: dict) -> str:
     first = t.iloc[0]
     lines = [f"Every calibration mode at alpha = {first.alpha:g}, {int(first.trials)} evaluation trials per cell "
              "(95% Wilson intervals). Differences: this mode minus the paper's mode of the same policy, paired on "
-             "the shared trials, with exact 95% intervals; p: the exact test of a violation higher by "
+             "the shared trials, with exact 90% intervals, each end a one-sided 95% bound; p: the exact one-sided "
+             "test of a violation higher by "
              f"{margins['violation']:g} or a success lower by {margins['success']:g} (small: not worse by that "
              "much). (b): coverage of the releasing bound at deployment and its Holm-adjusted exact p at this "
              "alpha; rejected: the alphas at which (b)'s test rejects coverage >= 1 - alpha after Holm.", "",

@@ -21,8 +21,8 @@ final fresh stream from ``P_{q_K}``. Guarantee: Lemma 1 holds exactly for the
 final stream, so a fresh ``x ~ P_{q_K}`` has ``s(x) <= Q <= q_hat`` with
 probability at least ``1 - alpha``. The filter is deployed at ``q_hat >= q_K``,
 whose release law ``P_{q_hat}`` is not ``P_{q_K}`` unless ``Q <= q_K``: the
-guarantee is for the last iterate's law, and the audit's (b) measures the
-deployed one. (The plain iteration ``q_{k+1} = Q_k`` can cycle: a high q
+guarantee is for the last iterate's law, not for the deployed filter's, so at
+deployment the mode is a heuristic, and the audit's (b) measures it. (The plain iteration ``q_{k+1} = Q_k`` can cycle: a high q
 releases only at high-V states, whose residuals are small, and the next q is
 low; the maximum makes the sequence monotone and so convergent.)
 
@@ -32,7 +32,9 @@ thresholds ``q_1 > q_2 > ...`` (the open-loop quantiles at ``alpha`` times
 ``H_j: c(q_j) < 1 - alpha`` is rejected when the covered count ``T`` of ``n``
 release states from ``P_{q_j}`` has ``P(Binomial(n, 1 - alpha) >= T) <= delta``.
 The first candidate not rejected stops the sequence; ``q_hat`` is the last one
-rejected (``+inf``, pi_nom never released, if the first is not). Guarantee: with
+rejected (``+inf``, pi_nom never released, if the first is not). A candidate
+whose stream gives no release state has p = 1: nothing shows its coverage,
+so it is not rejected and stops the sequence. Guarantee: with
 probability at least ``1 - delta`` over the calibration streams, the deployed
 threshold has ``c(q_hat) >= 1 - alpha`` on its own release law, exactly: each
 test is exact for that candidate's law, and fixed-sequence testing keeps the
@@ -209,8 +211,9 @@ def tested_calibration(env, make_filter: Callable[[float], object], members: Seq
     for j, q in enumerate(thresholds):
         scores = _scores_at(env, make_filter, members, scales, q, n, generators("test", j), horizon)
         covered = int((scores <= q).sum())
-        # no release state: no bound is ever applied at q, so it cannot fail
-        p = float(stats.binom.sf(covered - 1, scores.size, 1 - alpha)) if scores.size else 0.0
+        # No release state: the stream shows nothing of q's coverage, so the candidate is not passed on no
+        # evidence (p = 1) and the sequence stops at it.
+        p = float(stats.binom.sf(covered - 1, scores.size, 1 - alpha)) if scores.size else 1.0
         steps.append(Step(q=float(q), states=int(scores.size), value=p, covered=covered))
         if p > settings.delta:
             break

@@ -160,8 +160,9 @@ MODES: Mapping[str, Mode] = {m.name: m for m in (
          calibration_size=lambda scores, joint: len(joint.residuals)),
     Mode("joint", "one max-of-scaled-residuals score on the ensemble's own switching states, one quantile",
          _joint, True, calibration_size=lambda scores, joint: len(joint.scores)),
-    Mode("closed_loop", "calibrated on the states where the deployed filter releases pi_nom, by a monotone "
-         "fixed point (Lemma 1 for the last iterate's release law)", _from_rollouts, True, closed_loop=True,
+    Mode("closed_loop", "a heuristic at deployment: calibrated on the states where the deployed filter releases "
+         "pi_nom, by a monotone fixed point (Lemma 1 holds for the last iterate's release law, not for the "
+         "deployed threshold's)", _from_rollouts, True, closed_loop=True,
          for_members=True),
     Mode("closed_loop_tested", "the largest of a fixed sequence of thresholds whose coverage on its own release "
          "states an exact test shows (w.p. >= 1 - delta)", _from_rollouts, True, closed_loop=True,
