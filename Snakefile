@@ -37,6 +37,7 @@ include: "workflow/rules/known_answer.smk"
 include: "workflow/rules/coverage.smk"
 include: "workflow/rules/risk.smk"
 include: "workflow/rules/subsets.smk"
+include: "workflow/rules/primary.smk"
 include: "workflow/rules/deployment.smk"
 include: "workflow/rules/draws.smk"
 include: "workflow/rules/page.smk"
@@ -59,6 +60,7 @@ localrules:
     coverage_validity,
     risk_table,
     subsets_table,
+    primary_table,
     deployment_summary,
     deployment_table,
     deployment,

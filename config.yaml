@@ -56,7 +56,10 @@ evaluation:
   seed: 0
   subsets: ["1-2", "1-3", "1-4", "1-5"]
   strategies: [single, multiple]
-  modes: [per_member, bonferroni, joint]   # hjcp.safety.modes.MODES; per_member is the paper's
+  # hjcp.safety.modes.MODES; per_member is the paper's. closed_loop_tested, the one with a guarantee at deployment,
+  # calibrates every member and the full ensemble by rollouts of the deployed filter (the deployment section's
+  # settings), at every alpha.
+  modes: [per_member, bonferroni, joint, closed_loop_tested]
 
 tables:
   alpha: 0.06
@@ -64,7 +67,8 @@ tables:
 # Phase 2 (Theorem 1) at certify.alpha for these policies ("members": each member under Algorithm 1).
 certify:
   alpha: 0.06
-  policies: ["ensemble1-5_multiple", "ensemble1-5_multiple_bonferroni", "ensemble1-5_multiple_joint", "members"]
+  policies: ["ensemble1-5_multiple", "ensemble1-5_multiple_bonferroni", "ensemble1-5_multiple_joint",
+             "ensemble1-5_multiple_closed_loop_tested", "members"]
   n_cert: [50, 100, 500, 1000, 5000]
   delta: 0.05
   seed: 0
@@ -85,12 +89,27 @@ subsets:
   n_joint: 2000         # states of each subset's own joint calibration
   margins: {violation: 0.005, success: 0.01}   # an ensemble's non-inferiority to its best member (paired tests)
 
-# `snakemake -c2 deployment` (not part of `all`: about 12 minutes on two cores): every member and the full
-# ensemble calibrated on the states where the deployed filter releases pi_nom (hjcp.safety.closed_loop).
-# closed_loop: q_0 is the open-loop quantile; each iteration deploys at q_k on `trials` fresh trials and raises q
-# to the quantile of one release state per trial, until it rises by at most `tolerance`; q_hat comes from
-# `final_trials` more. closed_loop_tested: the open-loop quantiles at alpha/8 ... 3 alpha, largest first, each
-# kept while an exact test on `trials` fresh release states shows coverage >= 1 - alpha at level `delta`.
+# The primary comparison (hjcp.evaluate.primary), fixed here before any data: the full ensemble in each
+# configuration (null: every strategy in every mode of evaluation, at most 8) at tables.alpha against its best
+# member, on a fresh paired stream of its own. Its size: the fewest trials (a multiple of `step`, at most
+# `max_trials`) at which each contrast has power >= `power` when the ensemble is as good as its best member, at
+# the discordances measured on the evaluation trials, under Holm over the family at family-wise `level`.
+primary:
+  configurations: null
+  margins: {violation: 0.005, success: 0.01}
+  level: 0.05
+  power: 0.8
+  step: 1000
+  max_trials: 40000
+  seed: 0
+
+# Calibration on the states where the deployed filter releases pi_nom (hjcp.safety.closed_loop), for every member
+# and the full ensemble. closed_loop_tested (in evaluation.modes, so in `all`): the open-loop quantiles at
+# alpha/8 ... 3 alpha, largest first, each kept while an exact test on `trials` fresh release states shows
+# coverage >= 1 - alpha at level `delta`. `snakemake -c2 deployment` (not part of `all`) adds the modes here that
+# evaluation.modes lacks: closed_loop, a heuristic at deployment (q_0 is the open-loop quantile; each iteration
+# deploys at q_k on `trials` fresh trials and raises q to the quantile of one release state per trial, until it
+# rises by at most `tolerance`; q_hat comes from `final_trials` more).
 deployment:
   modes: [closed_loop, closed_loop_tested]
   trials: 1000

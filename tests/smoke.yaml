@@ -40,3 +40,6 @@ draws:
   size: 2
   count: 2
   per_job: 1
+primary:
+  step: 50
+  max_trials: 200

@@ -169,7 +169,8 @@ OUTCOMES = ("violated", "success", "timed_out")
 
 
 # The rule that writes each kind of cell (a kind of hjcp.core.layout), which a bad cell's error names.
-CELL_RULES = {"cell": "evaluate", "nominal_cell": "evaluate_nominal", "selection": "evaluate_selection"}
+CELL_RULES = {"cell": "evaluate", "nominal_cell": "evaluate_nominal", "selection": "evaluate_selection",
+              "primary_cell": "evaluate_primary"}
 
 
 def cell_identity(path: str | os.PathLike) -> tuple[str, float | None]:
@@ -180,7 +181,8 @@ def cell_identity(path: str | os.PathLike) -> tuple[str, float | None]:
     found = parse_path(path)
     if found.kind not in CELL_RULES:
         raise ValueError(f"{path}: not an evaluation cell path (eval/cells/<controller>/alpha<A>.csv, "
-                         "eval/cells/nominal.csv or eval/selection/<controller>/alpha<A>.csv)")
+                         "eval/cells/nominal.csv, eval/selection/<controller>/alpha<A>.csv or "
+                         "primary/cells/<controller>/alpha<A>.csv)")
     if found.kind == "nominal_cell":
         return "nominal", None
     return found.fields["controller"], found.fields["alpha"]

@@ -139,7 +139,7 @@ def test_enumeration_by_discordant_counts_equals_the_sum_over_every_outcome():
     assert paired_rejection(n, p10, p01, margin, 0.2) == pytest.approx(brute, abs=1e-9)
 
 
-def test_power_sets_the_paired_trials_and_agreement_bounds_the_smallest_p():
+def test_power_sets_the_paired_trials_and_the_agreement_p_is_what_alike_controllers_reach():
     from hjcp.core.inference import agreement_p, paired_power, paired_rejection
 
     # At 1,000 trials and a 0.005 margin, two controllers that agree on every trial give p = 0.0425: no family of

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hjcp.core.inference import holm, paired_noninferiority
+from hjcp.core.inference import agreement_p, benjamini_hochberg, paired_noninferiority
 from hjcp.evaluate.subsets import (all_subsets, compare, read_bits, subset_jobs, subsets_of_job, summary_markdown,
                                    trial_bits)
 
@@ -75,7 +75,7 @@ def test_best_member_is_chosen_on_selection_and_read_from_evaluation():
     assert "violated_trials" not in table.columns
 
 
-def test_paired_tests_use_the_shared_trials_and_holm_over_the_family():
+def test_paired_tests_use_the_shared_trials_and_benjamini_hochberg_over_the_exploratory_family():
     selection = _cells({"member1": (10, 90), "member2": (2, 98)}, trials=400)
     evaluation = _cells({"member1": (1, 399), "member2": (20, 380)}, trials=400)
     best_violated, best_succeeded = _outcomes(20, 380, 400)
@@ -93,8 +93,12 @@ def test_paired_tests_use_the_shared_trials_and_holm_over_the_family():
     assert second.violation_discordant == "0/0" and second.violation_difference == 0
     assert table.noninferiority_p.tolist() == [max(first.violation_p, first.success_p),
                                                max(second.violation_p, second.success_p)]
-    assert table.noninferiority_p_holm.tolist() == holm(table.noninferiority_p.to_numpy()).tolist()
+    # an exploratory family: Benjamini-Hochberg over its rows, and each row's agreement p beside it
+    assert table.noninferiority_p_bh.tolist() == benjamini_hochberg(table.noninferiority_p.to_numpy()).tolist()
     assert table.non_inferior.tolist() == [True, False]  # equal rates do not show non-inferiority at n = 400
+    assert table.agreement_p.tolist() == [max(agreement_p(400, 0.01), agreement_p(400, 0.02))] * 2
+    assert second.noninferiority_p == pytest.approx(second.agreement_p)  # it agrees on every trial
+    assert first.noninferiority_p < first.agreement_p  # better on 20 trials: below the agreement p
     md = summary_markdown(table)
     assert "| per_member | multiple | 1 of 1 |" in md and "| per_member | single | 0 of 1 |" in md
 

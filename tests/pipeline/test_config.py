@@ -178,3 +178,15 @@ def test_the_snakefile_stops_a_bad_config_before_any_job(fresh, tmp_path, overri
     assert proc.returncode != 0 and "Job stats" not in message
     for name in names:
         assert name in message, message[-3000:]
+
+
+def test_calibrations_by_rollouts_take_the_deployment_settings_without_its_modes_and_unordered():
+    from hjcp.pipeline.config import closed_loop_settings
+    from hjcp.safety.closed_loop import ClosedLoopSettings
+
+    config = workflow_config()
+    settings = closed_loop_settings(config)
+    assert "modes" not in settings and ClosedLoopSettings(**settings) == ClosedLoopSettings.from_config(
+        config["deployment"])
+    shuffled = {**config, "deployment": dict(reversed(list(config["deployment"].items())), modes=["closed_loop"])}
+    assert list(closed_loop_settings(shuffled).items()) == list(settings.items())  # the same parameters, in order

@@ -11,6 +11,7 @@ import yaml
 
 from conftest import ROOT, workflow_config
 from hjcp.core.layout import TEMPLATES, Layout, parse_path
+from hjcp.core.schema import ConfigError
 from hjcp.evaluate.names import ControllerSpec, controller_name, parse_controller, parse_subset
 from hjcp.pipeline.plan import Plan
 from hjcp.pipeline.rules import RULES, producer
@@ -130,20 +131,29 @@ def test_the_default_config_plans_the_papers_jobs():
     plan = Plan(config)
     n_seeds, n_alphas = len(config["seeds"]), len(config["alphas"])
     n_strategies, n_modes = len(config["evaluation"]["strategies"]), len(config["evaluation"]["modes"])
+    assert config["evaluation"]["modes"] == ["per_member", "bonferroni", "joint", "closed_loop_tested"]
     jobs = counts(plan.jobs("all"))
     # every subset in the paper's mode, and the full ensemble in each other mode, under each strategy
     n_ensembles = (len(config["evaluation"]["subsets"]) + n_modes - 1) * n_strategies
     assert jobs["train"] == jobs["calibrate"] == n_seeds == 5
     assert jobs["quantile"] == n_seeds * n_alphas
-    assert jobs["ensemble_quantiles"] == (n_modes - 1) * n_alphas  # the full ensemble, per mode and alpha
-    assert jobs["evaluate"] == n_seeds + n_ensembles  # one job per controller, writing its cell at every alpha
+    assert jobs["ensemble_quantiles"] == 2 * n_alphas  # the full ensemble, per mode from scores and alpha
+    # closed_loop_tested: each member and the full ensemble, one job for every alpha
+    assert jobs["closed_loop_quantiles"] == n_seeds + 1
+    # one job per controller, writing its cell at every alpha: members in the paper's mode and in
+    # closed_loop_tested, and the ensembles
+    assert jobs["evaluate"] == 2 * n_seeds + n_ensembles
     assert jobs["evaluate_nominal"] == 1  # pi_nom does not depend on alpha
-    assert jobs["certify"] == 3 + n_seeds  # the 1-5 ensemble in each of three modes, and each member
+    assert jobs["certify"] == 4 + n_seeds  # the 1-5 ensemble in each of four modes, and each member
     assert jobs["joint_residuals"] == 1  # the joint mode's calibration set, of the full ensemble only
     # one subsets job per size k and highest seed, which can be any of the n - k + 1 highest seeds
     assert jobs["subset_cells"] == sum(n_seeds - k + 1 for k in range(2, n_seeds + 1))
     assert jobs["cell_figure"] == 3 and jobs["member_figures"] == n_seeds and jobs["results_page"] == 1
-    assert sum(jobs.values()) == 171 and "draw_cells" not in jobs and "deployment_audit" not in jobs
+    # the primary family: its plan, every member and the full ensemble in each of 8 configurations on its own
+    # stream, and its table
+    assert jobs["primary_plan"] == jobs["primary_table"] == 1 and jobs["evaluate_primary"] == n_seeds + 8
+    assert plan.primary_configurations == plan.configurations and len(plan.configurations) == 8
+    assert sum(jobs.values()) == 200 and "draw_cells" not in jobs and "deployment_audit" not in jobs
 
 
 def test_the_deployment_and_draws_targets_plan_their_own_jobs():
@@ -184,7 +194,8 @@ def test_a_registered_strategy_named_in_the_config_gets_its_controllers():
     evaluated = {dict(j.wildcards)["controller"] for j in plan.jobs("all") if j.rule == "evaluate"}
     config = workflow_config()
     expected = {f"ensemble{sub}_{st}" for sub in config["evaluation"]["subsets"] for st in ("multiple", "committed")}
-    expected |= {f"ensemble1-5_{st}_{mode}" for st in ("multiple", "committed") for mode in ("bonferroni", "joint")}
+    expected |= {f"ensemble1-5_{st}_{mode}" for st in ("multiple", "committed")
+                 for mode in ("bonferroni", "joint", "closed_loop_tested")}
     assert {c for c in evaluated if c.startswith("ensemble")} == expected
 
 
@@ -192,14 +203,19 @@ def test_one_table_plans_only_what_it_needs():
     plan = Plan(workflow_config())
     jobs = plan.jobs(plan.layout.table("table1", "md"))
     assert set(counts(jobs)) == {"train", "calibrate", "quantile", "ensemble_quantiles", "joint_residuals",
-                                 "evaluate", "evaluate_nominal", "table1"}
+                                 "closed_loop_quantiles", "evaluate", "evaluate_nominal", "table1"}
     # A controller's evaluate job writes its cells at every alpha, so it needs every alpha's quantiles.
     assert counts(jobs)["quantile"] == 5 * len(plan.alphas)
     assert counts(jobs)["ensemble_quantiles"] == 2 * len(plan.alphas)  # bonferroni and joint
+    assert counts(jobs)["closed_loop_quantiles"] == 6  # closed_loop_tested: each member and the full ensemble
     evaluated = {dict(j.wildcards)["controller"] for j in jobs if j.rule == "evaluate"}
-    # five members, and the ensemble under both strategies in three modes
-    assert evaluated == {f"member{s}" for s in range(1, 6)} | {
-        f"ensemble1-5_{st}{m}" for st in ("single", "multiple") for m in ("", "_bonferroni", "_joint")}
+    # five members in the paper's mode and in closed_loop_tested, and the ensemble under both strategies in
+    # four modes
+    assert evaluated == {f"member{s}{m}" for s in range(1, 6) for m in ("", "_closed_loop_tested")} | {
+        f"ensemble1-5_{st}{m}" for st in ("single", "multiple")
+        for m in ("", "_bonferroni", "_joint", "_closed_loop_tested")}
+    assert plan.inputs("table1")["mode_quantiles"] == [
+        plan.layout.owner_quantile(f"member{s}_closed_loop_tested", plan.table_alpha) for s in range(1, 6)]
     assert not any("/figures/" in p for j in jobs for p in j.outputs)
 
 
@@ -249,3 +265,18 @@ def test_subset_labels_and_their_seeds_agree():
     assert plan.rollout_seeds("member3") == [3] and plan.rollout_seeds("ensemble1-3") == [1, 2, 3]
     assert parse_subset("1+3") == (1, 3)
     assert yaml.safe_load((ROOT / "tests/smoke.yaml").read_text())["seeds"] == plan.seeds
+
+
+def test_the_primary_family_is_named_in_the_config_and_refused_past_eight_contrasts():
+    plan = Plan(workflow_config(overrides={"primary": {"configurations": ["single_joint", "multiple"]}}))
+    assert plan.primary_configurations == ["multiple", "single_joint"]  # Table 1's order, whatever the config's
+    assert plan.primary_ensembles == ["ensemble1-5_multiple", "ensemble1-5_single_joint"]
+    assert plan.inputs("evaluate_primary", controller="member3") == {
+        "members": [plan.layout.member(3)], "quantiles": [plan.layout.quantile(3, 0.06)],
+        "plan": [plan.layout.primary_plan()]}
+    assert producer(plan, plan.layout.primary_cell("member3", 0.06)) == ("evaluate_primary",
+                                                                           (("controller", "member3"),))
+    with pytest.raises(ConfigError, match=r"primary.configurations: \['multiple_committed'\] are not"):
+        workflow_config(overrides={"primary": {"configurations": ["multiple_committed"]}})
+    with pytest.raises(ConfigError, match="12 configurations .* holds at most 8"):
+        workflow_config(overrides={"evaluation": {"strategies": ["single", "multiple", "committed"]}})

@@ -66,21 +66,28 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
         for ext in ("pdf", "png"):
             assert (r / "figures" / f"{fig}.{ext}").stat().st_size > 1000
     audit = pd.read_csv(r / "coverage/summary.csv")
-    # Every member, and the full ensemble in each mode and strategy, at every alpha of the smoke config.
+    # Every member in the paper's mode and in closed_loop_tested, and the full ensemble in each of the four modes
+    # and two strategies, at every alpha of the smoke config.
     n = len(SMOKE_SEEDS)
-    assert len(audit) == len(SMOKE_ALPHAS) * (n + 3 * 2) and set(audit["mode"]) == {"per_member", "bonferroni", "joint"}
+    modes = {"per_member", "bonferroni", "joint", "closed_loop_tested"}
+    assert len(audit) == len(SMOKE_ALPHAS) * (2 * n + 4 * 2) and set(audit["mode"]) == modes
     subsets = pd.read_csv(r / "tables/subsets.csv")
     n_subsets = 2 ** n - n - 1  # every subset of two or more members
     assert len(subsets) == n_subsets * 3 * 2 and subsets.subset.nunique() == n_subsets  # every mode and strategy
     risk = pd.read_csv(r / "tables/risk.csv")
-    assert len(risk) == n + 2 * 3
-    # the deployment target: every member and the ensemble in each rollout mode beside the paper's mode
+    assert len(risk) == 2 * n + 2 * 4
+    # the primary family: the full ensemble in each of its 8 configurations, on at most primary.max_trials
+    primary = pd.read_csv(r / "tables/primary.csv")
+    assert len(primary) == 8 and primary.configuration.nunique() == 8
+    assert (primary.trials <= 200).all() and set(primary.verdict) <= {"shown non-inferior", "not shown non-inferior"}
+    # the deployment target: every member and the ensemble in each rollout mode beside the modes of `all`; its own
+    # audit covers the mode that `all` lacks, closed_loop
     deployment = pd.read_csv(r / "tables/deployment.csv")
     rollout = ["closed_loop", "closed_loop_tested"]
     assert set(deployment["mode"]) == {"per_member", "bonferroni", "joint", *rollout}
     assert len(deployment[deployment["mode"].isin(rollout)]) == 2 * (n + 2)
     audit = pd.read_csv(r / "coverage/deployment/summary.csv")
-    assert len(audit) == len(SMOKE_ALPHAS) * 2 * (n + 2) and set(audit["mode"]) == set(rollout)
+    assert len(audit) == len(SMOKE_ALPHAS) * (n + 2) and set(audit["mode"]) == {"closed_loop"}
     draws = pd.read_csv(r / "draws/draws.csv")
     smoke = yaml.safe_load(SMOKE.read_text())
     assert draws.subset.nunique() == smoke["draws"]["count"]
@@ -92,13 +99,15 @@ def test_smoke_tables_have_the_papers_rows_and_columns(smoke_run):
     t1 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table1.csv")
     full = SMOKE_FULL
     modes = [f"ensemble{full}_multiple", f"ensemble{full}_single"] + [
-        f"ensemble{full}_{st}_{mode}" for mode in ("bonferroni", "joint") for st in ("multiple", "single")]
-    assert t1.controller.tolist() == [f"member{s}" for s in SMOKE_SEEDS] + modes + ["nominal"]
+        f"ensemble{full}_{st}_{mode}" for mode in ("bonferroni", "joint", "closed_loop_tested")
+        for st in ("multiple", "single")]
+    tested = [f"member{s}_closed_loop_tested" for s in SMOKE_SEEDS]  # after the paper's member rows
+    assert t1.controller.tolist() == [f"member{s}" for s in SMOKE_SEEDS] + tested + modes + ["nominal"]
     # The paper's numbers belong to its five members (tests/report/test_tables.py); beside these, pi_nom's only.
     assert t1.paper_violation.iloc[:-1].isna().all() and t1.paper_violation.iloc[-1] == 0.46
     tex = (smoke_run / SMOKE_RESULTS / "tables/table1.tex").read_text()
     for row in ("Violation", "Success", r"$\hat{q}(\alpha=0.06)$", r"\toprule", r"\bottomrule",
-                r"\texttt{single, joint}", rf"\multicolumn{{6}}{{c}}{{Ensemble {full}}}"):
+                r"\texttt{single, joint}", rf"\multicolumn{{8}}{{c}}{{Ensemble {full}}}"):
         assert row in tex
     t2 = pd.read_csv(smoke_run / SMOKE_RESULTS / "tables/table2.csv")
     assert t2.subset.tolist() == SMOKE_SUBSETS

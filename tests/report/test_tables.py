@@ -6,6 +6,7 @@ paper's columns; the smoke tests check the tables' shape on real cells.
 
 import math
 
+import pandas as pd
 import pytest
 
 from conftest import outcome_cells
@@ -53,6 +54,27 @@ def test_table1_of_five_members_has_the_papers_numbers_beside_its_own_mode_only(
     assert "(paper)" in md and "0.22" in md
     assert r"\multicolumn{6}{c}{Ensemble 1-5}" not in table1_latex(t)  # three configurations: three columns
     assert r"\multicolumn{3}{c}{Ensemble 1-5}" in table1_latex(t)
+
+
+def test_table1_sets_each_members_rows_in_another_mode_after_the_papers_without_its_numbers():
+    seeds = [1, 2, 3, 4, 5]
+    rates = {f"member{s}_closed_loop_tested": 10 + s for s in seeds}  # member s violates 10 + s of 20 here
+    cells = _members_cells(seeds, ["1-5"])
+    cells = pd.concat([cells, outcome_cells(rates)], ignore_index=True)
+    tested = {s: 2.0 + s for s in seeds}
+    t = table1(cells, {s: 0.5 * s for s in seeds}, seeds, 0.06, configurations=CONFIGURATIONS,
+               member_modes={"closed_loop_tested": tested})
+    assert t.controller.tolist()[5:10] == [f"member{s}_closed_loop_tested" for s in seeds]
+    assert t.label.tolist()[5:10] == [f"{s}, closed_loop_tested" for s in seeds]
+    rows = t.iloc[5:10]
+    assert rows.violation_rate.tolist() == pytest.approx([(10 + s) / 20 for s in seeds])
+    assert rows.q_hat.tolist() == [2.0 + s for s in seeds] and rows.paper_violation.isna().all()
+    assert rows["mode"].eq("closed_loop_tested").all() and t["mode"].iloc[:5].eq("per_member").all()
+    # The paper's own rows keep its numbers; the LaTeX table keeps the paper's shape (its members only)
+    assert _same(t.paper_violation.tolist()[:5], PAPER_TABLE1_VIOLATION[:5])
+    tex = table1_latex(t)
+    assert tex == table1_latex(t.drop(index=range(5, 10)).reset_index(drop=True))
+    assert "0.55" in table1_markdown(t) and "closed" not in tex
 
 
 def test_table1_of_other_members_compares_only_pi_nom_with_the_paper():

@@ -194,3 +194,64 @@ def test_the_ensemble_filter_deploys_sigma_times_the_multiplier():
     b.gamma = 0.95
     filt = EnsembleFilter([a, b], [0.5 * 2.0, 0.25 * 2.0], "multiple", env=env)
     assert filt.quantiles == [1.0, 0.5]
+
+
+def test_candidate_levels_are_the_smallest_open_loop_level_of_each_threshold():
+    from hjcp.safety.closed_loop import candidate_levels, candidates
+
+    scores = np.linspace(0.0, 3.0, 500)
+    found = candidate_levels(lambda a: conformal_quantile(scores, a), 0.1)
+    # 0.1 times 1/8, 1/4, 1/2, 1, 3/2, 2, 3, in millionths; each its own quantile of 500 distinct scores
+    assert [level for _, level in found] == [12500, 25000, 50000, 100000, 150000, 200000, 300000]
+    assert all(q == conformal_quantile(scores, level / 1e6) for q, level in found)
+    assert candidates(lambda a: conformal_quantile(scores, a), 0.1) == [q for q, _ in found]
+    # 40 scores, ten of them tied at the top: 0.0125's rank (41) is past them all (an infinite quantile, left
+    # out), 0.025 to 0.2 all give 5, kept once under the smallest of those levels, and 0.3 gives 0
+    tied = np.array([0.0] * 30 + [5.0] * 10)
+    assert candidate_levels(lambda a: conformal_quantile(tied, a), 0.1) == [(5.0, 25000), (0.0, 300000)]
+
+
+def test_alphas_that_test_the_same_candidate_share_its_stream_and_its_rollouts(monkeypatch):
+    from hjcp.safety import closed_loop as cl
+
+    env = Highway()
+    m = member()
+    scores = np.linspace(0.0, 0.5, 400)
+    settings = ClosedLoopSettings(trials=120, delta=0.05)
+    rolled = []
+    real = cl._scores_at
+    monkeypatch.setattr(cl, "_scores_at", lambda *a: rolled.append(a[4]) or real(*a))
+    alphas = [0.2, 0.4, 0.8]  # 0.8's candidates are 0.4's at levels 0.1 to 0.8
+    kwargs = dict(mode="closed_loop_tested", scores=scores, horizon=30)
+    together = closed_loop_quantiles(env, {1: m}, alphas, settings, **kwargs)
+    shared = list(rolled)
+    rolled.clear()
+    alone = {a: closed_loop_quantiles(env, {1: m}, [a], settings, **kwargs)[a] for a in alphas}
+    # A job's other alphas change no alpha's calibration, bit for bit: each candidate's stream is its own
+    assert json.dumps(together, sort_keys=True) == json.dumps(alone, sort_keys=True)
+    tested = [st["q"] for a in alphas for st in together[a]["closed_loop"]["steps"]]
+    assert len(rolled) == len(tested) and len(shared) == len(set(tested))  # one rollout per distinct candidate
+    assert len(set(tested)) < len(tested)  # and some candidate was tested at two alphas here
+    # Each test is still the exact binomial tail of its own alpha on the shared states
+    from scipy import stats
+    for a in alphas:
+        for st in together[a]["closed_loop"]["steps"]:
+            assert st["value"] == pytest.approx(stats.binom.sf(st["covered"] - 1, st["states"], 1 - a))
+
+
+def test_a_tested_candidate_stream_is_keyed_by_its_level_and_its_trials_not_by_alpha():
+    from hjcp.safety.closed_loop import test_trials, tested_calibration
+
+    env = Highway()
+    m = member()
+    make = lambda q: SwitchingFilter(m, q, env=env)  # noqa: E731
+    asked = []
+
+    def generators(stage, key):
+        asked.append((stage, key))
+        return _generators(stage, hash(key) % 1000)
+
+    settings = ClosedLoopSettings(trials=50, delta=0.05)
+    tested_calibration(env, make, [m], [1.0], 0.01, [1e6], settings, generators, horizon=30, keys=[1250], cache={})
+    # alpha 0.01 needs more than 50 trials for a test that can pass: its stream's key says how many
+    assert asked == [("test", (1250, test_trials(0.01, 0.05)))] and test_trials(0.01, 0.05) == 448

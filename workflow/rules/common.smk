@@ -1,7 +1,7 @@
 # Input functions over the plan (hjcp.pipeline.plan): which jobs exist and what each reads and writes is planned
 # there, as tested library code; the rule files take both from PLAN and add their scripts and parameters.
 
-from hjcp.pipeline.config import checkpoint_selection, training_recipe
+from hjcp.pipeline.config import checkpoint_selection, closed_loop_settings, training_recipe
 from hjcp.pipeline.config_checks import config_problems
 from hjcp.pipeline.plan import Plan
 from hjcp.pipeline.provenance import code_digest, commit as checkout_commit, tracked
@@ -22,6 +22,8 @@ DEVICE = config["device"]
 TRAIN = tracked("train", training_recipe(config))
 # The alpha curve on which the curve rule chooses each member's checkpoint (empty under the success rule).
 SELECTION = checkpoint_selection(config)
+# What every calibration by rollouts reads of the deployment section (not its modes), sorted.
+CLOSED_LOOP = closed_loop_settings(config)
 
 
 wildcard_constraints:

@@ -1,6 +1,7 @@
 # The deployment target (`snakemake -c2 deployment`; not in `all`, for its time): every member and the full
-# ensemble in the modes calibrated by rollouts of the deployed filter (deployment.modes), evaluated on the
-# evaluation trials, audited at deployment with the exact tests, and set beside the paper's mode.
+# ensemble in the modes calibrated by rollouts of the deployed filter that `all` lacks (deployment.modes not in
+# evaluation.modes: closed_loop by default), evaluated on the evaluation trials, audited at deployment with the
+# exact tests, and set beside the paper's mode and the modes of `all`.
 
 
 rule deployment_audit:

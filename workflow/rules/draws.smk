@@ -27,7 +27,7 @@ rule draw_cells:
         strategies=PLAN.table_strategies,
         modes=PLAN.draw_modes,
         n_joint=config["subsets"]["n_joint"],
-        closed_loop=config["deployment"],
+        closed_loop=CLOSED_LOOP,
         horizon=config["calibration"]["horizon"],
         n_cal=config["calibration"]["n_cal"],
         env=ENV,

@@ -80,7 +80,7 @@ rule closed_loop_quantiles:
     threads: 1
     params:
         seeds=lambda wildcards: PLAN.rollout_seeds(wildcards.owner),
-        settings=config["deployment"],
+        settings=CLOSED_LOOP,
         horizon=config["calibration"]["horizon"],
         n_cal=config["calibration"]["n_cal"],
         env=ENV,

@@ -221,7 +221,8 @@ def paired_rejection(n: int, p10: float, p01: float, margin: float, level: float
 
     Exact by enumeration: the discordant count ``D = N10 + N01`` is ``Binomial(n, p10 + p01)`` and, given
     ``D``, ``N10`` is ``Binomial(D, p10 / (p10 + p01))``; at each ``D`` the test rejects the smallest ``N10``
-    (``p_value(n, N10, D - N10, margin)`` grows with ``N10``), up to a critical count found by bisection.
+    (``p_value(n, N10, D - N10, margin)`` grows with ``N10``), up to a critical count, walked from the previous
+    ``D``'s.
     Counts of ``D`` less likely than ``tail`` are left out (at most ``2 tail`` in all). At
     ``p10 - p01 = margin`` this is the test's level; below it, its power."""
     n = int(n)
@@ -230,21 +231,22 @@ def paired_rejection(n: int, p10: float, p01: float, margin: float, level: float
     discordance = p10 + p01
     share = p10 / discordance if discordance > 0 else 0.0
     low, high = (int(stats.binom.ppf(tail, n, discordance)), int(stats.binom.isf(tail, n, discordance)) + 1)
-    total = 0.0
+    total, critical = 0.0, None
     for d in range(max(low, 0), min(high, n) + 1):
         p_d = float(stats.binom.pmf(d, n, discordance))
         if p_d < tail:
             continue
         if p_value(n, 0, d, margin) > level:
             continue  # not even the most favourable split of d is rejected
-        lo, hi = 0, d  # the largest N10 that is rejected: p_value(lo) <= level, and p_value grows with N10
-        while lo < hi:
-            mid = (lo + hi + 1) // 2
-            if p_value(n, mid, d - mid, margin) <= level:
-                lo = mid
-            else:
-                hi = mid - 1
-        total += p_d * float(stats.binom.cdf(lo, d, share))
+        # The largest N10 that is rejected (p_value grows with N10): a walk from the previous d's, which it
+        # differs from by a step or two, where a bisection would ask the p-value ~log2(d) times.
+        c = 0 if critical is None else min(max(critical, 0), d)
+        while c > 0 and p_value(n, c, d - c, margin) > level:
+            c -= 1
+        while c < d and p_value(n, c + 1, d - c - 1, margin) <= level:
+            c += 1
+        critical = c
+        total += p_d * float(stats.binom.cdf(c, d, share))
     return min(total, 1.0)
 
 

@@ -46,6 +46,8 @@ TEMPLATES = {
     "subset_job": "subsets/size{size}_last{last}.csv",
     "draw_job": "draws/job{index}.csv",
     "draws": "draws/draws.csv",
+    "primary_plan": "primary/plan.json",
+    "primary_cell": "primary/cells/{controller}/alpha{alpha}.csv",
     "known_answer": "known_answer/summary.{ext}",
     "safe_sets": "known_answer/safe_sets.{ext}",
     "table": "tables/{name}.{ext}",
@@ -250,6 +252,12 @@ class Layout:
 
     def draws(self):
         return self.path("draws")
+
+    def primary_plan(self):
+        return self.path("primary_plan")
+
+    def primary_cell(self, controller, alpha):
+        return self.path("primary_cell", controller=controller, alpha=alpha)
 
     def known_answer(self, ext: str):
         return self.path("known_answer", ext=ext)

@@ -6,8 +6,14 @@ each trial's outcome is kept. ``compare`` then sets each ensemble against its me
 best member, chosen by Table 2's rule on the disjoint selection stream, with a paired test on the shared
 trials: the ensemble is *non-inferior* when both exact tests of ``hjcp.core.inference.paired_noninferiority``
 reject "worse by the margin or more" (its violation rate against the member's plus ``margins["violation"]``,
-its failure to succeed against the member's plus ``margins["success"]``), after Holm's adjustment over every
-subset, mode and strategy of the table.
+its failure to succeed against the member's plus ``margins["success"]``), after Benjamini-Hochberg's adjustment
+over every subset, mode and strategy of the table (false discovery rate ``FAMILY_LEVEL``).
+
+This family is *exploratory*: it reuses the evaluation trials and was not sized for power; each row's
+agreement p (the p if ensemble and member agreed on every trial, ``agreement_p``) is printed beside it, since
+at 1,000 trials and a margin of 0.005 it is 0.0425, so an ensemble no better than its member cannot pass. BH's
+false discovery rate assumes positively dependent p-values, which rows sharing trials and members need not
+be. The comparison that is sized to come out either way is the primary family, ``hjcp.evaluate.primary``.
 """
 
 from __future__ import annotations
@@ -168,7 +174,7 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
             max_violation: float, margins: dict | None = None, level: float = FAMILY_LEVEL) -> pd.DataFrame:
     """Each ensemble row with its members' mean, its best member (Table 2's rule on the selection stream, both
     rates read from the evaluation cells) and the paired non-inferiority tests against that member."""
-    from hjcp.core.inference import holm, noninferiority_p_value
+    from hjcp.core.inference import agreement_p, benjamini_hochberg, noninferiority_p_value
     from hjcp.evaluate.cells import summarize
     from hjcp.evaluate.names import member_name, parse_subset
     from hjcp.evaluate.quality import best_member
@@ -200,34 +206,39 @@ def compare(ensembles: pd.DataFrame, member_cells: pd.DataFrame, selection_cells
                         f"{event}_difference_high": columns[f"{event}_difference_high"], f"{event}_margin": t.margin,
                         f"{event}_discordant": f"{t.worse}/{t.better}", f"{event}_p": t.p_value})
         row["noninferiority_p"] = noninferiority_p_value(list(tests.values()))
+        row["agreement_p"] = max(agreement_p(int(r.trials), margins[e]) for e in tests)
         out.append(row)
     table = pd.DataFrame(out)
-    table["noninferiority_p_holm"] = holm(table.noninferiority_p.to_numpy()) if len(table) else []
-    table["non_inferior"] = table.noninferiority_p_holm <= level
+    # Exploratory: the false discovery rate over the family (Benjamini-Hochberg), not the family-wise error
+    table["noninferiority_p_bh"] = benjamini_hochberg(table.noninferiority_p.to_numpy()) if len(table) else []
+    table["non_inferior"] = table.noninferiority_p_bh <= level
     return table
 
 
 def summary_markdown(table: pd.DataFrame) -> str:
-    """Per mode and strategy: how many subsets are non-inferior to their best member after Holm, and the rows
-    with each difference's exact 90% interval (each end a one-sided 95% bound) and p-value."""
+    """Per mode and strategy: how many subsets are non-inferior to their best member after Benjamini-Hochberg
+    (an exploratory family), and the rows with each difference's exact 90% interval (each end a one-sided 95%
+    bound), p-value and its agreement p."""
     first = table.iloc[0]
     v_margin, s_margin = float(first.violation_margin), float(first.success_margin)
-    lines = [f"All {table.subset.nunique()} ensembles of two or more members at alpha = {first.alpha:g}, "
+    lines = [f"Exploratory: all {table.subset.nunique()} ensembles of two or more members at alpha = {first.alpha:g}, "
              f"{int(first.trials)} trials each, paired with their best member on the same trials (the best member "
              "chosen by Table 2's rule on the selection stream). Differences are ensemble minus member with exact "
              "90% intervals, each end a one-sided 95% bound (the level of the one-sided tests); discordant: trials bad for the ensemble only / for the member only. Non-inferior: the "
              f"exact paired tests reject a violation rate higher by {v_margin:g} or more and a success rate lower "
-             f"by {s_margin:g} or more (intersection-union: p is the larger of the two), at family-wise "
-             f"{FAMILY_LEVEL:g} after Holm over all {len(table)} rows.", "",
-             "| mode | strategy | non-inferior after Holm | smallest Holm p | violation below the best member's "
+             f"by {s_margin:g} or more (intersection-union: p is the larger of the two), at a false discovery "
+             f"rate of {FAMILY_LEVEL:g} after Benjamini-Hochberg over all {len(table)} rows. Not sized for power: "
+             f"the p of a row whose ensemble and member agree on every trial is {table.agreement_p.min():.3g} "
+             "(an ensemble better on some trials gets lower); the sized comparison is the primary table.", "",
+             "| mode | strategy | non-inferior after BH | smallest BH p | violation below the best member's "
              "| lower violation than the member mean |", "|---|---|---|---|---|---|"]
     for (mode, strategy), g in table.groupby(["mode", "strategy"], sort=False):
         lines.append(f"| {mode} | {strategy} | {int(g.non_inferior.sum())} of {len(g)} "
-                     f"| {g.noninferiority_p_holm.min():.3g} "
+                     f"| {g.noninferiority_p_bh.min():.3g} "
                      f"| {int((g.violation < g.best_violation).sum())} of {len(g)} "
                      f"| {int((g.violation < g.mean_violation).sum())} of {len(g)} |")
     lines += ["", "| subset | mode | strategy | violation | best member | its violation | violation difference "
-              "(discordant) | p | success | its success | success difference (discordant) | p | Holm p "
+              "(discordant) | p | success | its success | success difference (discordant) | p | BH p "
               "| non-inferior |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table.itertuples():
         lines.append(
@@ -235,6 +246,6 @@ def summary_markdown(table: pd.DataFrame) -> str:
             f"| {r.violation_difference:+.3f} [{r.violation_difference_low:+.3f}, {r.violation_difference_high:+.3f}] "
             f"({r.violation_discordant}) | {r.violation_p:.3g} | {r.success:.3f} | {r.best_success:.3f} "
             f"| {r.success_difference:+.3f} [{r.success_difference_low:+.3f}, {r.success_difference_high:+.3f}] "
-            f"({r.success_discordant}) | {r.success_p:.3g} | {r.noninferiority_p_holm:.3g} "
+            f"({r.success_discordant}) | {r.success_p:.3g} | {r.noninferiority_p_bh:.3g} "
             f"| {'yes' if r.non_inferior else 'no'} |")
     return "\n".join(lines) + "\n"

@@ -29,6 +29,12 @@ class TrialSet:
         return cls("selection", int(n), (int(seed),))
 
     @classmethod
+    def primary(cls, seed: int, n: int) -> "TrialSet":
+        """The primary comparison's fresh paired trials (``hjcp.evaluate.primary``), keyed by their number too:
+        a plan of another size draws other trials, never these as its prefix (no optional stopping)."""
+        return cls("primary", int(n), (int(seed), int(n)))
+
+    @classmethod
     def certification(cls, seed: int, n: int) -> "TrialSet":
         """Phase 2's fresh trials: a stream of their own for each N_cert."""
         return cls("certification", int(n), (int(seed), int(n)))

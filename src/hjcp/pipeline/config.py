@@ -85,6 +85,14 @@ def checkpoint_selection(config: dict) -> dict:
 
 # -- the key tables of docs/config.md, generated from the schema ------------------------------------
 
+def closed_loop_settings(config: dict) -> dict:
+    """The settings of every calibration by rollouts (``hjcp.safety.closed_loop.ClosedLoopSettings``), as the
+    rules that run one take them: the deployment section without ``modes`` (which plans, and calibrates
+    nothing), sorted, so that neither a change of the deployment target's modes nor key order reruns one."""
+    section = config["deployment"]
+    return {k: section[k] for k in sorted(section) if k != "modes"}
+
+
 def _shown(value) -> str:
     """A default as a config file writes it, in YAML's one-line form."""
     text = yaml.safe_dump(value, default_flow_style=True, width=1000).strip()

@@ -39,6 +39,45 @@ def validate_config(config: dict, source: str | os.PathLike = "config") -> dict:
     return config
 
 
+def ensemble_configurations(config: dict) -> list[str]:
+    """Every ensemble configuration of the evaluation (each strategy in each mode), as Table 1 keys them, in its
+    column order: mode by mode, strategies in registry order."""
+    from hjcp.evaluate.names import configuration
+    from hjcp.safety.modes import ordered as in_mode_order
+    from hjcp.safety.strategies import ordered as in_strategy_order
+
+    return [configuration(st, m) for m in in_mode_order(config["evaluation"]["modes"])
+            for st in in_strategy_order(config["evaluation"]["strategies"])]
+
+
+def primary_configurations(config: dict) -> list[str]:
+    """The primary family's configurations (``primary.configurations``, or every one of
+    ``ensemble_configurations``), in Table 1's column order."""
+    every = ensemble_configurations(config)
+    named = (config.get("primary") or {}).get("configurations")
+    return every if named is None else [c for c in every if c in named]
+
+
+def primary_problems(config: dict, problems: list[str]) -> list[str]:
+    """What keeps the primary family from being planned: a configuration the evaluation lacks, or more than
+    ``hjcp.evaluate.primary.MAX_CONTRASTS``."""
+    from hjcp.evaluate.primary import MAX_CONTRASTS
+
+    if problems:  # an unknown strategy or mode, reported already
+        return []
+    named = (config.get("primary") or {}).get("configurations")
+    every = ensemble_configurations(config)
+    if named is not None:
+        unknown = [c for c in named if c not in every]
+        if unknown:
+            return [f"primary.configurations: {unknown} are not configurations of the evaluation; those are {every}"]
+    chosen = primary_configurations(config)
+    if len(chosen) > MAX_CONTRASTS:
+        return [f"primary.configurations: {len(chosen)} configurations (null means every one of evaluation's "
+                f"strategies and modes); the primary family holds at most {MAX_CONTRASTS}, so name them"]
+    return []
+
+
 def config_problems(config: dict) -> list[str]:
     """What in a schema-valid config cannot run, one message per problem: the checks beyond the schema.
 
@@ -72,6 +111,7 @@ def config_problems(config: dict) -> list[str]:
     problems += [f"deployment.modes: {name!r} is {'no' if name not in MODES else 'not a'} mode calibrated by rollouts; "
                  f"those are {[m for m in MODES if MODES[m].closed_loop]}"
                  for name in deployment.get("modes", []) if name not in MODES or not MODES[name].closed_loop]
+    problems += primary_problems(config, problems)
     draws = config.get("draws") or {}
     problems += [f"draws.modes: unknown calibration mode {name!r}; known modes: {list(MODES)}"
                  for name in draws.get("modes", []) if name not in MODES]

@@ -135,6 +135,20 @@ def evaluate_job(controller, members, quantiles, out_csv, *, alpha, trials, seed
     _write_cell(out_csv, controller, alpha, frame)
 
 
+def evaluate_primary_job(controller, members, quantiles, plan_json, out_csv, *, alpha, env, device) -> None:
+    """One controller at one alpha on the primary family's own stream, whose size and seed its plan gives
+    (``hjcp.evaluate.primary``)."""
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.cells import run_cell
+    from hjcp.evaluate.trials import TrialSet
+
+    plan = json.loads(Path(plan_json).read_text())
+    frame = run_cell(controller, _seeded(controller, members), _quantile_source(controller, quantiles),
+                     trials=TrialSet.primary(int(plan["seed"]), int(plan["trials"])), alpha=alpha, env_options=env,
+                     device=resolve_device(device))
+    _write_cell(out_csv, controller, alpha, frame)
+
+
 def _write_cell(out_csv, controller, alpha, frame) -> None:
     write_csv(out_csv, frame)
     print(f"{controller} alpha={alpha}: {int(frame.violated.sum())} violations, {int(frame.success.sum())} "

@@ -18,8 +18,9 @@ from dataclasses import dataclass
 from hjcp.core.layout import Layout, alpha_label
 from hjcp.evaluate.coverage import audit_policies
 from hjcp.evaluate.draws import choose_draws, draw_jobs
-from hjcp.evaluate.names import (configuration, configuration_label, ensemble_name, member_name, owner_name,
-                                 parse_controller, parse_owner, parse_subset, subset_label)
+from hjcp.evaluate.names import (configuration_label, ensemble_name, member_name, owner_name,
+                                 parse_configuration, parse_controller, parse_owner, parse_subset, subset_label)
+from hjcp.pipeline.config_checks import ensemble_configurations, primary_configurations
 from hjcp.evaluate.subsets import subset_jobs, subsets_of_job
 from hjcp.pipeline.rules import FIGURE_EXTS, RULES, SUMMARY_EXTS, TABLE_EXTS, TARGETS, member_figure, producer
 from hjcp.report import figures as figure_registry
@@ -69,8 +70,7 @@ class Plan:
         self.deploy_modes = [m for m in in_mode_order(c["deployment"]["modes"]) if m not in self.eval_modes]
         # Each ensemble configuration (a strategy in a mode), mode by mode: its key as tables name it, and the full
         # ensemble under it (Table 1, Fig. 3a).
-        pairs = [(st, m) for m in self.eval_modes for st in self.table_strategies]
-        self.configurations = [configuration(st, m) for st, m in pairs]
+        self.configurations = ensemble_configurations(c)
         self.full = subset_label(self.seeds)
         self.trials = c["evaluation"]["trials"]
         self.system = c["env"]["system"]
@@ -85,7 +85,7 @@ class Plan:
         self.ensemble_controllers = (
             [ensemble_name(parse_subset(sub), st) for sub in self.subsets for st in self.strategies]
             + [ensemble_name(self.seeds, st, m) for m in self.other_modes for st in self.strategies])
-        self.full_ensembles = [ensemble_name(self.seeds, st, m) for st, m in pairs]
+        self.full_ensembles = [ensemble_name(self.seeds, *parse_configuration(k)) for k in self.configurations]
         self.ensemble_main = ensemble_name(self.seeds, self.main_strategy)
         # One subsets job per size and highest seed: each waits only for the members it uses.
         self.subset_jobs = subset_jobs(self.seeds) if c["subsets"]["all"] else []
@@ -99,6 +99,12 @@ class Plan:
             for name in self.member_controllers if policy == "members" else [parse_controller(policy).name]:
                 if name not in self.cert_policies:
                     self.cert_policies.append(name)
+        # The primary family: the full ensemble in each of its configurations against its best member, on a
+        # stream of its own (every member runs there, since the best is chosen from the data).
+        self.primary_configurations = primary_configurations(c) if len(self.seeds) > 1 else []
+        self.primary_ensembles = [name for key, name in zip(self.configurations, self.full_ensembles)
+                                  if key in self.primary_configurations]
+        self.primary_controllers = self.primary_ensembles + (self.member_controllers if self.primary_ensembles else [])
         d = c["draws"]
         self.draw_pool = [int(s) for s in d["pool"]]
         self.draws = choose_draws(self.draw_pool, d["size"], d["count"], d["seed"])
@@ -159,6 +165,8 @@ class Plan:
             outputs += [L.known_answer(e) for e in SUMMARY_EXTS] + [L.safe_sets(e) for e in FIGURE_EXTS]
         outputs += [L.coverage_summary(e) for e in SUMMARY_EXTS]
         outputs += [L.table("risk", e) for e in SUMMARY_EXTS]
+        if self.primary_ensembles:
+            outputs += [L.table("primary", e) for e in SUMMARY_EXTS]
         if self.subset_jobs:
             outputs += [L.table("subsets", e) for e in SUMMARY_EXTS] + [L.figure("subsets", e) for e in FIGURE_EXTS]
         return outputs

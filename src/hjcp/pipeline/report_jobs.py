@@ -14,6 +14,43 @@ from hjcp.artifacts import (read_cells, read_certificate, read_quantile, read_sc
 
 # -- our tables -------------------------------------------------------------------------------
 
+def _cells_by_controller(paths: Sequence[str], trials=None) -> dict[str, pd.DataFrame]:
+    frame = read_cells(paths, trials)
+    return {name: cells.reset_index(drop=True) for name, cells in frame.groupby("controller", sort=False)}
+
+
+def primary_plan_job(cells: Sequence[str], selection: Sequence[str], out_json, *, configurations, ensembles,
+                     settings: dict, max_violation: float, trials=None) -> None:
+    """The primary family's plan (``hjcp.evaluate.primary.primary_plan``) from the evaluate stage's cells of the
+    full ensemble in each of ``configurations`` (named ``ensembles``, in that order) and of every member, and
+    the members' selection cells."""
+    from hjcp.artifacts import write_json
+    from hjcp.evaluate.primary import primary_plan
+
+    found = _cells_by_controller(cells, trials)
+    members = {c: f for c, f in found.items() if c.startswith("member")}
+    plan = primary_plan({k: found[e] for k, e in zip(configurations, ensembles)}, members,
+                        _cells_by_controller(selection, trials), margins=settings["margins"],
+                        level=settings["level"], power=settings["power"], step=settings["step"],
+                        max_trials=settings["max_trials"], max_violation=max_violation)
+    plan["seed"] = int(settings["seed"])
+    plan["ensembles"] = dict(zip(configurations, ensembles))
+    write_json(out_json, plan)
+    print(json.dumps(plan, indent=1))
+
+
+def primary_table_job(cells: Sequence[str], plan_json, out_stem) -> None:
+    """The primary family's table on its own stream (``hjcp.evaluate.primary.primary_table``)."""
+    from hjcp.evaluate.primary import primary_markdown, primary_table
+
+    plan = json.loads(Path(plan_json).read_text())
+    found = _cells_by_controller(cells, plan["trials"])
+    table = primary_table(plan, {k: found[e] for k, e in plan["ensembles"].items()}, found[plan["best_member"]])
+    markdown = primary_markdown(table, plan)
+    write_csv_markdown(out_stem, table, markdown)
+    print(markdown)
+
+
 def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> None:
     from hjcp.evaluate.coverage import AUDIT_COLUMNS, audit_markdown, coverage_tests
 
@@ -87,7 +124,7 @@ def draws_table_job(inputs: Sequence[str], member_cells: Sequence[str], selectio
                     out_stem, figure_stem, *, pool, max_violation: float, margins: dict, seed: int,
                     trials=None) -> None:
     """Every draw against its best member (``draws_csv``), the summary over draws (csv, md) and its figure."""
-    from hjcp.evaluate.draws import across_draws, draws_markdown
+    from hjcp.evaluate.draws import across_draws, draws_markdown, trial_differences
     from hjcp.evaluate.subsets import MARGINS, compare
     from hjcp.report.figures.audits import draws
     from hjcp.report.figures.base import save
@@ -96,10 +133,10 @@ def draws_table_job(inputs: Sequence[str], member_cells: Sequence[str], selectio
     ensembles = pd.concat([read_table(p, SUBSET_COLUMNS, "draw_cells", dtype={"violated_trials": str,
                                                                              "success_trials": str})
                            for p in inputs], ignore_index=True)
-    table = compare(ensembles, read_cells(member_cells, trials), read_cells(selection_cells, trials), max_violation,
-                    margins)
+    members = read_cells(member_cells, trials)
+    table = compare(ensembles, members, read_cells(selection_cells, trials), max_violation, margins)
     write_csv(draws_csv, table)
-    summary = across_draws(table, margins, seed)
+    summary = across_draws(table, trial_differences(ensembles, table, members), margins, seed)
     markdown = draws_markdown(summary, table, margins, pool)
     write_csv_markdown(out_stem, summary, markdown)
     save(draws(table, margins), figure_stem)
@@ -109,11 +146,22 @@ def draws_table_job(inputs: Sequence[str], member_cells: Sequence[str], selectio
 # -- the paper's tables, and the figures ---------------------------------------------------------
 
 def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, configurations,
-               trials=None, paper=True) -> None:
+               trials=None, paper=True, mode_quantiles: Sequence[str] = ()) -> None:
+    """Table 1 (``hjcp.report.tables.table1``): ``quantiles`` are the members' files in the paper's mode, in the
+    order of ``seeds``, and ``mode_quantiles`` the members' files in the other modes that calibrate one member,
+    whose and in which mode each is read from its name."""
+    from hjcp.artifacts import read_ensemble_quantiles
+    from hjcp.core.layout import parse_path
+    from hjcp.evaluate.names import parse_controller
     from hjcp.report.tables import table1, table1_latex, table1_markdown, write_table
 
     qs = {int(s): read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
-    t = table1(read_cells(cells, trials), qs, seeds, alpha, paper=paper, configurations=configurations)
+    modes: dict[str, dict[int, float]] = {}
+    for path in mode_quantiles:
+        spec = parse_controller(parse_path(path).fields["owner"])  # member3_closed_loop_tested: a member's name
+        modes.setdefault(spec.mode, {}).update(read_ensemble_quantiles(path, alpha, spec.members, spec.mode))
+    t = table1(read_cells(cells, trials), qs, seeds, alpha, paper=paper, configurations=configurations,
+               member_modes=modes)
     write_table(out_stem, t, table1_markdown(t), table1_latex(t))
     print(table1_markdown(t))
 

@@ -74,8 +74,15 @@ def _closed_loop_inputs(plan, owner):
 
 
 def _table1_cells(plan):
-    return ([plan.layout.cell(c, plan.table_alpha) for c in plan.member_controllers + plan.full_ensembles]
-            + [plan.layout.cell("nominal")])
+    controllers = plan.member_controllers + plan.member_mode_controllers + plan.full_ensembles
+    return [plan.layout.cell(c, plan.table_alpha) for c in controllers] + [plan.layout.cell("nominal")]
+
+
+def _table1_inputs(plan):
+    """Table 1's cells, the members' quantile files in the paper's mode, and in each other mode that calibrates
+    one member."""
+    return {"cells": _table1_cells(plan), "quantiles": [plan.layout.quantile(s, plan.table_alpha) for s in plan.seeds],
+            "mode_quantiles": [q for c in plan.member_mode_controllers for q in plan.quantile_files(c, plan.table_alpha)]}
 
 
 def _table2_cells(plan):
@@ -174,7 +181,7 @@ RULES = {
         lambda p: {"certificates": [p.layout.certificate(c, p.cert_alpha) for c in p.cert_policies]}),
     "table1": Rule(
         lambda p: {"table": [p.layout.table("table1", e) for e in TABLE_EXTS]},
-        lambda p: {"cells": _table1_cells(p), "quantiles": [p.layout.quantile(s, p.table_alpha) for s in p.seeds]}),
+        _table1_inputs),
     "table2": Rule(
         lambda p: {"table": [p.layout.table("table2", e) for e in TABLE_EXTS]},
         lambda p: {"cells": _table2_cells(p),
@@ -247,6 +254,17 @@ RULES = {
                    "members": _member_cells(p, p.draw_pool), "selection": _selection_cells(p, p.draw_pool)}),
     "draws": Rule(None, lambda p: {"outputs": [p.layout.draws(), *_draws_table_outputs(p)["table"],
                                                *_draws_table_outputs(p)["figure"]]}),
+    "primary_plan": Rule(
+        lambda p: {"plan": p.layout.primary_plan()},
+        lambda p: {"cells": [p.layout.cell(c, p.table_alpha) for c in p.primary_controllers],
+                   "selection": _selection_cells(p, p.seeds)}),
+    "evaluate_primary": Rule(
+        lambda p, controller: {"cell": p.layout.primary_cell(controller, p.table_alpha)},
+        lambda p, controller: {**_policy_inputs(p, controller, p.table_alpha), "plan": [p.layout.primary_plan()]}),
+    "primary_table": Rule(
+        lambda p: {"table": [p.layout.table("primary", e) for e in SUMMARY_EXTS]},
+        lambda p: {"cells": [p.layout.primary_cell(c, p.table_alpha) for c in p.primary_controllers],
+                   "plan": [p.layout.primary_plan()]}),
     "results_page": Rule(
         lambda p: {"page": p.layout.page()},
         lambda p: {"tables": p.page_tables(), "figures": p.page_figures(), "template": [PAGE_TEMPLATE]}),
@@ -274,6 +292,7 @@ def rule_patterns(rule: str) -> dict[str, str]:
 _FIGURE_RULES = {"fig3b_certificate": "fig3b_certificate", "fig4_env": "fig4_env", "value_slice": "value_slice",
                  "coverage_validity": "coverage_validity", "subsets": "subsets_table", "draws": "draws_table"}
 _TABLE_RULES = {"table1": "table1", "table2": "table2", "risk": "risk_table", "subsets": "subsets_table",
+                "primary": "primary_table",
                 "deployment": "deployment_table", "draws": "draws_table"}
 _BY_KIND = {"member": "train", "training_log": "train", "calibration": "calibrate", "fresh": "calibrate",
             "joint_residuals": "joint_residuals", "quantile": "quantile", "member_quantiles": "quantiles",
@@ -282,12 +301,13 @@ _BY_KIND = {"member": "train", "training_log": "train", "calibration": "calibrat
             "certify_summary": "certify_summary", "coverage": "coverage_audit", "coverage_summary": "coverage_summary",
             "deployment_audit": "deployment_audit", "deployment_summary": "deployment_summary", "risk": "risk",
             "subset_job": "subset_cells", "draw_job": "draw_cells", "draws": "draws_table",
+            "primary_plan": "primary_plan", "primary_cell": "evaluate_primary",
             "known_answer": "known_answer", "safe_sets": "known_answer", "page": "results_page"}
 # The wildcards of each rule that has any, as its outputs name them.
 _WILDCARDS = {"train": ("seed",), "calibrate": ("seed",), "quantile": ("seed", "alpha"), "quantiles": ("seed",),
               "evaluate": ("controller",), "evaluate_selection": ("controller", "alpha"),
-              "certify": ("controller", "alpha"), "joint_residuals": ("subset",), "subset_cells": ("size", "last"),
-              "draw_cells": ("index",)}
+              "certify": ("controller", "alpha"), "joint_residuals": ("subset",), "evaluate_primary": ("controller",),
+              "subset_cells": ("size", "last"), "draw_cells": ("index",)}
 
 
 def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:

@@ -46,34 +46,41 @@ def _tex(key: str) -> str:
 
 
 def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[int], alpha: float, *,
-           paper: bool = True, configurations: Sequence[str] = tuple(STRATEGIES)) -> pd.DataFrame:
+           paper: bool = True, configurations: Sequence[str] = tuple(STRATEGIES),
+           member_modes: Mapping[str, Mapping[int, float]] | None = None) -> pd.DataFrame:
     """Members under Algorithm 1, the full ensemble in each configuration, and pi_nom alone.
 
     ``configurations`` are keys of ``hjcp.evaluate.cells.configuration`` (a strategy, then a calibration mode's
-    suffix: ``multiple``, ``multiple_joint``), in the order of the table's columns. The paper's numbers sit
-    beside its own mode only. ``paper=False`` (a system other than the paper's highway) leaves them empty.
+    suffix: ``multiple``, ``multiple_joint``), in the order of the table's columns. ``member_modes`` adds each
+    member in each mode other than the paper's that calibrates one member (``closed_loop_tested``), after the
+    paper's member rows: mode -> seed -> q_hat. The paper's numbers sit beside its own mode only (its members,
+    its ensemble configurations and pi_nom). ``paper=False`` (a system other than the paper's highway) leaves
+    them empty.
     """
     summary, compare = _cell_rows(cells), paper
     full = subset_label(seeds)
-    order = [(member_name(s), f"{s}", member_name(s)) for s in seeds]
+    order = [(member_name(s), f"{s}", member_name(s), quantiles[s]) for s in seeds]
+    order += [(member_name(s, mode), f"{s}, {mode}", None, qs[s])
+              for mode, qs in (member_modes or {}).items() for s in seeds]
     order += [(ensemble_name(seeds, *parse_configuration(c)), f"ensemble {full} {configuration_label(c)}",
-               f"ensemble_{c}") for c in configurations]
-    order += [("nominal", "pi_nom only", "nominal")]
+               f"ensemble_{c}", np.nan) for c in configurations]
+    order += [("nominal", "pi_nom only", "nominal", np.nan)]
     rows = []
-    for controller, label, paper_key in order:
+    for controller, label, paper_key, q_hat in order:
         if controller not in summary:
             raise ValueError(f"table1 needs the cell {controller!r}, which is missing")
         r = summary[controller]
-        strategy = parse_controller(controller).configuration if controller.startswith("ensemble") else None
-        paper = TABLE1.get(paper_key, {}) if compare and (full == "1-5" or paper_key == "nominal") else {}
-        seed = int(controller[len("member"):]) if controller.startswith("member") else None
+        spec = parse_controller(controller) if controller != "nominal" else None
+        strategy = spec.configuration if controller.startswith("ensemble") else None
+        paper = TABLE1.get(paper_key, {}) if compare and paper_key and (full == "1-5" or paper_key == "nominal") else {}
         rows.append({
             "controller": controller, "label": label, "alpha": float(alpha), "trials": int(r.trials),
             **{k: r[k] for k in ("violation_rate", "violation_low", "violation_high",
                                  "success_rate", "success_low", "success_high", "safe_fraction")},
-            "q_hat": quantiles[seed] if seed is not None else np.nan,
+            "q_hat": q_hat,
             "paper_violation": paper.get("violation", np.nan), "paper_success": paper.get("success", np.nan),
             "paper_q_hat": paper.get("q_hat", np.nan), "strategy": strategy,
+            "mode": spec.mode if spec is not None else None,
         })
     return pd.DataFrame(rows)
 
@@ -108,6 +115,12 @@ def _tex_ci(r, metric: str) -> str:
 
 
 def table1_latex(t: pd.DataFrame) -> str:
+    """The paper's Table 1 in its own shape: its members (the paper's mode), the ensemble's configurations and
+    pi_nom; the members in other modes are in the CSV and Markdown only."""
+    from hjcp.safety.modes import PAPER_MODE
+
+    if "mode" in t:
+        t = t[~(t.controller.str.startswith("member") & (t["mode"] != PAPER_MODE))].reset_index(drop=True)
     columns = [{"violation": _tex_ci(r, "violation"), "success": _tex_ci(r, "success"),
                 "q_hat": "-" if np.isnan(r.q_hat) else _q(r.q_hat)} for _, r in t.iterrows()]
     members = [{"label": r.label} for _, r in t.iterrows() if r.controller.startswith("member")]

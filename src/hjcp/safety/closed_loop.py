@@ -28,7 +28,9 @@ low; the maximum makes the sequence monotone and so convergent.)
 
 **``closed_loop_tested``, fixed-sequence tests (Learn then Test).** Candidate
 thresholds ``q_1 > q_2 > ...`` (the open-loop quantiles at ``alpha`` times
-``CANDIDATE_LEVELS``) are tested in order, each on a fresh stream of its own:
+``CANDIDATE_LEVELS``) are tested in order, each on a fresh stream of its own
+(one per open-loop level and trial count, which the alphas that test the same
+candidate share: one rollout serves them all):
 ``H_j: c(q_j) < 1 - alpha`` is rejected when the covered count ``T`` of ``n``
 release states from ``P_{q_j}`` has ``P(Binomial(n, 1 - alpha) >= T) <= delta``.
 The first candidate not rejected stops the sequence; ``q_hat`` is the last one
@@ -152,7 +154,8 @@ def simultaneous_scores(env, members: Sequence, scales: Sequence[float], x: torc
     return r.max(dim=1).values.clamp(min=0).double().cpu().numpy()
 
 
-Generators = Callable[[str, int], tuple[torch.Generator, torch.Generator]]
+# (stage, key) -> (initial states, step pick) generators; key: an iteration, or a tested candidate's (level, trials)
+Generators = Callable[[str, "int | tuple[int, int]"], tuple[torch.Generator, torch.Generator]]
 
 
 def _scores_at(env, make_filter, members, scales, q: float, n: int, stream: tuple, horizon) -> np.ndarray:
@@ -192,24 +195,53 @@ def closed_loop_calibration(env, make_filter: Callable[[float], object], members
                                  converged=converged, calibration_states=final_states)
 
 
+def candidate_levels(open_loop: Callable[[float], float], alpha: float) -> list[tuple[float, int]]:
+    """closed_loop_tested's thresholds with their stream keys: ``(q, level)`` for the open-loop quantile ``q``
+    at ``alpha * l`` for each ``l`` of ``CANDIDATE_LEVELS`` with ``alpha * l < 1``, finite and distinct, most
+    conservative (largest) first; ``level`` is the smallest ``alpha * l`` that gives ``q``, in millionths
+    (``alpha_key``). Alphas whose candidates share a level share its stream, and so its rollouts."""
+    found: dict[float, int] = {}
+    for level in sorted(alpha_key(alpha * l) for l in CANDIDATE_LEVELS):
+        if not 0 < level < 1_000_000:  # a level that rounds to 0 or 1 is no miscoverage
+            continue
+        q = float(open_loop(level / 1_000_000))
+        if math.isfinite(q) and q not in found:
+            found[q] = level
+    return sorted(found.items(), reverse=True)
+
+
 def candidates(open_loop: Callable[[float], float], alpha: float) -> list[float]:
-    """closed_loop_tested's thresholds: the open-loop quantile at ``alpha * level`` for each of
-    ``CANDIDATE_LEVELS`` below 1, finite, distinct and most conservative (largest) first."""
-    qs = [float(open_loop(alpha * level)) for level in CANDIDATE_LEVELS if alpha * level < 1]
-    return sorted({q for q in qs if math.isfinite(q)}, reverse=True)
+    """closed_loop_tested's thresholds (``candidate_levels`` without their keys), largest first."""
+    return [q for q, _ in candidate_levels(open_loop, alpha)]
 
 
 def tested_calibration(env, make_filter: Callable[[float], object], members: Sequence, scales: Sequence[float],
                        alpha: float, thresholds: Sequence[float], settings: ClosedLoopSettings,
-                       generators: Generators, horizon: int | None = None) -> ClosedLoopCalibration:
+                       generators: Generators, horizon: int | None = None, *, keys: Sequence[int] | None = None,
+                       cache: dict | None = None) -> ClosedLoopCalibration:
     """``closed_loop_tested``: the fixed-sequence tests of the module docstring over ``thresholds`` (largest
-    first); ``generators("test", j)`` is candidate j's stream."""
+    first). Candidate j's stream is ``generators("test", j)``, or with ``keys`` ``generators("test", (keys[j],
+    n))`` for its ``n`` trials: a stream that depends on the candidate and its size only, so that other
+    alphas testing the same candidate with as many trials reuse its release states' scores from ``cache``
+    (a dict kept across the calls of one owner's filter). Each alpha's tests stay exact and its sequence's
+    level stays ``delta``, since a fixed sequence keeps its level whatever the dependence between its tests;
+    no statement is made jointly over alphas."""
     from scipy import stats
 
     n = max(settings.trials, test_trials(alpha, settings.delta))
+    cached = cache is not None and keys is not None
     q_hat, steps = float("inf"), []
     for j, q in enumerate(thresholds):
-        scores = _scores_at(env, make_filter, members, scales, q, n, generators("test", j), horizon)
+        key = j if keys is None else (int(keys[j]), n)
+        # The cache holds the stream's scores under its key and the threshold deployed on it, so that a dict
+        # reused elsewhere never hands one threshold another's states
+        memo = (key, float(q))
+        if cached and memo in cache:
+            scores = cache[memo]
+        else:
+            scores = _scores_at(env, make_filter, members, scales, q, n, generators("test", key), horizon)
+            if cached:
+                cache[memo] = scores
         covered = int((scores <= q).sum())
         # No release state: the stream shows nothing of q's coverage, so the candidate is not passed on no
         # evidence (p = 1) and the sequence stops at it.
@@ -256,16 +288,18 @@ def closed_loop_quantiles(env, members: dict, alphas: Sequence[float], settings:
         make = lambda q: EnsembleFilter(ordered, [s * q for s in scales], "multiple", env=env)  # noqa: E731
         name, key = f"{mode}-ensemble", sum(1 << int(s) for s in seeds)
 
-    records = {}
+    records, cache = {}, {}
     for alpha in alphas:
         def generators(stage, k, alpha=alpha):
-            keys = (key, k, alpha_key(alpha))
+            # closed_loop: iteration k at this alpha; closed_loop_tested: candidate level and trials, no alpha
+            keys = (key, *k) if isinstance(k, tuple) else (key, k, alpha_key(alpha))
             return (stream(f"{name}-{stage}", *keys, device=device),
                     stream(f"{name}-{stage}-pick", *keys, device=device))
 
         if mode == "closed_loop_tested":
-            result = tested_calibration(env, make, ordered, scales, alpha, candidates(open_loop, alpha), settings,
-                                        generators, horizon)
+            found = candidate_levels(open_loop, alpha)
+            result = tested_calibration(env, make, ordered, scales, alpha, [q for q, _ in found], settings,
+                                        generators, horizon, keys=[level for _, level in found], cache=cache)
         else:
             result = closed_loop_calibration(env, make, ordered, scales, alpha, float(open_loop(alpha)), settings,
                                              generators, horizon)

@@ -123,14 +123,41 @@ properties:
     properties:
       n_cal: {description: calibration trajectories per member, type: integer, minimum: 1, default: 10000}
       horizon: {description: "H of every V* rollout of the run (calibration, coverage, joint and closed-loop calibration); null: the system's trial length", type: [integer, "null"], minimum: 1, default: null}
+  primary:
+    description: "the primary comparison (hjcp.evaluate.primary): the full ensemble in each configuration against its best member, on a fresh paired stream sized by a power calculation; fixed before any data"
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      configurations:
+        description: "configuration keys of the full ensemble (a strategy, then a mode's suffix: multiple, single_joint), each in evaluation's strategies and modes, at most 8; null: every one"
+        type: ["null", array]
+        items: {type: string}
+        minItems: 1
+        maxItems: 8
+        uniqueItems: true
+        default: null
+      margins:
+        description: "non-inferiority margins: the ensemble's violation at most its best member's plus violation, its success at least the member's less success"
+        type: object
+        additionalProperties: false
+        default: {violation: 0.005, success: 0.01}
+        properties:
+          violation: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.005}
+          success: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.01}
+      level: {description: "the family-wise level of Holm's adjustment over the contrasts", type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
+      power: {description: "each contrast's power, when the ensemble is as good as its best member, that sets the stream's size", type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.8}
+      step: {description: the stream's size is a multiple of this, type: integer, minimum: 1, default: 1000}
+      max_trials: {description: "the stream's size at most (the power reached there is reported when it falls short)", type: integer, minimum: 1, default: 40000}
+      seed: {description: seed of the primary stream of initial states, type: integer, minimum: 0, default: 0}
   deployment:
-    description: "the deployment target (snakemake deployment): calibration modes by rollouts of the deployed filter (hjcp.safety.closed_loop), for every member and the full ensemble, with their coverage audit and the deployment table"
+    description: "calibration by rollouts of the deployed filter (hjcp.safety.closed_loop): the settings of every such mode, and the deployment target (snakemake deployment), which adds its modes that evaluation.modes lacks, for every member and the full ensemble, with their coverage audit and the deployment table"
     type: object
     additionalProperties: false
     default: {}
     properties:
       modes:
-        description: modes calibrated by rollouts (hjcp.safety.modes.MODES entries with closed_loop)
+        description: "the deployment target's modes calibrated by rollouts (hjcp.safety.modes.MODES entries with closed_loop); those in evaluation.modes run in all"
         type: array
         items: {type: string}
         uniqueItems: true
@@ -173,12 +200,13 @@ properties:
           calibration modes in hjcp.safety.modes.MODES, which checks them (a new mode is one entry there).
           per_member (the paper's) is evaluated for every subset at every alpha; each other mode for the full
           ensemble at every alpha and, if it is computed from scores alone, for every subset at tables.alpha;
-          a mode that also calibrates one member (closed_loop) for every member at every alpha
+          a mode that also calibrates one member (closed_loop_tested, calibrated by rollouts of the deployed
+          filter with the deployment section's settings) for every member at every alpha
         type: array
         items: {type: string}
         minItems: 1
         uniqueItems: true
-        default: [per_member, bonferroni, joint]
+        default: [per_member, bonferroni, joint, closed_loop_tested]
   coverage:
     description: the coverage audit (hjcp.evaluate.coverage); its (b) states come from the evaluation trials (evaluation.trials)
     type: object
@@ -248,7 +276,8 @@ properties:
         type: array
         items: {type: string, pattern: "^(members|nominal|member[0-9]+|ensemble[0-9]+((-|\\+)[0-9]+)*_[a-z_]+)$"}
         minItems: 1
-        default: ["ensemble1-5_multiple", "ensemble1-5_multiple_bonferroni", "ensemble1-5_multiple_joint", "members"]
+        default: ["ensemble1-5_multiple", "ensemble1-5_multiple_bonferroni", "ensemble1-5_multiple_joint",
+                  "ensemble1-5_multiple_closed_loop_tested", "members"]
       n_cert:
         description: "N_cert: fresh trials of each certificate, one certificate for each"
         type: array
