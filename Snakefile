@@ -38,6 +38,7 @@ include: "workflow/rules/coverage.smk"
 include: "workflow/rules/risk.smk"
 include: "workflow/rules/subsets.smk"
 include: "workflow/rules/primary.smk"
+include: "workflow/rules/findings.smk"
 include: "workflow/rules/deployment.smk"
 include: "workflow/rules/draws.smk"
 include: "workflow/rules/page.smk"
@@ -66,6 +67,8 @@ localrules:
     deployment,
     draws_table,
     draws,
+    findings,
+    compare_reference,
     results_page,
 
 

@@ -3,6 +3,7 @@
 # are this file (tests/pipeline/test_config.py holds the two equal; docs/config.md's key table is generated
 # from the schema). A key the schema does not know stops the run.
 results: results        # every output goes under this folder (tests/smoke.yaml's is results/smoke)
+reference: reference/highway  # the reference run that `all` compares this run with (null: none)
 device: auto            # auto | cpu | cuda
 seeds: [1, 2, 3, 4, 5]  # the paper's members 1-5
 

@@ -5,6 +5,7 @@
 # each member's {V > 0} with the true safe set, coverage against the member's own V* (with Lemma 1's
 # exact test) and against the grid value, and the violation rate beside the share no controller can save.
 results: results/double_integrator
+reference: null  # the reference run is of the highway
 seeds: [1, 2, 3]
 env:
   system: double_integrator

@@ -120,7 +120,7 @@ def snakemake(*args, cwd=ROOT, check=True):
 
 def copy_workflow(dest: Path) -> Path:
     """The workflow without any results, as on a fresh clone."""
-    for item in ("Snakefile", "config.yaml", "configs", "workflow", "profiles", "src"):
+    for item in ("Snakefile", "config.yaml", "configs", "workflow", "profiles", "src", "reference"):
         src = ROOT / item
         (shutil.copytree if src.is_dir() else shutil.copy)(src, dest / item)
     return dest

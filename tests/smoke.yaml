@@ -4,6 +4,7 @@
 # subsets of every size included; tests/report/test_tables.py checks the five-member tables' paper columns.
 # Writes under results/smoke, so it never touches a full run's results/.
 results: results/smoke
+reference: null  # the reference run is of config.yaml
 device: cpu
 seeds: [1, 2, 3]
 train:

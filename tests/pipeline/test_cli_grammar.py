@@ -103,6 +103,9 @@ BAD_INPUTS = {
                                          "--quantiles", "q.json", "--alpha", "0.06", *CONFIG, "--out", "cert.csv"],
                                         ["foreign.pt"]),
     "certify: out is a folder": (["certify", *EVALUATE, *CONFIG, "--out", "folder"], ["--out", "is a folder"]),
+    # hjcp compare
+    "compare: missing run": (["compare", "absent", "folder"], ["absent", "no such folder"]),
+    "compare: a folder that is no run": (["compare", "folder", "folder"], ["no tables/table1.csv"]),
     # hjcp quality (hjcp probe quality)
     "quality: missing member": (["quality", "--members", "absent.pt"], ["--members", "no such file"]),
     "quality: no members and no training": (["quality", "--trials", "10"], ["--members"]),

@@ -37,8 +37,9 @@ def test_every_path_of_every_job_is_a_layout_path_that_round_trips(plan):
     writers = {path: job for job in jobs for path in job.outputs}
     for job in jobs:
         for path in job.inputs + job.outputs:
-            if not path.startswith(plan.layout.root + "/"):
-                assert path == "src/hjcp/templates/results.html.j2", path
+            if not path.startswith(plan.layout.root + "/"):  # the page's template, the reference run's tables
+                assert path == "src/hjcp/templates/results.html.j2" or (
+                    plan.reference and path.startswith(plan.reference + "/") and job.rule == "compare_reference"), path
                 continue
             found = plan.layout.parse(path)
             assert plan.layout.path(found.kind, **found.fields) == path
@@ -153,7 +154,8 @@ def test_the_default_config_plans_the_papers_jobs():
     # stream, and its table
     assert jobs["primary_plan"] == jobs["primary_table"] == 1 and jobs["evaluate_primary"] == n_seeds + 8
     assert plan.primary_configurations == plan.configurations and len(plan.configurations) == 8
-    assert sum(jobs.values()) == 200 and "draw_cells" not in jobs and "deployment_audit" not in jobs
+    assert jobs["findings"] == jobs["compare_reference"] == 1  # the run's findings, and it against the reference
+    assert sum(jobs.values()) == 202 and "draw_cells" not in jobs and "deployment_audit" not in jobs
 
 
 def test_the_deployment_and_draws_targets_plan_their_own_jobs():

@@ -57,9 +57,9 @@ DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate"
                        "fig3b_certificate", "fig4_env", "value_slice", "member_figures", "joint_residuals",
                        "ensemble_quantiles", "closed_loop_quantiles", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
                        "risk_table", "subset_cells", "subsets_table", "primary_plan", "evaluate_primary",
-                       "primary_table", "results_page", "all"}
+                       "primary_table", "findings", "results_page", "all"}
 FIGURES = {"cell_figure", "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
-           "coverage_validity", "subsets_table", "results_page", "all"}
+           "coverage_validity", "subsets_table", "findings", "results_page", "all"}  # subsets_table draws one
 
 # An edit of the library (module, text, replacement) or of the smoke config, and the rules it must rerun.
 TRIGGERS = {
@@ -71,7 +71,7 @@ TRIGGERS = {
     "a docstring in ddpg.py": (("hjcp.learn.ddpg", '"""The discounted safety backup,', '"""The discounted backup,'),
                                set()),
     "the table code": (("hjcp.report.tables", 'INTERVAL = "95% Wilson"', 'INTERVAL = "95 % Wilson"'),
-                       {"table1", "table2", "risk_table", "results_page", "all"}),
+                       {"table1", "table2", "risk_table", "findings", "results_page", "all"}),
     "the figure code": (("hjcp.report.figures.base", "def save(fig", "_UNUSED = 1\n\n\ndef save(fig"), FIGURES),
     # The workflow builds a system through a registry string (hjcp.systems.SYSTEMS), not an import: the string
     # is the dependency, so any system's code reruns what builds one (before, this planned nothing).
@@ -124,7 +124,7 @@ CONFIG_CHANGES = {
     # reads its evaluate cells instead of running them.
     "a new subset": (overlay(evaluation={"subsets": SMOKE_SUBSETS + ["2+3"]}),
                      {"evaluate": 2, "subset_cells": 1, "eval_summary": 1, "table2": 1, "subsets_table": 1,
-                      "results_page": 1, "all": 1}),
+                      "findings": 1, "results_page": 1, "all": 1}),
 }
 
 

@@ -53,6 +53,8 @@ TEMPLATES = {
     "table": "tables/{name}.{ext}",
     "figure": "figures/{name}.{ext}",
     "page": "index.html",
+    "findings": "findings.md",
+    "comparison": "comparison.{ext}",
     "log": "logs/{stage}/{name}.log",
     "benchmark": "benchmarks/{stage}/{name}.tsv",
     "run_log": "logs/{name}.log",  # a job of its own stage (the results page, the known answer)
@@ -273,6 +275,13 @@ class Layout:
 
     def page(self):
         return self.path("page")
+
+    def findings(self):
+        return self.path("findings")
+
+    def comparison(self, ext: str):
+        """The run against the reference of ``reference:`` (``hjcp.report.compare``)."""
+        return self.path("comparison", ext=ext)
 
     def log(self, stage: str | None, name: str):
         """A job's log, in its stage's folder (``logs/<stage>/<name>.log``), or with ``stage`` None at the top."""

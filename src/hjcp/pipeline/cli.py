@@ -14,7 +14,7 @@ import argparse
 import sys
 
 from hjcp.pipeline.arguments import (Parser, UsageError, add_config, add_member, add_members, checked_recipe,
-                                     existing_file, probability, read_config, run_command, seed, writable_file)
+                                     existing_file, existing_folder, probability, read_config, run_command, seed, writable_file)
 from hjcp.pipeline.config import checkpoint_selection
 from hjcp.core.device import resolve_device
 
@@ -140,6 +140,18 @@ def _passthrough(module: str, prefix: tuple[str, ...] = ()):
     return run
 
 
+def _compare(args) -> int:
+    from hjcp.report.compare import compare, compare_job, compare_markdown
+
+    try:
+        table = compare(args.results, args.reference)
+        if args.out:
+            compare_job(args.results, args.reference, args.out)
+    except (OSError, ValueError, KeyError) as exc:  # a folder that is no finished run, a table missing a column
+        raise UsageError(str(exc)) from exc
+    print(compare_markdown(table, str(args.results), str(args.reference)), end="")
+
+
 def parser() -> argparse.ArgumentParser:
     from hjcp import __version__
 
@@ -178,6 +190,12 @@ def parser() -> argparse.ArgumentParser:
         add_config(e, "'evaluation' or 'certify' is read")
         e.add_argument("--out", required=True, help="output CSV")
         e.set_defaults(run=run)
+    k = sub.add_parser("compare", help="did a run reproduce the reference? each headline rate of RUN against "
+                       "REFERENCE (Fisher's exact test per rate, Holm over them)")
+    k.add_argument("results", metavar="RUN", type=existing_folder, help="a finished run's results folder (results/)")
+    k.add_argument("reference", type=existing_folder, help="a reference folder, laid out alike (reference/highway)")
+    k.add_argument("--out", help="also write OUT.csv and OUT.md")
+    k.set_defaults(run=_compare)
     # Listed for --help; main() hands their arguments to their own parsers.
     for name, helptext in (
             ("quality", "members judged on their alpha curve (hjcp probe quality)"),

@@ -105,6 +105,8 @@ class Plan:
         self.primary_ensembles = [name for key, name in zip(self.configurations, self.full_ensembles)
                                   if key in self.primary_configurations]
         self.primary_controllers = self.primary_ensembles + (self.member_controllers if self.primary_ensembles else [])
+        # A reference run's folder of tables that `all` compares this run with (hjcp.report.compare), or None.
+        self.reference = c.get("reference")
         d = c["draws"]
         self.draw_pool = [int(s) for s in d["pool"]]
         self.draws = choose_draws(self.draw_pool, d["size"], d["count"], d["seed"])
@@ -156,7 +158,13 @@ class Plan:
             member_figure(s, kind) for s in self.seeds for kind in ("training", "scores")]
 
     def all_outputs(self) -> list[str]:
-        """What `all` builds besides the results page, in the page's order of stages."""
+        """What `all` builds besides the results page, in the page's order of stages: the stages' outputs, then
+        the findings and the comparison with the reference."""
+        L = self.layout
+        reports = [L.findings()] + ([L.comparison(e) for e in SUMMARY_EXTS] if self.reference else [])
+        return self._stage_outputs() + reports
+
+    def _stage_outputs(self) -> list[str]:
         L = self.layout
         outputs = [L.member_quantiles(s) for s in self.seeds] + [L.eval_summary(), L.certify_summary()]
         outputs += [L.table(t, e) for t in ("table1", "table2") for e in TABLE_EXTS]
@@ -171,11 +179,48 @@ class Plan:
             outputs += [L.table("subsets", e) for e in SUMMARY_EXTS] + [L.figure("subsets", e) for e in FIGURE_EXTS]
         return outputs
 
+    def findings_inputs(self) -> list[str]:
+        """The tables that the findings read (``hjcp.report.findings.SOURCES``), those of them that `all` builds."""
+        from hjcp.report.findings import SOURCES
+
+        built = set(self.all_tables()) | ({self.layout.primary_plan()} if self.primary_ensembles else set())
+        return [p for p in (f"{self.layout.root}/{s}" for s in SOURCES.values()) if p in built]
+
+    def reference_tables(self) -> dict[str, list[str]]:
+        """What the comparison with the reference reads: the headline tables (``hjcp.report.compare.TABLES``) of
+        this run, and of the reference those it holds of them (Table 1 at least); empty without a reference."""
+        from pathlib import Path
+
+        from hjcp.report.compare import TABLES
+
+        if not self.reference:
+            return {}
+        built = set(self.all_tables())
+        run = [p for p in (f"{self.layout.root}/{t}" for t in TABLES.values()) if p in built]
+        reference = [f"{self.reference}/{t}" for t in TABLES.values()
+                     if t == TABLES["table1"] or Path(self.reference, t).is_file()]
+        return {"run": run, "reference": reference}
+
+    def all_tables(self) -> list[str]:
+        """The CSV tables and summaries that `all` builds, before the findings and the comparison."""
+        return [p for p in self._stage_outputs() if p.endswith(".csv")]
+
     def page_tables(self) -> list[str]:
-        """The results page's tables: the paper's first, then ours, then the stages' summaries."""
+        """The results page's raw tables (CSV, linked): the paper's first, then ours, then the stages' summaries."""
         root = self.layout.root
         tables = [p for p in self.all_outputs() if p.endswith(".csv")]
         return sorted(tables, key=lambda p: (f"{root}/tables/" not in p, f"{root}/tables/table" not in p))
+
+    def page_markdown(self) -> list[str]:
+        """The results page's formatted tables (Markdown), in the order of ``page_tables``."""
+        order = [p.removesuffix(".csv") for p in self.page_tables()]
+        shown = [p for p in self._stage_outputs() if p.endswith(".md")]
+        return sorted(shown, key=lambda p: order.index(p.removesuffix(".md")) if p.removesuffix(".md") in order
+                      else len(order))
+
+    def page_reports(self) -> list[str]:
+        """What the results page leads with: the findings, then the comparison with the reference if any."""
+        return [self.layout.findings()] + ([self.layout.comparison("md")] if self.reference else [])
 
     def page_figures(self) -> list[str]:
         return [p for p in self.all_outputs() if p.endswith(".png")]

@@ -265,9 +265,16 @@ RULES = {
         lambda p: {"table": [p.layout.table("primary", e) for e in SUMMARY_EXTS]},
         lambda p: {"cells": [p.layout.primary_cell(c, p.table_alpha) for c in p.primary_controllers],
                    "plan": [p.layout.primary_plan()]}),
+    "findings": Rule(
+        lambda p: {"findings": p.layout.findings()},
+        lambda p: {"tables": p.findings_inputs()}),
+    "compare_reference": Rule(
+        lambda p: {"comparison": [p.layout.comparison(e) for e in SUMMARY_EXTS]},
+        lambda p: p.reference_tables()),
     "results_page": Rule(
         lambda p: {"page": p.layout.page()},
-        lambda p: {"tables": p.page_tables(), "figures": p.page_figures(), "template": [PAGE_TEMPLATE]}),
+        lambda p: {"reports": p.page_reports(), "markdown": p.page_markdown(), "tables": p.page_tables(),
+                   "figures": p.page_figures(), "template": [PAGE_TEMPLATE]}),
     "all": Rule(None, lambda p: {"outputs": p.all_outputs() + [p.layout.page()]}),
 }
 TARGETS = tuple(name for name, rule in RULES.items() if rule.outputs is None)  # rules that only gather others
@@ -302,7 +309,8 @@ _BY_KIND = {"member": "train", "training_log": "train", "calibration": "calibrat
             "deployment_audit": "deployment_audit", "deployment_summary": "deployment_summary", "risk": "risk",
             "subset_job": "subset_cells", "draw_job": "draw_cells", "draws": "draws_table",
             "primary_plan": "primary_plan", "primary_cell": "evaluate_primary",
-            "known_answer": "known_answer", "safe_sets": "known_answer", "page": "results_page"}
+            "known_answer": "known_answer", "safe_sets": "known_answer", "page": "results_page",
+            "findings": "findings", "comparison": "compare_reference"}
 # The wildcards of each rule that has any, as its outputs name them.
 _WILDCARDS = {"train": ("seed",), "calibrate": ("seed",), "quantile": ("seed", "alpha"), "quantiles": ("seed",),
               "evaluate": ("controller",), "evaluate_selection": ("controller", "alpha"),

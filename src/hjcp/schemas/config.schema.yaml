@@ -14,6 +14,15 @@ properties:
     pattern: "^[^{}*?]+$"
     minLength: 1
     default: results
+  reference:
+    description: >
+      a reference run's tables, in a folder laid out as results/ is (reference/highway: the run
+      that the README quotes); `all` tests each headline rate of this run against it
+      (results/comparison.md, hjcp.report.compare) and the results page shows the verdicts.
+      null: no comparison
+    type: ["null", string]
+    minLength: 1
+    default: reference/highway
   device:
     description: where tensors live; auto picks CUDA when torch sees a GPU
     type: string
