@@ -3,6 +3,9 @@
 # Runtimes are minutes, memory MB; adjust slurm_partition/slurm_account to your cluster.
 executor: slurm
 jobs: 50
+# Each cluster job (a group of cells included) takes one core: a group runs its jobs in series, with their
+# runtimes summed, rather than asking for a core per job (more than a small node has).
+cores: 1
 latency-wait: 60
 rerun-incomplete: true
 show-failed-logs: true

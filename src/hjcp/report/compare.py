@@ -33,6 +33,7 @@ if TYPE_CHECKING:  # pandas only where a function needs it: the plan (and so eve
 
 LEVEL = 0.05
 POWER = 0.8
+SHOWN_DIFFERENCES = 8  # rates that differ, named in the summary sentence (every one is in the table)
 TABLES = {"table1": "tables/table1.csv", "primary": "tables/primary.csv"}
 
 
@@ -48,7 +49,8 @@ def headline_rates(folder: str | os.PathLike) -> pd.DataFrame:
     rows = []
     for r in pd.read_csv(table1).itertuples():
         for metric in ("violation", "success"):
-            rows.append({"table": "table1", "row": r.controller, "label": r.label, "metric": metric,
+            label = r.label if r.controller.startswith(("ensemble", "nominal")) else f"member {r.label}"
+            rows.append({"table": "table1", "row": r.controller, "label": label, "metric": metric,
                          "rate": float(getattr(r, f"{metric}_rate")), "trials": int(r.trials)})
     primary = folder / TABLES["primary"]
     if primary.is_file():
@@ -137,17 +139,21 @@ def compare_markdown(table: pd.DataFrame, run: str, reference: str, level: float
     lines = [f"Run `{run}` against the reference `{reference}`: {len(differ)} of {m} headline rates differ "
              f"(Fisher's exact test per rate, Holm over the {m} at family-wise {level:g})."]
     if len(differ):
+        shown = SHOWN_DIFFERENCES
         lines[0] += " They are: " + "; ".join(
             f"{r.label} {r.metric} {r.rate_run:.3f} against {r.rate_reference:.3f} ({r.difference:+.3f}, "
-            f"adjusted p {_p(r.adjusted_p)})" for r in differ.itertuples()) + "."
+            f"adjusted p {_p(r.adjusted_p)})" for r in differ.head(shown).itertuples()) + (
+            f"; and {len(differ) - shown} more (the table below)." if len(differ) > shown else ".")
     if m:
         lines[0] += (f" A consistent rate is one the test did not reject: at these trial counts it detects a "
                      f"difference of {tested.detectable.min():.3f} to {tested.detectable.max():.3f} with "
                      f"{POWER:.0%} power (normal approximation, at Holm's strictest step).")
     lonely = table[~table.verdict.isin(["differs", "consistent"])]
     if len(lonely):
-        lines[0] += f" Not compared ({len(lonely)}): " + ", ".join(
-            f"{r.label} {r.metric} ({r.verdict})" for r in lonely.itertuples()) + "."
+        only = lonely.verdict.value_counts()
+        lines[0] += " Not compared: " + " and ".join(
+            f"{only[v]} rates {v}" for v in ("only in run", "only in reference") if v in only) + \
+            " (the two ran other controllers; listed below)."
     lines += ["", "| table | controller | metric | run | reference | difference | p | adjusted p | detectable "
               "| verdict |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in table.itertuples():
