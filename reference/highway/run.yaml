@@ -1,4 +1,4 @@
-commit: f006638acaad24efb7fe86f674671437b5cbe239
+commit: 2ec9173130dc5baf72613953d3b304dcc73a43ef
 command: make run
 machine:
   cpu: AMD EPYC
@@ -7,9 +7,10 @@ machine:
   torch: 2.13.0+cpu
   hjcp: 0.2.0
   system: Linux 6.18.44-fc-v5725
-  bench_train: 202.3 updates/s
+  bench_train: 243.3 updates/s
 config:
   results: results
+  reference: reference/highway
   device: auto
   seeds:
   - 1
@@ -147,3 +148,21 @@ config:
     - closed_loop_tested
   figures:
     env_seed: 0
+wall: 12.0 min of Snakemake for `all` (202 jobs) and 0.6 min for the known answer, 793 s in all on a fresh
+  clone with the creation of .venv, nothing else running
+job_seconds:
+  train: 431.4
+  eval: 228.9
+  quantiles: 208.8
+  primary: 190.7
+  subsets: 140.8
+  coverage: 47.4
+  certify: 47.3
+  figures: 41.5
+  calibrate: 35.3
+  calibration: 20.6
+  risk: 14.5
+  tables: 9.3
+  results_page: 1.3
+  compare_reference: 0.7
+  findings: 0.3

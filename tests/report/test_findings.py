@@ -199,3 +199,19 @@ def test_the_readme_block_is_what_the_generator_writes_from_the_reference_run(mo
 def test_a_readme_without_its_markers_is_refused(tmp_path):
     with pytest.raises(ValueError, match="no results block"):
         F.update_readme("# a README\n", tmp_path)
+
+
+def test_job_seconds_add_each_stages_benchmarks_and_a_reference_keeps_them(tmp_path):
+    bench = tmp_path / "results" / "benchmarks"
+    for relative, seconds in {"train/seed1.tsv": 100.25, "train/seed2.tsv": 50.5, "eval/member1.tsv": 7.0,
+                              "results_page.tsv": 1.25}.items():
+        (bench / relative).parent.mkdir(parents=True, exist_ok=True)
+        (bench / relative).write_text(f"s\th:m:s\tmax_rss\n{seconds}\t0:00:01\t1.0\n")
+    assert F.job_seconds(tmp_path / "results") == {"train": 150.8, "eval": 7.0, "results_page": 1.2}
+    _folder(tmp_path / "results")
+    F.make_reference(tmp_path / "results", tmp_path / "reference", commit="abc1234def", command="make run",
+                     config={"seeds": [1]}, rate="100 updates/s", wall="5 min")
+    block = F.readme_block(tmp_path / "reference")
+    assert "at commit abc1234 (`config.yaml`)" in block and "100 updates/s" in block and ": 5 min;" in block
+    assert "159 job-seconds, of which training 151" in block
+    assert block.startswith(F.BEGIN) and block.endswith(F.END)

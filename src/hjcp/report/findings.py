@@ -377,10 +377,26 @@ END = "<!-- end of results -->"
 RUN_FILE = "run.yaml"  # the reference run's commit, config, machine and command
 
 
+def job_seconds(results: str | os.PathLike) -> dict[str, float]:
+    """Seconds of the jobs of a run by stage (its ``benchmarks/`` folder, Snakemake's ``s`` column), the
+    stage being the benchmark's folder (``train``, ``eval``, ...) or, at the top, its name."""
+    import csv
+
+    out: dict[str, float] = {}
+    root = Path(results) / "benchmarks"
+    for path in sorted(root.rglob("*.tsv")):
+        with path.open() as f:
+            row = next(csv.DictReader(f, delimiter="\t"))
+        stage = path.relative_to(root).parts[0] if len(path.relative_to(root).parts) > 1 else path.stem
+        out[stage] = out.get(stage, 0.0) + float(row["s"])
+    return {stage: round(s, 1) for stage, s in sorted(out.items(), key=lambda kv: -kv[1])}
+
+
 def make_reference(results: str | os.PathLike, out: str | os.PathLike, *, commit: str, command: str,
-                   config: dict, rate: str | None = None) -> list[Path]:
+                   config: dict, rate: str | None = None, wall: str | None = None) -> list[Path]:
     """Copy a finished run's tables (``SOURCES`` and ``hjcp.report.compare.TABLES``) from ``results`` into the
-    reference folder ``out``, with ``run.yaml``: the run's commit, command, config and machine."""
+    reference folder ``out``, with ``run.yaml``: the run's commit, command, config and machine, the wall time
+    its user measured (``wall``) and its jobs' seconds by stage."""
     import shutil
 
     from hjcp.report.compare import TABLES
@@ -400,6 +416,10 @@ def make_reference(results: str | os.PathLike, out: str | os.PathLike, *, commit
     run = {"commit": commit, "command": command, "machine": machine(), "config": config}
     if rate:
         run["machine"]["bench_train"] = rate
+    if wall:
+        run["wall"] = wall
+    if (results / "benchmarks").is_dir():
+        run["job_seconds"] = job_seconds(results)
     atomic_write(out / RUN_FILE, lambda tmp: Path(tmp).write_text(yaml.safe_dump(run, sort_keys=False, width=100)))
     return written + [out / RUN_FILE]
 
@@ -441,9 +461,17 @@ def readme_block(reference: str | os.PathLike) -> str:
     rate = f", `hjcp bench train` {m['bench_train']}" if m.get("bench_train") else ""
     t = findings(reference)
     head = (f"From `{run['command']}` at commit {run['commit'][:7]} (`config.yaml`), on {m['cpu']} "
-            f"({m['cores']} cores{rate}), torch {m['torch']}; its tables are kept in `{reference.as_posix()}`, "
-            f"and `hjcp compare results {reference.as_posix()}` says whether a run of yours agrees with it. "
-            f"A fresh run writes the same sentences from its own tables to `results/findings.md`.")
+            f"({m['cores']} cores{rate}), torch {m['torch']}")
+    if run.get("wall"):
+        head += f": {run['wall']}"
+    seconds = run.get("job_seconds") or {}
+    if seconds:
+        total = sum(seconds.values())
+        head += (f"; {total:,.0f} job-seconds, of which training {seconds.get('train', 0):,.0f} (by stage in "
+                 f"`{(reference / RUN_FILE).as_posix()}`)")
+    head += (f". Its tables are kept in `{reference.as_posix()}`, and `hjcp compare results "
+             f"{reference.as_posix()}` says whether a run of yours agrees with it. A fresh run writes the same "
+             f"sentences from its own tables to `results/findings.md`.")
     lines = [BEGIN, "", head, ""]
     for i, section in enumerate(x for x in t if x.readme):
         lines += [f"#### {section.title}", ""] + ([table1_block(reference)] if i == 0 else [])
@@ -473,6 +501,7 @@ def main(argv=None) -> int:
     p.add_argument("--command", default="make run", help="with --make-reference: the command that ran")
     p.add_argument("--config", default="config.yaml", help="with --make-reference: the run's config file")
     p.add_argument("--rate", help="with --make-reference: `hjcp bench train`'s rate on the run's machine")
+    p.add_argument("--wall", help="with --make-reference: how long the run took, as measured")
     p.add_argument("results", nargs="?", help="a results folder: print its findings")
     args = p.parse_args(argv)
     try:
@@ -491,7 +520,8 @@ def main(argv=None) -> int:
             if not args.commit:
                 p.error("--make-reference needs --commit")
             for path in make_reference(*args.make_reference, commit=args.commit, command=args.command,
-                                       config=yaml.safe_load(Path(args.config).read_text()), rate=args.rate):
+                                       config=yaml.safe_load(Path(args.config).read_text()), rate=args.rate,
+                                       wall=args.wall):
                 print(path)
         elif args.results:
             print(findings_markdown(findings(args.results)))
