@@ -1,9 +1,11 @@
 """The workflow through profiles/slurm on a real SLURM controller: a one-node cluster on localhost, started by
 the repository's own script (scripts/slurm-local.sh), where it can run (root with apt-get, as in CI).
 
-The smoke DAG submitted job by job to slurmctld writes the same bytes as the local smoke run; a job cancelled
-mid-run (scancel) fails the run cleanly, without its outputs, and the same command then completes the DAG with
-those bytes."""
+A part of the smoke DAG submitted job by job to slurmctld (a member's training, calibration and quantiles, its
+evaluation cells, and a group of selection and nominal cells, the profile's one group) writes the same bytes as
+the local smoke run; a job cancelled mid-run (scancel) fails the run cleanly, without its outputs, and the same
+command then completes it with those bytes. The part, not the whole DAG, keeps `make test` within its time:
+every rule the profile treats differently (a group, resources per rule, local rules) is in it."""
 
 from __future__ import annotations
 
@@ -32,6 +34,10 @@ SLURM_ARGS = ["--profile", "profiles/slurm", "--slurm-status-command", "squeue",
 def cluster():
     if shutil.which("sbatch") is None and (os.geteuid() != 0 or shutil.which("apt-get") is None):
         pytest.skip("no SLURM here, and scripts/slurm-local.sh can install it only as root with apt-get")
+    conf = Path("/etc/slurm/slurm.conf")
+    if conf.is_file() and "scripts/slurm-local.sh" not in conf.read_text():
+        pytest.skip("this machine has a SLURM configuration of its own; the test runs only on the local cluster "
+                    "that scripts/slurm-local.sh writes")
     started = subprocess.run([str(SCRIPT), "start"], capture_output=True, text=True, timeout=900)
     if started.returncode != 0:
         pytest.skip(f"scripts/slurm-local.sh could not start a local cluster: {started.stderr.strip()}")
@@ -47,14 +53,20 @@ def _digests(root: Path) -> dict[str, str]:
             not in ("logs", "benchmarks")}
 
 
-def _command(*targets) -> list[str]:
-    return [sys.executable, "-m", "snakemake", *SLURM_ARGS, *targets, "--configfile", "smoke.yaml"]
+# Member 1's cells, pi_nom's, and the selection cells of members 1 and 2 at tables.alpha (the run writes those:
+# the group of cells gets three).
+TARGETS = [f"{SMOKE_RESULTS}/eval/cells/member1/alpha0.06.csv", f"{SMOKE_RESULTS}/eval/cells/nominal.csv",
+           *(f"{SMOKE_RESULTS}/eval/selection/member{s}/alpha0.06.csv" for s in (1, 2))]
+
+
+def _command() -> list[str]:
+    return [sys.executable, "-m", "snakemake", *SLURM_ARGS, *TARGETS, "--configfile", "smoke.yaml"]
 
 
 def _running() -> list[str]:
     """The ids of the cluster's running jobs."""
-    out = subprocess.run(["squeue", "--noheader", "--format=%i", "--states=RUNNING"], capture_output=True,
-                         text=True).stdout
+    out = subprocess.run(["squeue", "--noheader", "--format=%i", "--states=RUNNING", f"--user={getpass.getuser()}"],
+                         capture_output=True, text=True).stdout
     return [line.strip() for line in out.splitlines() if line.strip()]
 
 
@@ -63,34 +75,39 @@ def test_the_smoke_dag_through_slurm_writes_the_local_runs_bytes_and_survives_a_
     (tmp_path / "slurm").mkdir()
     work = copy_workflow(tmp_path / "slurm")
     shutil.copy(SMOKE, work / "smoke.yaml")
-    # A job cancelled while it runs (the first one seen running: a member's training, the DAG's first jobs).
-    proc = subprocess.Popen(_command("all"), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    # A job cancelled while it runs: the first one seen running, the member's training (the part's first job).
+    proc = subprocess.Popen(_command(), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
-    deadline, cancelled = time.monotonic() + 300, None
-    while time.monotonic() < deadline and cancelled is None and proc.poll() is None:
-        running = _running()
-        if running:
-            time.sleep(2)  # well into the job, past its start
-            subprocess.run(["scancel", running[0]], check=True)
-            cancelled = running[0]
-        time.sleep(0.2)
-    assert cancelled is not None, "no job of the run was seen running on the cluster"
-    out, _ = proc.communicate(timeout=900)
+    try:
+        deadline, cancelled = time.monotonic() + 300, None
+        while time.monotonic() < deadline and cancelled is None and proc.poll() is None:
+            running = _running()
+            if running and subprocess.run(["scancel", running[0]], capture_output=True).returncode == 0:
+                cancelled = running[0]
+            time.sleep(0.2)
+        assert cancelled is not None, "no job of the run was seen running on the cluster"
+        out, _ = proc.communicate(timeout=900)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, 9)
+            proc.wait()
     assert proc.returncode != 0, out[-3000:]
-    assert "Error in rule" in out, out[-3000:]
+    assert "Error in rule train" in out and "CANCELLED" in out, out[-3000:]
+    assert not (work / SMOKE_RESULTS / "members/seed1.pt").exists()  # no output of the cancelled job
     assert not list((work / SMOKE_RESULTS).rglob("*.tmp"))  # nothing half-written
 
-    # The same command again (a cancelled job leaves Snakemake's lock released) completes the DAG.
+    # The same command again (a cancelled job leaves Snakemake's lock released) completes the part.
     started = time.monotonic()
-    again = subprocess.run(_command("all"), cwd=work, capture_output=True, text=True, timeout=1800)
+    again = subprocess.run(_command(), cwd=work, capture_output=True, text=True, timeout=1800)
     wall = time.monotonic() - started
-    assert again.returncode == 0, (again.stdout + again.stderr)[-4000:]
-    submitted = again.stdout.count("has been submitted with SLURM jobid") + \
-        again.stderr.count("has been submitted with SLURM jobid")
-    assert submitted > 0  # the jobs ran on the cluster, not here
-    print(f"smoke DAG through profiles/slurm after a cancelled job: {wall:.0f} s, {submitted} cluster jobs")
+    log = again.stdout + again.stderr
+    assert again.returncode == 0, log[-4000:]
+    submitted = log.count("has been submitted with SLURM jobid")
+    assert submitted > 0  # on the cluster, not here
+    assert "slurm_logs/group_cells" in log  # the cells went as one group job (the plugin deletes its log after)
+    print(f"part of the smoke DAG through profiles/slurm after a cancelled job: {wall:.0f} s, {submitted} "
+          "cluster jobs")
 
     ours, local = _digests(work), _digests(smoke_run)
-    shared = sorted(set(ours) & set(local))
-    assert set(ours) <= set(local)  # `all` only: the local run also ran the deployment and draws targets
-    assert [k for k in shared if ours[k] != local[k]] == []
+    assert set(ours) <= set(local) and len(ours) >= len(TARGETS)
+    assert [k for k in ours if ours[k] != local[k]] == []

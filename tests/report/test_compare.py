@@ -79,13 +79,25 @@ def test_rates_that_only_one_side_holds_are_listed_untested(tmp_path):
     assert (table[table.verdict == "consistent"].adjusted_p == 1.0).all()
 
 
-def test_the_detectable_difference_is_what_the_normal_test_finds_with_80_percent_power():
+@pytest.mark.parametrize("n,m,p_run,p_reference,level", [(30, 40, 0.3, 0.1, 0.05), (25, 25, 0.9, 0.1, 0.01),
+                                                        (40, 30, 0.02, 0.2, 0.05), (50, 50, 0.1, 0.1, 0.05)])
+def test_fishers_power_is_the_sum_over_every_outcome_that_rejects(n, m, p_run, p_reference, level):
     from scipy import stats
 
-    d = C.detectable_difference(0.1, 1000, 1000, 0.05)
-    se = math.sqrt(0.1 * 0.9 * 2 / 1000)
-    power = stats.norm.sf(stats.norm.ppf(0.975) - d / se)
-    assert power == pytest.approx(0.8, abs=1e-6)
+    brute = sum(stats.binom.pmf(x, n, p_run) * stats.binom.pmf(y, m, p_reference)
+                for x in range(n + 1) for y in range(m + 1)
+                if stats.fisher_exact([[x, n - x], [y, m - y]]).pvalue <= level)
+    assert C.fisher_power(p_run, p_reference, n, m, level) == pytest.approx(brute, abs=1e-8)
+
+
+def test_the_detectable_shift_is_where_fishers_power_reaches_80_percent():
+    level = 0.05 / 56
+    d = C.detectable_difference(0.007, 1000, 1000, level)
+    assert C.fisher_power(0.007 + d, 0.007, 1000, 1000, level) >= 0.8
+    assert C.fisher_power(0.007 + d - 5e-4, 0.007, 1000, 1000, level) < 0.8
+    assert C.detectable_difference(0.993, 1000, 1000, level) == d  # a success rate is a failure rate mirrored
+    # where the normal approximation would promise 80%, Fisher's exact test is well short of it
+    assert C.fisher_power(0.0225, 0.007, 1000, 1000, level) < 0.35
 
 
 def test_a_folder_without_table1_gets_one_line(tmp_path):
@@ -97,7 +109,8 @@ def test_a_folder_without_table1_gets_one_line(tmp_path):
 
 
 @pytest.mark.skipif(not (REFERENCE / SOURCES["table1"]).is_file(), reason="no reference run in this checkout")
-def test_the_reference_against_itself_and_against_a_copy_with_one_rate_moved(tmp_path):
+def test_the_reference_against_itself_and_against_a_copy_with_one_rate_moved(tmp_path, monkeypatch):
+    monkeypatch.setattr(C, "detectable_difference", lambda *args: 0.01)  # the verdicts alone; tested above
     copy = tmp_path / "copy"
     shutil.copytree(REFERENCE, copy)
     t1 = pd.read_csv(copy / "tables/table1.csv")

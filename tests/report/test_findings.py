@@ -51,11 +51,15 @@ def _audit_rows(policy, mode, strategy, rejected_at, alphas=(0.02, 0.06, 0.1), d
 
 def test_an_audit_that_rejects_says_at_how_many_alphas_and_one_that_does_not_says_what_it_could_detect():
     assert F.audit_sentence("member 1", 13, 7, 0.03, 0.06) == (
-        "member 1: coverage >= 1 - alpha rejected at 7 of 13 alphas (Holm, family-wise 0.05).")
+        "member 1: coverage >= 1 - alpha rejected at 7 of 13 alphas (Holm over the policy's alphas, family-wise "
+        "0.05).")
     assert F.audit_sentence("member 1", 13, 0, 0.0291, 0.06) == (
         "member 1: not rejected at any of 13 alphas; the test detects a shortfall of 0.029 with 80% power "
         "at alpha 0.06.")
     assert "holds" not in F.audit_sentence("x", 1, 0, 0.1, 0.06)
+    assert F.audit_sentence("member 1", 13, 0, float("nan"), 0.06) == (
+        "member 1: not rejected at any of 13 alphas; too few states at alpha 0.06 for it to detect any shortfall "
+        "with 80% power.")
 
 
 def test_the_audit_section_groups_members_and_words_each_group_by_its_verdicts():
@@ -72,22 +76,29 @@ def test_the_audit_section_groups_members_and_words_each_group_by_its_verdicts()
     s = F.coverage_section(c, 0.06)
     assert s.sentences == [
         "members 1 and 2 in the paper's mode: coverage >= 1 - alpha rejected at 3 and 1 of 3 alphas respectively "
-        "(Holm, family-wise 0.05).",
+        "(Holm over each policy's alphas, family-wise 0.05).",
         "member 3 in the paper's mode: not rejected at any of 3 alphas; the test detects a shortfall of 0.035 with "
         "80% power at alpha 0.06.",
         "ensemble 1-3 `multiple` and `single` in the paper's mode: not rejected at any of 3 alphas; the tests "
         "detect a shortfall of 0.035 with 80% power at alpha 0.06.",
         "members 1 and 2 in `closed_loop_tested`: not rejected at any of the 2 to 3 alphas each was tested at; the "
         "tests detect a shortfall of 0.035 with 80% power at alpha 0.06.",
-        "1 policies never handed control to pi_nom at any alpha, so (b) has nothing to test for them.",
+        "1 policy never handed control to pi_nom at any alpha, so (b) has nothing to test for it.",
     ]
+    # a policy without the states to detect anything is said to, not lent the others' power
+    c.loc[(c.policy == "member2_closed_loop_tested") & (c.alpha == 0.06), "deployed_detectable"] = np.nan
+    assert F.coverage_section(c, 0.06).sentences[3] == (
+        "members 1 and 2 in `closed_loop_tested`: not rejected at any of the 2 to 3 alphas each was tested at; at "
+        "alpha 0.06, 1 of them had too few states to detect any shortfall with 80% power, the others a shortfall of "
+        "0.035 to 0.035.")
 
 
 def test_a_confirmatory_contrast_is_shown_or_not_shown_non_inferior_never_said_to_hold():
     yes = F.noninferiority_sentence("`single`", True, 0.0173, 0.001)
     no = F.noninferiority_sentence("`multiple`", False, 1.0, 0.001)
     assert yes == "`single`: shown non-inferior within the margins (adjusted p = 0.0173)"
-    assert no == "`multiple`: not shown non-inferior (adjusted p = 1; a tie would get p = 0.001)"
+    assert no == ("`multiple`: not shown non-inferior (adjusted p = 1; one agreeing with its member on every trial "
+                  "would get p = 0.001)")
     assert "holds" not in yes + no
 
 
@@ -108,16 +119,28 @@ def test_the_primary_section_counts_the_verdicts_and_states_the_power_and_the_fl
     s = F.primary_section(_primary([True, False], [0.0173, 1.0]), plan)
     assert s.sentences[0] == (
         "1 of 2 configurations of the full ensemble shown non-inferior to its best member, member 1, within 0.005 "
-        "in violation and 0.01 in success (Holm, family-wise 0.05); each contrast's power at that size is 0.90 or "
-        "more, and a tie with the member would get p = 0.001 against Holm's strictest threshold 0.025, so each "
-        "verdict could have come out either way.")
+        "in violation and 0.01 in success (Holm, family-wise 0.05). Planned at the discordances of the evaluation "
+        "trials, each contrast's power at this size is 0.90 or more, and an ensemble agreeing with its member on "
+        "every trial would get p = 0.001 against Holm's strictest threshold 0.025: a contrast whose ensemble is "
+        "exactly as good as its member is shown non-inferior with probability at least 0.90.")
     assert s.sentences[1] == ("`conf0`: shown non-inferior within the margins (adjusted p = 0.0173); violation "
                               "+0.0027 (one-sided 95% bound +0.0040), success -0.0040 (bound -0.0054).")
-    assert s.sentences[2].startswith("`conf1`: not shown non-inferior (adjusted p = 1; a tie would get p = 0.001)")
-    weak = _primary([False, False], [1.0, 1.0]).assign(power=0.3, agreement_p=0.43)
-    assert F.primary_section(weak, plan).sentences[0].endswith(
-        "at this size the family could not show non-inferiority of an ensemble merely as good as its member "
-        "(power below 0.8, or a tie above the threshold), so its non-rejections say little.")
+    assert s.sentences[2].startswith("`conf1`: not shown non-inferior (adjusted p = 1; one agreeing with its member")
+    # each way the family can fall short, alone, then both
+    weak_power = _primary([False, False], [1.0, 1.0]).assign(power=[0.95, 0.7996])
+    assert F.primary_section(weak_power, plan).sentences[0].endswith(
+        "each contrast's power at this size is 0.79 or more, and an ensemble agreeing with its member on every "
+        "trial would get p = 0.001 against Holm's strictest threshold 0.025: `conf1` has power below 0.8, so those "
+        "non-rejections say little.")
+    high_tie = _primary([False, False], [1.0, 1.0]).assign(agreement_p=0.43)
+    assert F.primary_section(high_tie, plan).sentences[0].endswith(
+        ": even full agreement cannot reach Holm's strictest threshold, so those non-rejections say little.")
+    both = _primary([False, False], [1.0, 1.0]).assign(power=0.3, agreement_p=0.43)
+    assert F.primary_section(both, plan).sentences[0].endswith(
+        ": `conf0` and `conf1` have power below 0.8; even full agreement cannot reach Holm's strictest threshold, "
+        "so those non-rejections say little.")
+    with pytest.raises(ValueError, match="no contrasts"):
+        F.primary_section(_primary([], []), plan)
 
 
 def test_guarantees_hold_at_their_confidence_and_a_risk_search_that_found_nothing_says_so():
@@ -136,12 +159,14 @@ def test_table1s_sentences_say_whether_every_members_interval_lies_below_pi_noms
     assert s.sentences == [
         "pi_nom alone violates in 0.515 [0.484, 0.546] of trials.",
         "The members in the paper's mode violate in 0.007 to 0.032 (the highest, member 2: 0.032 [0.023, 0.045]); "
-        "every one's interval lies below pi_nom's.",
+        "every one's 95% interval lies below pi_nom's (intervals only, no test).",
         "The members in `closed_loop_tested` violate in 0.009 to 0.009 (the highest, member 1 in "
-        "`closed_loop_tested`: 0.009 [0.005, 0.017]); every one's interval lies below pi_nom's."]
+        "`closed_loop_tested`: 0.009 [0.005, 0.017]); every one's 95% interval lies below pi_nom's (intervals only, "
+        "no test)."]
     close = _table1()
     close.loc[close.controller == "member2", ["violation_rate", "violation_high"]] = [0.5, 0.53]
-    assert F.table1_section(close).sentences[1].endswith("not every one's interval lies below pi_nom's.")
+    assert F.table1_section(close).sentences[1].endswith(
+        "not every one's 95% interval lies below pi_nom's (intervals only, no test).")
 
 
 def test_the_exploratory_family_is_labelled_and_states_what_a_tie_gets():
@@ -149,7 +174,7 @@ def test_the_exploratory_family_is_labelled_and_states_what_a_tie_gets():
     assert F.subsets_section(t).sentences == [
         "Exploratory (every subset, mode and strategy, on the evaluation trials): 1 of 156 shown non-inferior to "
         "their best member (Benjamini-Hochberg at 0.05); a tie with the member gets p = 0.0425 at this size, where "
-        "the k-th smallest of the 156 p-values must reach 0.05 x k / 156."]
+        "the k-th smallest of the 156 p-values must be at most 0.05 x k / 156."]
 
 
 def _folder(tmp_path) -> Path:
@@ -169,10 +194,14 @@ def test_findings_read_what_a_folder_holds_and_only_what_a_job_declared(tmp_path
     folder = _folder(tmp_path)
     titles = [s.title.split(" (")[0] for s in F.findings(folder)]
     assert titles == ["Table 1 at alpha = 0.06", "The bound where the filter acts", "The primary comparison"]
-    only = [s.title.split(" (")[0] for s in F.findings(folder, ["tables/table1.csv"])]
-    assert only == ["Table 1 at alpha = 0.06"]
+    only = [s.title.split(" (")[0] for s in F.findings(folder, ["tables/table1.csv", "tables/primary.csv",
+                                                                 "primary/plan.json"])]
+    assert only == ["Table 1 at alpha = 0.06", "The primary comparison"]
     with pytest.raises(FileNotFoundError, match="no tables/table1.csv"):
         F.findings(tmp_path / "nothing")
+    (folder / "primary/plan.json").unlink()  # a primary table without its plan is refused, not left out
+    with pytest.raises(FileNotFoundError, match="without its plan"):
+        F.findings(folder)
 
 
 def test_the_findings_job_writes_every_sentence_and_nothing_that_says_holds_for_a_non_rejection(tmp_path):

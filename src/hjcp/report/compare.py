@@ -8,8 +8,11 @@ the run's commit, config and CPU in ``run.yaml``).
 **The test.** Per rate, Fisher's exact test of equal proportions (two-sided; ``scipy.stats.fisher_exact``) on
 the two runs' counts, each run's trials taken as independent draws from its controller's rate; Holm over every
 rate compared, at family-wise ``LEVEL``. A rate whose adjusted p is at most ``LEVEL`` *differs*; any other is
-*consistent*: not rejected, which says only that a difference larger than the one beside it (the difference
-that the test at Holm's strictest step detects with 80% power, from the normal approximation) is unlikely.
+*consistent*: not rejected, which says only that a difference larger than the one beside it (the shift that
+the test at Holm's strictest step detects with 80% power, computed exactly, to 5e-4) is unlikely. Both runs draw their
+trials from the same named streams, so their outcomes are positively dependent rather than independent:
+Fisher's test is then conservative (it rejects less often than its level), which a reproduction check can
+afford.
 
 What it compares is the question a user on another machine asks: the two runs train their own members (floats
 differ between CPUs, and DDPG amplifies that), so "consistent" covers the run as a whole, members included,
@@ -19,6 +22,7 @@ under any dependence between the tests.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -69,15 +73,62 @@ def headline_rates(folder: str | os.PathLike) -> pd.DataFrame:
     return out
 
 
-def detectable_difference(rate: float, n_run: int, n_reference: int, level: float, power: float = POWER) -> float:
-    """The difference from ``rate`` that a two-sided test of equal proportions at ``level`` detects with
-    probability ``power`` (normal approximation, the variance at the pooled rate): the scale of a difference
-    that "consistent" makes unlikely."""
-    from scipy import stats
+def fisher_power(p_run: float, p_reference: float, n_run: int, n_reference: int, level: float) -> float:
+    """The exact probability that the two-sided Fisher test at ``level`` rejects when the run's count is
+    Binomial(n_run, p_run) and the reference's Binomial(n_reference, p_reference), independent: over every
+    total t (Fisher conditions on it), the counts whose conditional p-value is at most ``level``, weighted by
+    their probability. Outcomes beyond 1e-10 of either binomial's tail are left out (a loss of power of at most
+    4e-10), and counts beyond 14 standard deviations of each total's conditional law."""
+    from scipy import special, stats
 
-    z = stats.norm.ppf(1 - level / 2) + stats.norm.ppf(power)
-    p = min(max(rate, 0.5 / max(n_run, n_reference)), 1 - 0.5 / max(n_run, n_reference))
-    return float(z * np.sqrt(p * (1 - p) * (1 / n_run + 1 / n_reference)))
+    n, m = int(n_run), int(n_reference)
+    a_lo, a_hi = (int(x) for x in stats.binom.ppf([1e-10, 1 - 1e-10], n, p_run))
+    b_lo, b_hi = (int(x) for x in stats.binom.ppf([1e-10, 1 - 1e-10], m, p_reference))
+    totals = np.arange(a_lo + b_lo, a_hi + b_hi + 1)[:, None]
+    # Each total's conditional (hypergeometric) law within 14 of its standard deviations: the counts beyond
+    # hold less than 1e-40 of it, nothing to a p-value.
+    big, share = totals[-1, 0], n / (n + m)
+    spread = 14 * np.sqrt(max(big, 1) * share * (1 - share)) + 10
+    first = min(a_lo, int(totals[0, 0] * share - spread))  # and every count the run's law can take
+    a = np.arange(max(0, first), min(n, max(a_hi, int(big * share + spread))) + 1)[None, :]
+    valid = (a >= totals - m) & (a <= totals)
+    lc = lambda k, j: special.gammaln(k + 1) - special.gammaln(j + 1) - special.gammaln(k - j + 1)  # noqa: E731
+    b = np.where(valid, totals - a, 0)
+    log_pmf = np.where(valid, lc(n, a) + lc(m, b) - lc(n + m, totals), -np.inf)
+    pmf = np.exp(log_pmf)
+    order = np.sort(pmf, axis=1)
+    cumulative = np.cumsum(order, axis=1)
+    reject = np.zeros_like(valid)
+    for i in range(len(totals)):  # two-sided p of each count: the mass of the counts no more likely than it
+        p = cumulative[i][np.searchsorted(order[i], pmf[i] * (1 + 1e-7), side="right") - 1]
+        reject[i] = valid[i] & (p <= level)
+    weight = np.where(reject & (a >= a_lo) & (a <= a_hi) & (b >= b_lo) & (b <= b_hi),
+                      stats.binom.pmf(a, n, p_run) * stats.binom.pmf(b, m, p_reference), 0.0)
+    return float(weight.sum())
+
+
+def detectable_difference(rate: float, n_run: int, n_reference: int, level: float, power: float = POWER) -> float:
+    """The smallest shift of the run's rate from ``rate`` (the reference's), towards 1/2, at which Fisher's
+    two-sided test at ``level`` rejects with probability ``power``: exact (``fisher_power``), to 5e-4. The
+    scale of a difference that "consistent" makes unlikely; towards 1/2 is where a violation rises and a
+    success falls. NaN where no shift within [0, 1] is detected that often."""
+    # Fisher's test is the same for the rate of failures as for successes: one search serves both.
+    return _detectable(round(min(rate, 1 - rate), 12), int(n_run), int(n_reference), float(level), float(power))
+
+
+@functools.lru_cache(maxsize=None)
+def _detectable(rate: float, n_run: int, n_reference: int, level: float, power: float) -> float:
+    room = 1.0 - rate
+    if fisher_power(1.0, rate, n_run, n_reference, level) < power:
+        return float("nan")
+    low, high = 0.0, room
+    while high - low > 5e-4:
+        mid = (low + high) / 2
+        if fisher_power(rate + mid, rate, n_run, n_reference, level) >= power:
+            high = mid
+        else:
+            low = mid
+    return float(high)
 
 
 def compare(run: str | os.PathLike, reference: str | os.PathLike, level: float = LEVEL) -> pd.DataFrame:
@@ -145,9 +196,9 @@ def compare_markdown(table: pd.DataFrame, run: str, reference: str, level: float
             f"adjusted p {_p(r.adjusted_p)})" for r in differ.head(shown).itertuples()) + (
             f"; and {len(differ) - shown} more (the table below)." if len(differ) > shown else ".")
     if m:
-        lines[0] += (f" A consistent rate is one the test did not reject: at these trial counts it detects a "
-                     f"difference of {tested.detectable.min():.3f} to {tested.detectable.max():.3f} with "
-                     f"{POWER:.0%} power (normal approximation, at Holm's strictest step).")
+        lines[0] += (f" A consistent rate is one the test did not reject: at these trial counts and Holm's "
+                     f"strictest step it detects a shift of {tested.detectable.min():.3f} to "
+                     f"{tested.detectable.max():.3f} from the reference's rate with {POWER:.0%} power (exact).")
     lonely = table[~table.verdict.isin(["differs", "consistent"])]
     if len(lonely):
         only = lonely.verdict.value_counts()

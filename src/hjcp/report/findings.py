@@ -43,7 +43,7 @@ POWER = 0.8
 # Where each table lives in a results folder (and in a reference folder).
 SOURCES = {"table1": "tables/table1.csv", "coverage": "coverage/summary.csv", "certify": "certify/summary.csv",
            "risk": "tables/risk.csv", "primary": "tables/primary.csv", "primary_plan": "primary/plan.json",
-           "subsets": "tables/subsets.csv", "known_answer": "known_answer/summary.csv"}
+           "subsets": "tables/subsets.csv"}
 
 
 @dataclass
@@ -63,9 +63,10 @@ def audit_sentence(name: str, alphas: int, rejected: int, detectable: float | No
     """One policy's coverage audit where the filter acts, over the alphas its (b) test ran at."""
     if rejected > 0:
         return (f"{name}: coverage >= 1 - alpha rejected at {rejected} of {alphas} alphas "
-                f"(Holm, family-wise {LEVEL:g}).")
+                f"(Holm over the policy's alphas, family-wise {LEVEL:g}).")
     power = (f"; the test detects a shortfall of {detectable:.3f} with {POWER:.0%} power at alpha {alpha:g}"
-             if detectable is not None and np.isfinite(detectable) else "")
+             if detectable is not None and np.isfinite(detectable) else
+             f"; too few states at alpha {alpha:g} for it to detect any shortfall with {POWER:.0%} power")
     return f"{name}: not rejected at {_alphas(alphas)}{power}."
 
 
@@ -73,7 +74,8 @@ def noninferiority_sentence(name: str, verdict: bool, adjusted_p: float, tie_p: 
     """One contrast of a confirmatory non-inferiority family (its margins and member named once, in its head)."""
     if verdict:
         return f"{name}: shown non-inferior within the margins (adjusted p = {_p(adjusted_p)})"
-    return f"{name}: not shown non-inferior (adjusted p = {_p(adjusted_p)}; a tie would get p = {_p(tie_p)})"
+    return (f"{name}: not shown non-inferior (adjusted p = {_p(adjusted_p)}; one agreeing with its member on every "
+            f"trial would get p = {_p(tie_p)})")
 
 
 def certificate_sentence(name: str, bound: float, trials: int, delta: float) -> str:
@@ -99,7 +101,7 @@ def risk_sentence(policy: str, alpha: float | None, epsilon: float, delta: float
 def exploratory_sentence(shown: int, rows: int, level: float, tie_p: float) -> str:
     return (f"Exploratory (every subset, mode and strategy, on the evaluation trials): {shown} of {rows} shown "
             f"non-inferior to their best member (Benjamini-Hochberg at {level:g}); a tie with the member gets "
-            f"p = {_p(tie_p)} at this size, where the k-th smallest of the {rows} p-values must reach "
+            f"p = {_p(tie_p)} at this size, where the k-th smallest of the {rows} p-values must be at most "
             f"{level:g} x k / {rows}.")
 
 
@@ -150,19 +152,10 @@ def table1_section(t: pd.DataFrame) -> Section:
                     f"{_interval(worst.violation_rate, worst.violation_low, worst.violation_high)})")
         if len(nominal):
             below = bool((g.violation_high < nominal.iloc[0].violation_low).all())
-            sentence += ("; every one's interval lies below pi_nom's" if below else
-                         "; not every one's interval lies below pi_nom's")
+            sentence += ("; every one's 95% interval lies below pi_nom's (intervals only, no test)" if below else
+                         "; not every one's 95% interval lies below pi_nom's (intervals only, no test)")
         s.sentences.append(sentence + ".")
     return s
-
-
-def _label(policy: str, mode: str, strategy) -> str:
-    from hjcp.evaluate.names import parse_controller
-
-    spec = parse_controller(policy)
-    who = f"member {spec.members[0]}" if spec.kind == "member" else f"ensemble {_subset(spec.members)}"
-    how = [] if not isinstance(strategy, str) or not strategy or spec.kind == "member" else [f"`{strategy}`"]
-    return " ".join([who, *how, "in", _mode_name(mode)])
 
 
 def _subset(members) -> str:
@@ -202,8 +195,9 @@ def coverage_section(c: pd.DataFrame, alpha: float) -> Section:
         spec = parse_controller(policy)
         kind = spec.kind
         at = g[np.isclose(g.alpha, alpha)]
+        strategy = spec.strategy if kind != "member" else None  # the policy's own, whatever the column holds
         owner = (str(spec.members[0]) if kind == "member" else
-                 f"ensemble {_subset(spec.members)}" + (f" `{strategy}`" if isinstance(strategy, str) else ""))
+                 f"ensemble {_subset(spec.members)}" + (f" `{strategy}`" if strategy else ""))
         key = (list(MODES).index(mode) if mode in MODES else len(MODES), kind != "member", mode, kind)
         groups.setdefault(key, []).append((spec.members, owner, len(g), int(g.deployed_rejected.sum()),
                                            float(at.deployed_detectable.iloc[0]) if len(at) else None))
@@ -214,15 +208,17 @@ def coverage_section(c: pd.DataFrame, alpha: float) -> Section:
             if not part:
                 continue
             name = _group_name(kind, mode, [e[1] for e in part])
-            if kind != "member" and len({e[1].split(" `")[0] for e in part}) == 1 and len(part) > 1:
+            if (kind != "member" and len(part) > 1 and len({e[1].split(" `")[0] for e in part}) == 1
+                    and all(" `" in e[1] for e in part)):
                 name = f"{part[0][1].split(' `')[0]} " + _join([e[1].split(' ', 2)[2] for e in part]) + \
                     f" in {_mode_name(mode)}"
             s.sentences.append(_group_sentence(name, [e[2] for e in part], [e[3] for e in part],
                                                [e[4] for e in part], alpha))
     untested = sorted(set(c.policy + "|" + c["mode"]) - set(tested.policy + "|" + tested["mode"]))
     if untested:
-        s.sentences.append(f"{len(untested)} policies never handed control to pi_nom at any alpha, so (b) has "
-                           "nothing to test for them.")
+        k = len(untested)
+        s.sentences.append(f"{k} {'policy' if k == 1 else 'policies'} never handed control to pi_nom at any "
+                           f"alpha, so (b) has nothing to test for {'it' if k == 1 else 'them'}.")
     return s
 
 
@@ -234,13 +230,17 @@ def _group_sentence(name: str, alphas: list[int], rejected: list[int], detectabl
     ms = sorted(set(alphas))
     if all(k > 0 for k in rejected):
         of = f"of {ms[0]} alphas respectively" if len(ms) == 1 else f"of {_counts(alphas)} alphas respectively"
-        return f"{name}: coverage >= 1 - alpha rejected at {_counts(rejected)} {of} (Holm, family-wise {LEVEL:g})."
+        return (f"{name}: coverage >= 1 - alpha rejected at {_counts(rejected)} {of} (Holm over each policy's "
+                f"alphas, family-wise {LEVEL:g}).")
     tested = f"any of {ms[0]} alphas" if len(ms) == 1 else f"any of the {ms[0]} to {ms[-1]} alphas each was tested at"
     d = [x for x in detectable if x is not None and np.isfinite(x)]
-    power = ""
-    if d:
+    if len(d) == len(detectable):
         scale = f"{min(d):.3f}" if np.isclose(min(d), max(d), atol=5e-4) else f"{min(d):.3f} to {max(d):.3f}"
         power = f"; the tests detect a shortfall of {scale} with {POWER:.0%} power at alpha {alpha:g}"
+    else:  # a policy without enough states at alpha: say so rather than lend it the others' power
+        power = (f"; at alpha {alpha:g}, {len(detectable) - len(d)} of them had too few states to detect any "
+                 f"shortfall with {POWER:.0%} power" + (f", the others a shortfall of {min(d):.3f} to {max(d):.3f}"
+                                                         if d else ""))
     return f"{name}: not rejected at {tested}{power}."
 
 
@@ -289,22 +289,32 @@ def risk_section(r: pd.DataFrame) -> Section:
 
 
 def primary_section(t: pd.DataFrame, plan: dict) -> Section:
+    if not len(t):
+        raise ValueError("the primary table has no contrasts")
     m, level, margins = len(t), float(plan["level"]), plan["margins"]
     shown = int((t.verdict == "shown non-inferior").sum())
     best = plan["best_member"]
     s = Section(f"The primary comparison (fixed before any data; {int(plan['trials']):,} fresh paired trials)")
-    target, tie, strictest = float(plan.get("power_target", POWER)), float(t.agreement_p.max()), level / m
+    target, tie = float(plan.get("power_target", POWER)), float(t.agreement_p.max())
+    strictest = float(plan.get("holm_strictest", level / m))
+    least = math.floor(float(t.power.min()) * 100) / 100  # rounded down: "0.80 or more" is never 0.7996
     head = (f"{shown} of {m} configurations of the full ensemble shown non-inferior to its best member, "
             f"{_controller_label(best)}, within {margins['violation']:g} in violation and {margins['success']:g} in "
-            f"success (Holm, family-wise {level:g}); each contrast's power at that size is {t.power.min():.2f} or "
-            f"more, and a tie with the member would get p = {_p(tie)} against Holm's strictest threshold "
-            f"{strictest:.3g}")
-    if t.power.min() >= target and tie <= strictest:
-        head += ", so each verdict could have come out either way."
+            f"success (Holm, family-wise {level:g}). Planned at the discordances of the evaluation trials, each "
+            f"contrast's power at this size is {least:.2f} or more, and an ensemble agreeing with its member on "
+            f"every trial would get p = {_p(tie)} against Holm's strictest threshold {strictest:.3g}")
+    weak = t[t.power < target]
+    if weak.empty and tie <= strictest:
+        head += (f": a contrast whose ensemble is exactly as good as its member is shown non-inferior with "
+                 f"probability at least {least:.2f}.")
     else:
-        head += (f": at this size the family could not show non-inferiority of an ensemble merely as good as its "
-                 f"member (power below {target:g}" + (", or a tie above the threshold" if tie > strictest else "")
-                 + "), so its non-rejections say little.")
+        reasons = []
+        if len(weak):
+            reasons.append(f"{_join([f'`{c}`' for c in weak.configuration])} {'has' if len(weak) == 1 else 'have'} "
+                           f"power below {target:g}")
+        if tie > strictest:
+            reasons.append("even full agreement cannot reach Holm's strictest threshold")
+        head += f": {'; '.join(reasons)}, so those non-rejections say little."
     s.sentences.append(head)
     for r in t.itertuples():
         s.sentences.append(noninferiority_sentence(
@@ -320,14 +330,6 @@ def subsets_section(t: pd.DataFrame, level: float = LEVEL) -> Section:
     return s
 
 
-def known_answer_section(k: pd.DataFrame) -> Section:
-    s = Section("The double integrator's known answer")
-    for r in k.itertuples():
-        verdict = "meets" if bool(getattr(r, "passed", True)) else "misses"
-        s.sentences.append(f"member {r.seed}: IoU {r.iou:.3f} with the true safe set; {verdict} its goals.")
-    return s
-
-
 def findings(folder: str | os.PathLike, only=None) -> list[Section]:
     """The sections of a run's findings, from whichever of its tables exist (Table 1 is required); ``only``
     (paths relative to ``folder``) limits them to those a job declared."""
@@ -337,12 +339,16 @@ def findings(folder: str | os.PathLike, only=None) -> list[Section]:
     t1 = read("table1")
     if t1 is None:
         raise FileNotFoundError(f"{folder}: no {SOURCES['table1']}; is it a results folder of a finished run?")
+    if not len(t1):
+        raise ValueError(f"{folder / SOURCES['table1']}: no rows")
     alpha = float(t1.alpha.iloc[0])
     sections = [table1_section(t1)]
     if (c := read("coverage")) is not None:
         sections.append(coverage_section(c, alpha))
     plan_path = folder / SOURCES["primary_plan"]
-    if (p := read("primary")) is not None and plan_path.is_file() and (only is None or SOURCES["primary_plan"] in only):
+    if (p := read("primary")) is not None:
+        if not plan_path.is_file() or (only is not None and SOURCES["primary_plan"] not in only):
+            raise FileNotFoundError(f"{folder}: {SOURCES['primary']} without its plan, {SOURCES['primary_plan']}")
         sections.append(primary_section(p, json.loads(plan_path.read_text())))
     if (t := read("subsets")) is not None and len(t):
         sections.append(subsets_section(t))
@@ -469,9 +475,9 @@ def readme_block(reference: str | os.PathLike) -> str:
         total = sum(seconds.values())
         head += (f"; {total:,.0f} job-seconds, of which training {seconds.get('train', 0):,.0f} (by stage in "
                  f"`{(reference / RUN_FILE).as_posix()}`)")
-    head += (f". Its tables are kept in `{reference.as_posix()}`, and `hjcp compare results "
-             f"{reference.as_posix()}` says whether a run of yours agrees with it. A fresh run writes the same "
-             f"sentences from its own tables to `results/findings.md`.")
+    head += (f". Its tables are kept in `{reference.as_posix()}`; `hjcp compare results {reference.as_posix()}` "
+             f"tests whether a run of yours differs from it (Table 1's and the primary family's rates). A fresh "
+             f"run writes the same sentences from its own tables to `results/findings.md`.")
     lines = [BEGIN, "", head, ""]
     for i, section in enumerate(x for x in t if x.readme):
         lines += [f"#### {section.title}", ""] + ([table1_block(reference)] if i == 0 else [])
@@ -527,7 +533,7 @@ def main(argv=None) -> int:
             print(findings_markdown(findings(args.results)))
         else:
             p.error("give a results folder, --readme or --make-reference")
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, IndexError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
