@@ -118,6 +118,16 @@ def snakemake(*args, cwd=ROOT, check=True):
     return proc
 
 
+def smoke_digests(root: Path) -> dict[str, str]:
+    """Every output under the smoke results of ``root`` (a workflow folder), but the logs and the timings."""
+    import hashlib
+
+    results = root / SMOKE_RESULTS
+    return {str(p.relative_to(results)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(results.rglob("*")) if p.is_file() and p.relative_to(results).parts[0]
+            not in ("logs", "benchmarks")}
+
+
 def copy_workflow(dest: Path) -> Path:
     """The workflow without any results, as on a fresh clone."""
     for item in ("Snakefile", "config.yaml", "configs", "workflow", "profiles", "src", "reference"):

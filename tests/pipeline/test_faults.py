@@ -7,7 +7,6 @@ cell and kill-and-resume, and the smoke run beside a real run. What an edit reru
 tests/pipeline/test_triggers.py's.
 """
 
-import hashlib
 import json
 import math
 import os
@@ -23,7 +22,7 @@ import pytest
 import torch
 import yaml
 
-from conftest import ROOT, SMOKE_ALPHAS, SMOKE_RESULTS, SMOKE_SEEDS, STAGE, TINY_RECIPE as TINY, copy_workflow, snakemake
+from conftest import ROOT, SMOKE_ALPHAS, SMOKE_RESULTS, SMOKE_SEEDS, STAGE, TINY_RECIPE as TINY, copy_workflow, smoke_digests, snakemake
 from hjcp import artifacts as io
 from hjcp.evaluate.coverage import PICK_STREAM, deployment_from_frame, deployment_states
 from hjcp.learn.config import DDPGConfig
@@ -404,14 +403,6 @@ def _copy_run(smoke_run, dest: Path) -> Path:
     return dest
 
 
-def _digests(root: Path) -> dict[str, str]:
-    """Every output under the smoke results, but the logs and the timings."""
-    results = root / SMOKE_RESULTS
-    return {str(p.relative_to(results)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(results.rglob("*")) if p.is_file() and p.relative_to(results).parts[0]
-            not in ("logs", "benchmarks")}
-
-
 def test_smoke_run_beside_a_real_run_touches_nothing_of_it(smoke_run):
     """The smoke fixture ran in a folder that already held a full run's files; they are unchanged."""
     from conftest import REAL_RUN_SENTINELS
@@ -449,7 +440,7 @@ def test_truncated_cell_stops_the_table_naming_the_file(smoke_run, tmp_path):
 
 def test_kill_during_evaluation_then_unlock_and_rerun_gives_the_same_bytes(smoke_run, tmp_path):
     work = _copy_run(smoke_run, tmp_path / "run")
-    before = _digests(work)
+    before = smoke_digests(work)
     # The members' cells (one per member and alpha) and Table 1 are deleted and Table 1 asked for, so the run
     # redoes the members' evaluate jobs and the table; the other cells stay, which keeps the rerun short without
     # weakening what it checks. (With Table 1 in place, Snakemake would leave the missing cells alone: what they
@@ -475,7 +466,7 @@ def test_kill_during_evaluation_then_unlock_and_rerun_gives_the_same_bytes(smoke
     assert locked.returncode != 0 and "unlock" in (locked.stdout + locked.stderr)
     snakemake("--unlock", "--configfile", "smoke.yaml", cwd=work)
     snakemake("-c2", target, "--configfile", "smoke.yaml", cwd=work)
-    after = _digests(work)
+    after = smoke_digests(work)
     assert after.keys() == before.keys()
     assert [k for k in before if before[k] != after[k]] == []
     assert not list((work / SMOKE_RESULTS).rglob("*.tmp"))  # a temporary file of a killed writer is gone too

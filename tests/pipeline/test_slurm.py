@@ -10,7 +10,6 @@ every rule the profile treats differently (a group, resources per rule, local ru
 from __future__ import annotations
 
 import getpass
-import hashlib
 import os
 import shutil
 import subprocess
@@ -20,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, SMOKE, SMOKE_RESULTS, copy_workflow
+from conftest import ROOT, SMOKE, SMOKE_RESULTS, copy_workflow, smoke_digests
 
 pytestmark = pytest.mark.slow
 
@@ -43,14 +42,6 @@ def cluster():
         pytest.skip(f"scripts/slurm-local.sh could not start a local cluster: {started.stderr.strip()}")
     yield started.stdout.strip()
     subprocess.run(["scancel", f"--user={getpass.getuser()}"], capture_output=True)
-
-
-def _digests(root: Path) -> dict[str, str]:
-    """Every output under the smoke results, but the logs and the timings."""
-    results = root / SMOKE_RESULTS
-    return {str(p.relative_to(results)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(results.rglob("*")) if p.is_file() and p.relative_to(results).parts[0]
-            not in ("logs", "benchmarks")}
 
 
 # Member 1's cells, pi_nom's, and the selection cells of members 1 and 2 at tables.alpha (the run writes those:
@@ -108,6 +99,6 @@ def test_the_smoke_dag_through_slurm_writes_the_local_runs_bytes_and_survives_a_
     print(f"part of the smoke DAG through profiles/slurm after a cancelled job: {wall:.0f} s, {submitted} "
           "cluster jobs")
 
-    ours, local = _digests(work), _digests(smoke_run)
+    ours, local = smoke_digests(work), smoke_digests(smoke_run)
     assert set(ours) <= set(local) and len(ours) >= len(TARGETS)
     assert [k for k in ours if ours[k] != local[k]] == []

@@ -31,12 +31,12 @@ import numpy as np
 from typing import TYPE_CHECKING
 
 from hjcp.core.files import atomic_write
+from hjcp.evaluate.coverage import TEST_LEVEL, TEST_POWER
 
 if TYPE_CHECKING:  # pandas only where a function needs it: the plan (and so every job) reads the constants
     import pandas as pd
 
-LEVEL = 0.05
-POWER = 0.8
+LEVEL, POWER = TEST_LEVEL, TEST_POWER  # family-wise level and the power of the detectable shift, as the audit's
 SHOWN_DIFFERENCES = 8  # rates that differ, named in the summary sentence (every one is in the table)
 TABLES = {"table1": "tables/table1.csv", "primary": "tables/primary.csv"}
 
@@ -46,6 +46,8 @@ def headline_rates(folder: str | os.PathLike) -> pd.DataFrame:
     the rate, its trials and its count. Table 1 is required; the primary family's table is read if present."""
     import pandas as pd
 
+    from hjcp.report.tables import table1_label
+
     folder = Path(folder)
     table1 = folder / TABLES["table1"]
     if not table1.is_file():
@@ -53,9 +55,9 @@ def headline_rates(folder: str | os.PathLike) -> pd.DataFrame:
     rows = []
     for r in pd.read_csv(table1).itertuples():
         for metric in ("violation", "success"):
-            label = r.label if r.controller.startswith(("ensemble", "nominal")) else f"member {r.label}"
-            rows.append({"table": "table1", "row": r.controller, "label": label, "metric": metric,
-                         "rate": float(getattr(r, f"{metric}_rate")), "trials": int(r.trials)})
+            rows.append({"table": "table1", "row": r.controller, "label": table1_label(r.controller, r.label),
+                         "metric": metric,
+                         "rate": float(getattr(r, f"{metric}_rate")), "trials": int(r.trials), "alpha": float(r.alpha)})
     primary = folder / TABLES["primary"]
     if primary.is_file():
         frame = pd.read_csv(primary)
@@ -135,14 +137,13 @@ def compare(run: str | os.PathLike, reference: str | os.PathLike, level: float =
     """Every headline rate that both folders hold, run beside reference, with Fisher's exact p, Holm's
     adjusted p and the verdict (``differs`` or ``consistent``); rates only one of them holds are listed with
     the verdict ``only in run`` or ``only in reference`` and no test."""
-    import pandas as pd
     from scipy import stats
 
     from hjcp.core.inference import holm
 
     keys = ["table", "row", "metric"]
     ours, theirs = headline_rates(run), headline_rates(reference)
-    a, b = (float(pd.read_csv(Path(f) / TABLES["table1"]).alpha.iloc[0]) for f in (run, reference))
+    a, b = (float(rates[rates.table == "table1"].alpha.iloc[0]) for rates in (ours, theirs))
     if not np.isclose(a, b):
         raise ValueError(f"{run}'s Table 1 is at alpha {a:g} and {reference}'s at {b:g}: their rates do not compare")
     both = ours.merge(theirs, on=keys, how="outer", suffixes=("_run", "_reference"), indicator=True)

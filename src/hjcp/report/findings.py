@@ -32,13 +32,15 @@ import yaml
 from typing import TYPE_CHECKING
 
 from hjcp.core.files import atomic_write
+from hjcp.evaluate.coverage import TEST_LEVEL, TEST_POWER
 from hjcp.safety.modes import PAPER_MODE
 
 if TYPE_CHECKING:  # pandas only where a function needs it: the plan (and so every job) reads the constants
     import pandas as pd
 
-LEVEL = 0.05  # family-wise, as the audit, the primary family and the exploratory family use it
-POWER = 0.8
+# The audit's family-wise level and the power its detectable shortfall is quoted at (the primary family's level is
+# its plan's, the exploratory family's its table's).
+LEVEL, POWER = TEST_LEVEL, TEST_POWER
 
 # Where each table lives in a results folder (and in a reference folder).
 SOURCES = {"table1": "tables/table1.csv", "coverage": "coverage/summary.csv", "certify": "certify/summary.csv",
@@ -244,12 +246,15 @@ def _group_sentence(name: str, alphas: list[int], rejected: list[int], detectabl
     return f"{name}: not rejected at {tested}{power}."
 
 
-def certificate_section(c: pd.DataFrame, alpha: float, delta: float) -> Section:
+def largest_certificates(c: pd.DataFrame, alpha: float) -> pd.DataFrame:
+    """The certificates at ``alpha`` (every row where the summary has no alpha), on the largest N_cert."""
     rows = c[np.isclose(c.alpha, alpha)] if "alpha" in c else c
+    return rows[rows.n_cert == rows.n_cert.max()] if len(rows) else rows
+
+
+def certificate_section(c: pd.DataFrame, alpha: float, delta: float) -> Section:
+    rows = largest_certificates(c, alpha)
     s = Section(f"Phase 2 at alpha = {alpha:g} (Theorem 1's lower bound on P(safe), on fresh trials)", readme=False)
-    if len(rows):
-        largest = rows.n_cert.max()
-        rows = rows[rows.n_cert == largest]
     for r in rows.itertuples():
         s.sentences.append(certificate_sentence(_controller_label(r.policy), float(r.lower_bound), int(r.n_cert),
                                                 float(getattr(r, "delta", delta))))
@@ -434,8 +439,7 @@ def _certificates(folder: Path, alpha: float) -> dict[str, float]:
     c = _read(folder, "certify")
     if c is None or not len(c):
         return {}
-    c = c[np.isclose(c.alpha, alpha)] if "alpha" in c else c
-    c = c[c.n_cert == c.n_cert.max()]
+    c = largest_certificates(c, alpha)
     return dict(zip(c.policy, c.lower_bound))
 
 
@@ -443,6 +447,8 @@ def table1_block(folder: str | os.PathLike) -> str:
     """Table 1 as the README shows it: rates with 95% Wilson intervals, q_hat, Phase 2's bound where the run
     certified that controller, and the paper's rates."""
     import pandas as pd
+
+    from hjcp.report.tables import table1_label
 
     folder = Path(folder)
     t = pd.read_csv(folder / SOURCES["table1"])
@@ -453,8 +459,7 @@ def table1_block(folder: str | os.PathLike) -> str:
         q = "-" if pd.isna(r.q_hat) else ("inf" if math.isinf(r.q_hat) else f"{r.q_hat:.2f}")
         bound = f"{certified[r.controller]:.4f}" if r.controller in certified else "-"
         paper = ("-" if pd.isna(r.paper_violation) else f"{r.paper_violation:.2f} / {r.paper_success:.2f}")
-        label = r.label if r.controller.startswith(("ensemble", "nominal")) else f"member {r.label}"
-        lines.append(f"| {label} | {_interval(r.violation_rate, r.violation_low, r.violation_high)} | "
+        lines.append(f"| {table1_label(r.controller, r.label)} | {_interval(r.violation_rate, r.violation_low, r.violation_high)} | "
                      f"{_interval(r.success_rate, r.success_low, r.success_high)} | {q} | {bound} | {paper} |")
     return "\n".join(lines) + "\n"
 

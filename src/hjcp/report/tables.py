@@ -85,6 +85,11 @@ def table1(cells: pd.DataFrame, quantiles: Mapping[int, float], seeds: Sequence[
     return pd.DataFrame(rows)
 
 
+def table1_label(controller: str, label: str) -> str:
+    """A Table 1 row's label where it stands alone: a member's (``3``, ``3, closed_loop_tested``) says it is one."""
+    return label if controller.startswith(("ensemble", "nominal")) else f"member {label}"
+
+
 def table1_markdown(t: pd.DataFrame) -> str:
     trials = int(t.trials.iloc[0])
     lines = [
