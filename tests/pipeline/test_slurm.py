@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import getpass
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -84,7 +85,12 @@ def test_the_smoke_dag_through_slurm_writes_the_local_runs_bytes_and_survives_a_
             proc.wait()
     assert proc.returncode != 0, out[-3000:]
     assert "Error in rule train" in out and "CANCELLED" in out, out[-3000:]
-    assert not (work / SMOKE_RESULTS / "members/seed1.pt").exists()  # no output of the cancelled job
+    # no output of the cancelled job (whichever member's training ran first), as its error names them
+    failed = re.search(r"Error in rule train:.*?\n\s*output: ([^\n]+)", out, re.S)
+    assert failed, out[-3000:]
+    outputs = [o.strip() for o in failed.group(1).split(",")]
+    assert outputs and all(o.startswith(f"{SMOKE_RESULTS}/members/") for o in outputs), outputs
+    assert not any((work / o).exists() for o in outputs), outputs
     assert not list((work / SMOKE_RESULTS).rglob("*.tmp"))  # nothing half-written
 
     # The same command again (a cancelled job leaves Snakemake's lock released) completes the part.
