@@ -59,8 +59,12 @@ evaluation:
   strategies: [single, multiple]
   # hjcp.safety.modes.MODES; per_member is the paper's. closed_loop_tested, the one with a guarantee at deployment,
   # calibrates every member and the full ensemble by rollouts of the deployed filter (the deployment section's
-  # settings), at every alpha.
+  # settings): in `all` at tables.alpha and certify.alpha, and at every alpha in `snakemake -c2 deployment`.
   modes: [per_member, bonferroni, joint, closed_loop_tested]
+  # true: `all` runs closed_loop_tested at every alpha too. Its calibration is rollouts of the deployed filter and
+  # of pi_safe from each release state, arithmetic-bound (docs/workflow.md), so the whole grid costs `all` several
+  # times the two alphas' time.
+  rollout_every_alpha: false
 
 tables:
   alpha: 0.06
@@ -105,10 +109,11 @@ primary:
   seed: 0
 
 # Calibration on the states where the deployed filter releases pi_nom (hjcp.safety.closed_loop), for every member
-# and the full ensemble. closed_loop_tested (in evaluation.modes, so in `all`): the open-loop quantiles at
-# alpha/8 ... 3 alpha, largest first, each kept while an exact test on `trials` fresh release states shows
-# coverage >= 1 - alpha at level `delta`. `snakemake -c2 deployment` (not part of `all`) adds the modes here that
-# evaluation.modes lacks: closed_loop, a heuristic at deployment (q_0 is the open-loop quantile; each iteration
+# and the full ensemble. closed_loop_tested (in evaluation.modes, so in `all` at the alphas it names): the
+# open-loop quantiles at alpha/8 ... 3 alpha, largest first, each kept while an exact test on `trials` fresh
+# release states shows coverage >= 1 - alpha at level `delta`. `snakemake -c2 deployment` (not part of `all`)
+# runs the modes here at every alpha: closed_loop_tested at the alphas that `all` leaves out, and closed_loop,
+# a heuristic at deployment (q_0 is the open-loop quantile; each iteration
 # deploys at q_k on `trials` fresh trials and raises q to the quantile of one release state per trial, until it
 # rises by at most `tolerance`; q_hat comes from `final_trials` more).
 deployment:

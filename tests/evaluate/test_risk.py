@@ -105,3 +105,16 @@ def test_the_risk_job_finds_each_policys_files_by_their_names_and_refuses_an_und
     # a policy whose cell at one of the run's alphas is missing is refused, not controlled over fewer alphas
     with pytest.raises(ValueError, match=r"risk control of member2: no declared cell at alphas \[0.2\]"):
         jobs.risk_jobs(members, quantiles, [c for c in cells if c != L.cell("member2", 0.2)], [L.risk("member2")])
+    # a mode calibrated by rollouts, which `all` runs at rollout_alphas only, is controlled over those; the
+    # paper's mode is still refused fewer alphas
+    tested = "member2_closed_loop_tested"
+    calls.clear()
+    jobs.risk_jobs(members, quantiles + [L.owner_quantile(tested, 0.06)], cells + [L.cell(tested, 0.06)],
+                   [L.risk(tested)], rollout_alphas=[0.06])
+    assert calls == [(tested, [L.member(2)], {0.06: [L.owner_quantile(tested, 0.06)]}, {0.06: L.cell(tested, 0.06)},
+                      L.risk(tested))]
+    with pytest.raises(ValueError, match=rf"risk control of {tested}: no declared cell at alphas \[0.1\]"):
+        jobs.risk_jobs(members, quantiles, cells + [L.cell(tested, 0.06)], [L.risk(tested)], rollout_alphas=[0.06, 0.1])
+    with pytest.raises(ValueError, match=r"risk control of member2: no declared cell at alphas \[0.2\]"):
+        jobs.risk_jobs(members, quantiles, [c for c in cells if c != L.cell("member2", 0.2)], [L.risk("member2")],
+                       rollout_alphas=[0.06])

@@ -139,11 +139,13 @@ def test_the_default_config_plans_the_papers_jobs():
     assert jobs["train"] == jobs["calibrate"] == n_seeds == 5
     assert jobs["quantile"] == n_seeds * n_alphas
     assert jobs["ensemble_quantiles"] == 2 * n_alphas  # the full ensemble, per mode from scores and alpha
-    # closed_loop_tested: each member and the full ensemble, one job for every alpha
-    assert jobs["closed_loop_quantiles"] == n_seeds + 1
-    # one job per controller, writing its cell at every alpha: members in the paper's mode and in
-    # closed_loop_tested, and the ensembles
-    assert jobs["evaluate"] == 2 * n_seeds + n_ensembles
+    # closed_loop_tested: each member and the full ensemble, one job for its alphas (tables' and certify's)
+    assert jobs["closed_loop_quantiles"] == n_seeds + 1 and "closed_loop_quantiles_grid" not in jobs
+    assert plan.rollout_alphas == ["0.06"] and len(plan.grid_alphas) == n_alphas - 1
+    # one job per controller, writing its cell at every alpha: members in the paper's mode and the ensembles;
+    # in closed_loop_tested (members and the full ensemble under each strategy), at its alphas
+    assert jobs["evaluate"] == n_seeds + n_ensembles - n_strategies
+    assert jobs["evaluate_rollout"] == n_seeds + n_strategies and "evaluate_rollout_grid" not in jobs
     assert jobs["evaluate_nominal"] == 1  # pi_nom does not depend on alpha
     assert jobs["certify"] == 4 + n_seeds  # the 1-5 ensemble in each of four modes, and each member
     assert jobs["joint_residuals"] == 1  # the joint mode's calibration set, of the full ensemble only
@@ -163,10 +165,13 @@ def test_the_deployment_and_draws_targets_plan_their_own_jobs():
     plan = Plan(config)
     n_seeds, n_modes = len(config["seeds"]), len(config["deployment"]["modes"])
     deployment = counts(plan.jobs("deployment"))
-    # each member and the full ensemble per rollout mode, one job for every alpha; their cells, one audit
-    assert deployment["closed_loop_quantiles"] == (n_seeds + 1) * n_modes
+    # each member and the full ensemble per rollout mode, one job for `all`'s alphas and one for the rest of the
+    # grid; their cells likewise, one audit
+    assert deployment["closed_loop_quantiles"] == deployment["closed_loop_quantiles_grid"] == (n_seeds + 1) * n_modes
     assert deployment["deployment_audit"] == deployment["deployment_table"] == 1
-    assert deployment["evaluate"] == n_seeds + 2 * 3 + n_modes * (n_seeds + 2)  # audit's policies, then its own
+    assert deployment["evaluate"] == n_seeds + 2 * 3  # the coverage audit's policies in the modes from scores
+    assert deployment["evaluate_rollout"] == deployment["evaluate_rollout_grid"] == n_modes * (n_seeds + 2)
+    assert plan.deploy_modes == ["closed_loop", "closed_loop_tested"]
     draws = counts(plan.jobs("draws"))
     assert draws["train"] == len(config["draws"]["pool"]) == 10
     assert draws["draw_cells"] == 6 and plan.draw_jobs[0] == plan.draws[:5]  # 30 draws, 5 a job, in order
@@ -193,7 +198,8 @@ def test_the_second_system_plans_its_known_answer_and_no_highway_scene():
 def test_a_registered_strategy_named_in_the_config_gets_its_controllers():
     # committed is in the registry but not in the default config: naming it is all a user does
     plan = Plan(workflow_config(overrides={"evaluation": {"strategies": ["multiple", "committed"]}}))
-    evaluated = {dict(j.wildcards)["controller"] for j in plan.jobs("all") if j.rule == "evaluate"}
+    evaluated = {dict(j.wildcards)["controller"] for j in plan.jobs("all")
+                 if j.rule in ("evaluate", "evaluate_rollout")}
     config = workflow_config()
     expected = {f"ensemble{sub}_{st}" for sub in config["evaluation"]["subsets"] for st in ("multiple", "committed")}
     expected |= {f"ensemble1-5_{st}_{mode}" for st in ("multiple", "committed")
@@ -205,12 +211,13 @@ def test_one_table_plans_only_what_it_needs():
     plan = Plan(workflow_config())
     jobs = plan.jobs(plan.layout.table("table1", "md"))
     assert set(counts(jobs)) == {"train", "calibrate", "quantile", "ensemble_quantiles", "joint_residuals",
-                                 "closed_loop_quantiles", "evaluate", "evaluate_nominal", "table1"}
+                                 "closed_loop_quantiles", "evaluate", "evaluate_rollout", "evaluate_nominal",
+                                 "table1"}
     # A controller's evaluate job writes its cells at every alpha, so it needs every alpha's quantiles.
     assert counts(jobs)["quantile"] == 5 * len(plan.alphas)
     assert counts(jobs)["ensemble_quantiles"] == 2 * len(plan.alphas)  # bonferroni and joint
     assert counts(jobs)["closed_loop_quantiles"] == 6  # closed_loop_tested: each member and the full ensemble
-    evaluated = {dict(j.wildcards)["controller"] for j in jobs if j.rule == "evaluate"}
+    evaluated = {dict(j.wildcards)["controller"] for j in jobs if j.rule in ("evaluate", "evaluate_rollout")}
     # five members in the paper's mode and in closed_loop_tested, and the ensemble under both strategies in
     # four modes
     assert evaluated == {f"member{s}{m}" for s in range(1, 6) for m in ("", "_closed_loop_tested")} | {
@@ -219,6 +226,41 @@ def test_one_table_plans_only_what_it_needs():
     assert plan.inputs("table1")["mode_quantiles"] == [
         plan.layout.owner_quantile(f"member{s}_closed_loop_tested", plan.table_alpha) for s in range(1, 6)]
     assert not any("/figures/" in p for j in jobs for p in j.outputs)
+
+
+def test_all_runs_the_rollout_modes_at_the_tables_and_certificates_alpha_and_deployment_at_the_rest():
+    """`all` plans closed_loop_tested's quantiles, cells and (b) states at tables.alpha and certify.alpha only,
+    its audit rows and Learn then Test there too; the deployment target adds every other alpha of the grid; with
+    evaluation.rollout_every_alpha `all` has the whole grid and no job is split."""
+    config = workflow_config(overrides={"certify": {"alpha": 0.1}})
+    plan = Plan(config)
+    L, tested = plan.layout, "member2_closed_loop_tested"
+    assert plan.rollout_alphas == ["0.06", "0.1"] and plan.alphas_of(tested) == ["0.06", "0.1"]
+    assert plan.alphas_of("member2") == plan.alphas_of("ensemble1-5_single_joint") == plan.alphas
+    wanted = {p for j in plan.jobs("all") for p in j.inputs + j.outputs}
+    cells = {a for a in plan.alphas if L.cell(tested, a) in wanted}
+    quantiles = {a for a in plan.alphas if L.owner_quantile(tested, a) in wanted}
+    assert cells == quantiles == {"0.06", "0.1"}
+    assert {a for a in plan.alphas if L.cell("member2", a) in wanted} == set(plan.alphas)
+    audit = plan.inputs("coverage_audit")
+    assert L.deployed(tested, "0.1") in audit["deployed"] and L.deployed(tested, "0.2") not in audit["deployed"]
+    assert L.deployed("member2", "0.2") in audit["deployed"]
+    assert [p for p in plan.inputs("risk")["cells"] if f"/{tested}/" in p] == [L.cell(tested, a) for a in ("0.06", "0.1")]
+    # the deployment target: the grid's other alphas, in jobs of their own, and an audit at every alpha
+    deployment = {p for j in plan.jobs("deployment") for p in j.inputs + j.outputs}
+    assert {a for a in plan.alphas if L.cell(tested, a) in deployment} == set(plan.alphas)
+    assert set(plan.inputs("deployment_audit")["deployed"]) >= {L.deployed(tested, a) for a in plan.alphas}
+    assert producer(plan, L.cell(tested, "0.2")) == ("evaluate_rollout_grid", (("controller", tested),))
+    assert producer(plan, L.cell(tested, "0.1")) == ("evaluate_rollout", (("controller", tested),))
+    assert producer(plan, L.owner_quantile(tested, "0.2"))[0] == "closed_loop_quantiles_grid"
+    assert producer(plan, L.cell("member2", "0.2"))[0] == "evaluate"
+    every = Plan(workflow_config(overrides={"evaluation": {"rollout_every_alpha": True}}))
+    assert every.rollout_alphas == every.alphas and every.grid_alphas == []
+    assert every.deploy_modes == ["closed_loop"]  # closed_loop_tested is all `all`'s
+    jobs = counts(every.jobs("all", "deployment"))
+    assert "evaluate_rollout_grid" not in jobs and "closed_loop_quantiles_grid" not in jobs
+    assert {a for a in every.alphas if every.layout.cell(tested, a)
+            in {p for j in every.jobs("all") for p in j.outputs}} == set(every.alphas)
 
 
 def test_the_subsets_jobs_read_the_evaluate_stages_cells_and_the_full_ensembles_joint_residuals():
@@ -250,6 +292,7 @@ def test_a_rule_of_the_registry_and_a_rule_of_the_snakefile_are_the_same_set():
     rules = set()
     for path in [ROOT / "Snakefile", *(ROOT / "workflow/rules").glob("*.smk")]:
         rules |= set(re.findall(r"^rule (\w+):", path.read_text(), flags=re.M))
+        rules |= set(re.findall(r"^\s*use rule \w+ as (\w+) with:", path.read_text(), flags=re.M))
     assert rules == set(RULES)
 
 

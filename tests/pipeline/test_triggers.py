@@ -52,12 +52,13 @@ def config_changed_rules(before: dict, after: dict) -> set[str]:
     return {"train"} if train or checkpoint_selection(before) != checkpoint_selection(after) else set()
 
 
-DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_selection",
-                       "eval_summary", "certify", "certify_summary", "table1", "table2", "cell_figure",
-                       "fig3b_certificate", "fig4_env", "value_slice", "member_figures", "joint_residuals",
-                       "ensemble_quantiles", "closed_loop_quantiles", "coverage_audit", "coverage_summary", "coverage_validity", "risk",
-                       "risk_table", "subset_cells", "subsets_table", "primary_plan", "evaluate_primary",
-                       "primary_table", "findings", "results_page", "all"}
+DOWNSTREAM_OF_TRAIN = {"train", "calibrate", "quantile", "quantiles", "evaluate", "evaluate_rollout",
+                       "evaluate_selection", "eval_summary", "certify", "certify_summary", "table1", "table2",
+                       "cell_figure", "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
+                       "joint_residuals", "ensemble_quantiles", "closed_loop_quantiles", "coverage_audit",
+                       "coverage_summary", "coverage_validity", "risk", "risk_table", "subset_cells",
+                       "subsets_table", "primary_plan", "evaluate_primary", "primary_table", "findings",
+                       "results_page", "all"}
 FIGURES = {"cell_figure", "fig3b_certificate", "fig4_env", "value_slice", "member_figures",
            "coverage_validity", "subsets_table", "findings", "results_page", "all"}  # subsets_table draws one
 

@@ -40,3 +40,23 @@ def test_each_mode_is_set_beside_the_paper_mode_of_the_same_policy():
     assert paper.alphas_rejected == 1 and closed.alphas_rejected == 0 and closed.alphas_tested == 1
     md = deployment_markdown(t, margins)
     assert "| member1 | closed_loop |" in md and "0 of 1" in md and "1 of 1" in md
+
+
+def test_a_mode_two_audits_cover_takes_the_later_audits_rows_only():
+    """closed_loop_tested in `all` at tables.alpha and in the deployment target at every alpha: its tests must
+    count each alpha once, from the audit at every alpha, or its Holm family would hold one alpha twice."""
+    from hjcp.report.deployment import latest_audits
+
+    def at(policy, mode, alpha, covered):
+        return {**_audit(policy, mode, covered), "alpha": alpha}
+
+    of_all = pd.DataFrame([at("member1", "per_member", 0.06, 440), at("member1", "closed_loop_tested", 0.06, 472)])
+    of_deployment = pd.DataFrame([at("member1", "closed_loop_tested", a, c) for a, c in ((0.06, 472), (0.2, 400))]
+                                 + [at("member1", "closed_loop", 0.06, 470)])
+    merged = latest_audits([of_all, of_deployment])
+    counted = merged.groupby(["mode", "alpha"]).size().to_dict()
+    assert counted == {("per_member", 0.06): 1, ("closed_loop_tested", 0.06): 1, ("closed_loop_tested", 0.2): 1,
+                       ("closed_loop", 0.06): 1}
+    # the paper's mode, which only `all` audits, keeps its rows; the order is the summaries' order
+    assert merged["mode"].tolist() == ["per_member", "closed_loop_tested", "closed_loop_tested", "closed_loop"]
+    assert latest_audits([of_all]).equals(of_all)

@@ -44,6 +44,22 @@ def test_a_radar_with_many_rings_labels_a_few_of_them_from_the_outermost_in():
     assert cells.ring_labels([0.1 * k for k in range(1, 7)], most=2) == ["", "", "0.30", "", "", "0.60"]
 
 
+def test_a_configuration_at_fewer_alphas_shows_at_its_own_spokes_of_the_radar():
+    """closed_loop_tested in `all` at tables.alpha only: one point on that alpha's spoke, no polygon, while a
+    configuration at every alpha closes its polygon over the grid's spokes."""
+    summary = _summary({"m": ([0.01, 0.02, 0.03, 0.04], [0.5, 0.7, 0.9, 0.95]),
+                        "t": ([0.0, 0.01, 0.0, 0.0], [0.4, 0.6, 0.8, 0.9])})
+    summary = summary[(summary.controller == "m") | (summary.alpha == 0.06)]
+    fig = cells.strategies(summary, {"multiple": "m", "multiple_closed_loop_tested": "t"})
+    radar = [ax for ax in fig.axes if ax.name == "polar"][1]
+    full, one = radar.get_lines()[:2]
+    spokes = np.linspace(0, 2 * np.pi, 4, endpoint=False)
+    assert np.allclose(full.get_xdata(), np.append(spokes, 0)) and len(full.get_ydata()) == 5
+    assert np.allclose(one.get_xdata(), [spokes[1]]) and np.allclose(one.get_ydata(), [0.01])  # alpha 0.06
+    assert [t.get_text() for t in radar.get_xticklabels()] == [f"α={a:g}" for a in (0.01, 0.06, 0.1, 0.2)]
+    base.plt.close(fig)
+
+
 def test_every_registered_figure_has_a_drawing_function_and_a_caption():
     import inspect
 

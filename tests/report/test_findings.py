@@ -91,6 +91,12 @@ def test_the_audit_section_groups_members_and_words_each_group_by_its_verdicts()
         "members 1 and 2 in `closed_loop_tested`: not rejected at any of the 2 to 3 alphas each was tested at; at "
         "alpha 0.06, 1 of them had too few states to detect any shortfall with 80% power, the others a shortfall of "
         "0.035 to 0.035.")
+    # closed_loop_tested at tables.alpha only (evaluation.rollout_every_alpha: false): "the one alpha", not "1 alphas"
+    one = pd.DataFrame(_audit_rows("member1_closed_loop_tested", "closed_loop_tested", np.nan, set(), alphas=(0.06,))
+                       + _audit_rows("member2_closed_loop_tested", "closed_loop_tested", np.nan, set(), alphas=(0.06,)))
+    assert F.coverage_section(one, 0.06).sentences == [
+        "members 1 and 2 in `closed_loop_tested`: not rejected at the one alpha; the tests detect a shortfall of "
+        "0.035 with 80% power at alpha 0.06."]
 
 
 def test_a_confirmatory_contrast_is_shown_or_not_shown_non_inferior_never_said_to_hold():

@@ -51,6 +51,7 @@ rule coverage_audit:
         strategies=PLAN.table_strategies,
         modes=PLAN.eval_modes,
         paper_rows=True,
+        rollout_alphas=[float(a) for a in PLAN.rollout_alphas],
         n_cal=config["calibration"]["n_cal"],
         horizon=config["calibration"]["horizon"],
         env=ENV,

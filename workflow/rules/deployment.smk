@@ -1,7 +1,8 @@
 # The deployment target (`snakemake -c2 deployment`; not in `all`, for its time): every member and the full
-# ensemble in the modes calibrated by rollouts of the deployed filter that `all` lacks (deployment.modes not in
-# evaluation.modes: closed_loop by default), evaluated on the evaluation trials, audited at deployment with the
-# exact tests, and set beside the paper's mode and the modes of `all`.
+# ensemble in the modes calibrated by rollouts of the deployed filter (deployment.modes), at every alpha:
+# closed_loop, which `all` lacks, and closed_loop_tested at the alphas that `all` leaves out
+# (evaluation.rollout_every_alpha); evaluated on the evaluation trials, audited at deployment with the exact
+# tests, and set beside the paper's mode and the modes of `all`.
 
 
 rule deployment_audit:
@@ -22,6 +23,7 @@ rule deployment_audit:
         strategies=PLAN.table_strategies,
         modes=PLAN.deploy_modes,
         paper_rows=False,
+        rollout_alphas=None,  # every alpha
         n_cal=config["calibration"]["n_cal"],
         horizon=config["calibration"]["horizon"],
         env=ENV,

@@ -33,6 +33,8 @@ rule evaluate:
         L.log("eval", "{controller}"),
     benchmark:
         L.benchmark("eval", "{controller}")
+    wildcard_constraints:
+        **rule_patterns("evaluate"),
     conda:
         "../envs/hjcp.yaml"
     threads: 1
@@ -44,6 +46,32 @@ rule evaluate:
         code=library_code("hjcp.pipeline.jobs:evaluate_controller_job"),
     script:
         "../scripts/evaluate_controller.py"
+
+
+# A controller in a mode calibrated by rollouts: at the alphas at which `all` runs it, and at the rest of the grid
+# (the deployment target's; evaluation.rollout_every_alpha).
+use rule evaluate as evaluate_rollout with:
+    input:
+        unpack(inputs("evaluate_rollout")),
+    output:
+        **outputs("evaluate_rollout", "controller"),
+    wildcard_constraints:
+        **rule_patterns("evaluate_rollout"),
+
+
+if PLAN.grid_alphas:
+
+    use rule evaluate as evaluate_rollout_grid with:
+        input:
+            unpack(inputs("evaluate_rollout_grid")),
+        output:
+            **outputs("evaluate_rollout_grid", "controller"),
+        log:
+            L.log("eval", "{controller}_grid"),
+        benchmark:
+            L.benchmark("eval", "{controller}_grid")
+        wildcard_constraints:
+            **rule_patterns("evaluate_rollout_grid"),
 
 
 rule evaluate_selection:

@@ -64,7 +64,8 @@ rule ensemble_quantiles:
 
 rule closed_loop_quantiles:
     """One member's or the full ensemble's quantiles in a mode calibrated by rollouts of the deployed filter
-    (hjcp.safety.closed_loop), at every alpha: one job, so that torch and the members load once."""
+    (hjcp.safety.closed_loop), at the alphas at which `all` runs it (evaluation.rollout_every_alpha): one job,
+    so that torch and the members load once."""
     input:
         unpack(inputs("closed_loop_quantiles")),
     output:
@@ -88,3 +89,16 @@ rule closed_loop_quantiles:
         code=library_code("hjcp.pipeline.ensemble_jobs:closed_loop_job"),
     script:
         "../scripts/closed_loop_quantiles.py"
+
+
+if PLAN.grid_alphas:
+
+    use rule closed_loop_quantiles as closed_loop_quantiles_grid with:
+        input:
+            unpack(inputs("closed_loop_quantiles_grid")),
+        output:
+            **outputs("closed_loop_quantiles_grid", "owner", "mode"),
+        log:
+            L.log("quantiles", "{owner}_{mode}_grid"),
+        benchmark:
+            L.benchmark("quantiles", "{owner}_{mode}_grid")

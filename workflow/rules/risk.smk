@@ -23,6 +23,7 @@ rule risk:
         delta=config["risk"]["delta"],
         n_cert=config["risk"]["n_cert"],
         trials=PLAN.trials,
+        rollout_alphas=[float(a) for a in PLAN.rollout_alphas],
         env=ENV,
         device=DEVICE,
         code=library_code("hjcp.pipeline.jobs:risk_jobs"),

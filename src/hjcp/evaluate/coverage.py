@@ -257,7 +257,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
                         f"{name}_n": c.n if c is not None else 0})
         rows.append(out)
 
-    modes = list(modes or MODES)
+    modes = list(MODES if modes is None else modes)
     for s in seeds if paper_rows else []:
         q = conformal_quantile(scores[s], alpha)
         row(ControllerSpec("member", (s,)), [q], fresh_coverage(fresh_scores[s], q), len(scores[s]))
@@ -290,11 +290,11 @@ def audit_policies(seeds, strategies, modes, paper_rows: bool = True) -> list[st
     from hjcp.evaluate.names import ControllerSpec
 
     names = [ControllerSpec("member", (int(s),)).name for s in seeds] if paper_rows else []
-    names += [ControllerSpec("member", (int(s),), mode=m).name for m in (modes or MODES)
+    names += [ControllerSpec("member", (int(s),), mode=m).name for m in (MODES if modes is None else modes)
               if m != PAPER_MODE and MODES[m].for_members for s in seeds]
     if len(seeds) > 1:
         names += [ControllerSpec("ensemble", tuple(int(s) for s in seeds), st, m).name
-                  for m in (modes or MODES) for st in strategies]
+                  for m in (MODES if modes is None else modes) for st in strategies]
     return names
 
 
@@ -351,12 +351,14 @@ def audit_markdown(table, alpha: float) -> str:
     """The audit at one alpha: (a) and (b) with intervals and their exact tests, and per policy how many
     alphas' (b) tests reject after Holm."""
     rows = table[np.isclose(table.alpha, alpha)]
-    n_alphas = table.alpha.nunique()
+    counts = sorted(set(table.groupby(["policy", "mode", "strategy"], dropna=False).alpha.nunique()))
+    over = (f"the {counts[0]} alphas of each policy" if len(counts) == 1 else
+            f"each policy's alphas ({', '.join(map(str, counts[:-1]))} or {counts[-1]})")
     lines = [f"Coverage of the bound that released pi_nom, alpha = {alpha:g} (target {1 - alpha:g}); 95% Wilson "
              "intervals. (a) fresh calibration-like states (an ensemble's: its own q = 0 rollouts, every bound at "
              "once); (b) one deployed x_next per trial where pi_nom acted, the releasing member's bound. p: the "
              "one-sided exact test of coverage >= 1 - alpha (Lemma 1's beta-binomial law for the calibration set "
-             f"of n_cal states), Holm-adjusted over the {n_alphas} alphas of each policy; rejected at "
+             f"of n_cal states), Holm-adjusted over {over}; rejected at "
              f"family-wise {TEST_LEVEL:g}. Detectable: the shortfall of (b) that the test finds with "
              f"{TEST_POWER:.0%} power at Holm's strictest step.", "",
              "| policy | mode | (a) fresh | (a) p (Holm) | (b) deployed | (b) states | (b) p (Holm) | (b) verdict "

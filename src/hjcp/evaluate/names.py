@@ -29,6 +29,18 @@ CONTROLLER_PATTERN = (rf"nominal|member\d+(?:_(?:{member_suffix_pattern()}))?"
                       rf"|ensemble{SUBSET_PATTERN}_(?:{strategy_pattern()})(?:_(?:{suffix_pattern()}))?")
 
 
+def controller_pattern(*, rollout: bool) -> str:
+    """The controller names whose mode calibrates by rollouts (``rollout``; ``member3_closed_loop_tested``) or
+    does not (pi_nom, the paper's mode, the modes computed from scores): a regex, as CONTROLLER_PATTERN."""
+    modes = [m for m in MODES if m != PAPER_MODE and MODES[m].closed_loop == rollout]
+    members = "|".join(m for m in modes if MODES[m].for_members) or "(?!)"
+    ensembles = "|".join(modes) or "(?!)"
+    ensemble = rf"ensemble{SUBSET_PATTERN}_(?:{strategy_pattern()})"
+    if rollout:
+        return rf"member\d+_(?:{members})|{ensemble}_(?:{ensembles})"
+    return rf"nominal|member\d+(?:_(?:{members}))?|{ensemble}(?:_(?:{ensembles}))?"
+
+
 def _ensemble_name(name: str):
     # Built on each call (it is cheap), so that a strategy or mode registered at run time is a valid name too.
     return re.fullmatch(rf"ensemble(?P<subset>{SUBSET_PATTERN})_(?P<strategy>{strategy_pattern()})"

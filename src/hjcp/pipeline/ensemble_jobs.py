@@ -41,25 +41,36 @@ def closed_loop_job(members: Sequence[str], calibrations: Sequence[str], joint_c
 def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fresh: Sequence[str], joint_csv,
                        deployed: Sequence[str], outs: Sequence[str], *, seeds, strategies, modes=None, n_cal=None,
                        env: dict, device: str, stored: Sequence[str] = (), horizon=None,
-                       paper_rows: bool = True) -> None:
+                       paper_rows: bool = True, rollout_alphas=None) -> None:
     """The coverage audit at the alpha of each file of ``outs`` (``hjcp.evaluate.coverage.audit``): members, and
     the full ensemble in every mode. ``deployed`` holds the (b) states that each policy's evaluate job wrote at
     each alpha, for every policy of ``hjcp.evaluate.coverage.audit_policies``, and ``stored`` the quantile files
     of the modes calibrated by rollouts; whose and at which alpha each file is comes from its name (the results
-    layout, ``hjcp.core.layout``). One ``SafeReturns`` serves every alpha, so each member's V* of a state is
-    computed once."""
+    layout, ``hjcp.core.layout``). The modes calibrated by rollouts are audited at ``rollout_alphas`` only (None:
+    at every alpha), the alphas at which `all` runs them. One ``SafeReturns`` serves every alpha, so each
+    member's V* of a state is computed once."""
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.coverage import SafeReturns, audit, audit_policies, deployment_columns, deployment_from_frame
-    from hjcp.safety.modes import joint_calibration
+    from hjcp.safety.modes import MODES, joint_calibration
     from hjcp.learn.member import load_member
     from hjcp.systems import make_env
 
     device = resolve_device(device)
     environment = make_env(env)
-    policies = audit_policies(seeds, strategies, modes, paper_rows)
     outs, deployed, stored = one_by_alpha(outs), by_alpha(deployed, "controller"), by_alpha(stored, "owner")
     alphas = same_alphas("the coverage audit", outs=outs, deployed=deployed)
-    missing = {a: sorted(set(policies) - set(deployed[a])) for a in alphas}
+    modes = list(MODES) if modes is None else list(modes)
+    at_every_alpha = None if rollout_alphas is None else {float(a) for a in rollout_alphas}
+
+    def modes_at(alpha):
+        found = [m for m in modes if not MODES[m].closed_loop or at_every_alpha is None or alpha in at_every_alpha]
+        if not found and not paper_rows:
+            raise ValueError(f"the coverage audit has no policy at alpha {alpha:g}: its modes {modes} are audited "
+                             f"at alphas {sorted(at_every_alpha)} only")
+        return found
+
+    missing = {a: sorted(set(audit_policies(seeds, strategies, modes_at(a), paper_rows)) - set(deployed[a]))
+               for a in alphas}
     missing = {a: names for a, names in missing.items() if names}
     if missing:
         raise ValueError(f"the coverage audit has no deployment states of {missing} (alpha -> policies)")
@@ -91,7 +102,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
                 raise artifact_error(paths[name], str(exc), "evaluate") from exc
 
         rows = audit(environment, loaded, scores, fresh_scores, alpha, states_of, joint=joint,
-                     fresh_residuals=parts["fresh"], strategies=strategies, modes=modes, v_star=v_star,
+                     fresh_residuals=parts["fresh"], strategies=strategies, modes=modes_at(alpha), v_star=v_star,
                      stored=stored_quantiles, paper_rows=paper_rows)
         write_csv(out_csv, pd.DataFrame(rows))
         print(f"alpha {alpha:g}:")

@@ -297,15 +297,18 @@ def risk_job(controller: str, members: Sequence[str], quantiles, cells, out_csv,
 
 
 def risk_jobs(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[str], outs: Sequence[str],
-              **options) -> None:
+              rollout_alphas=None, **options) -> None:
     """``risk_job`` for each policy whose output (``risk/<policy>.csv``) is among ``outs``, in their order, from
     the files the workflow declares once each: every policy's members, quantile files and evaluation cells.
     Whose and at which alpha each file is comes from its name (the results layout, ``hjcp.core.layout``)."""
     from hjcp.core.layout import by_alpha, parse_path
     from hjcp.evaluate.names import parse_controller
+    from hjcp.safety.modes import MODES
 
     member_of = {parse_path(p).fields["seed"]: p for p in members}
-    cells_of = by_alpha(cells, "controller")  # every policy is controlled over every alpha of the cells
+    # Every policy is controlled over every alpha of the cells, one in a mode calibrated by rollouts over
+    # rollout_alphas (None: every alpha), the alphas at which `all` runs it.
+    cells_of = by_alpha(cells, "controller")
     quantile_of = {}
     for path in quantiles:
         found = parse_path(path)
@@ -314,11 +317,13 @@ def risk_jobs(members: Sequence[str], quantiles: Sequence[str], cells: Sequence[
         policy = parse_path(out_csv).fields["policy"]
         spec = parse_controller(policy)
         owners = spec.members if spec.quantiles_per_member else [spec.quantile_owner]
-        missing = [a for a, by_policy in cells_of.items() if policy not in by_policy]
+        expected = list(cells_of) if rollout_alphas is None or not MODES[spec.mode].closed_loop else \
+            [float(a) for a in rollout_alphas]
+        missing = [a for a in expected if policy not in cells_of.get(a, {})]
         if missing:
             raise ValueError(f"risk control of {policy}: no declared cell at alphas {missing}")
         try:
-            policy_cells = {a: by_policy[policy] for a, by_policy in cells_of.items()}
+            policy_cells = {a: cells_of[a][policy] for a in expected}
             policy_quantiles = {a: [quantile_of[(o, a)] for o in owners] for a in policy_cells}
             policy_members = [member_of[s] for s in spec.members]
         except KeyError as missing:

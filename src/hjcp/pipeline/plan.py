@@ -66,8 +66,15 @@ class Plan:
         # The modes computed from calibration scores alone; the others calibrate by rollouts of the deployed
         # filter, one job per member or ensemble (rule closed_loop_quantiles), and are too dear for every subset.
         self.score_modes = score_modes(self.eval_modes)
-        # The deployment target's modes: rollout modes, for every member and the full ensemble, outside `all`.
-        self.deploy_modes = [m for m in in_mode_order(c["deployment"]["modes"]) if m not in self.eval_modes]
+        # The alphas at which `all` runs the rollout modes of eval_modes: every alpha, or (their cost) Table 1's
+        # and the certificate's; the deployment target runs them at the rest of the grid (grid_alphas).
+        self.rollout_alphas = (self.alphas if c["evaluation"]["rollout_every_alpha"] else
+                               [a for a in self.alphas if a in (self.table_alpha, self.cert_alpha)])
+        self.grid_alphas = [a for a in self.alphas if a not in self.rollout_alphas]
+        # The deployment target's modes: rollout modes, for every member and the full ensemble, at every alpha:
+        # those that `all` lacks, and those that `all` runs at rollout_alphas only.
+        self.deploy_modes = [m for m in in_mode_order(c["deployment"]["modes"])
+                             if m not in self.eval_modes or self.grid_alphas]
         # Each ensemble configuration (a strategy in a mode), mode by mode: its key as tables name it, and the full
         # ensemble under it (Table 1, Fig. 3a).
         self.configurations = ensemble_configurations(c)
@@ -126,9 +133,15 @@ class Plan:
     def member_files(self, controller: str) -> list[str]:
         return [self.layout.member(s) for s in parse_controller(controller).members]
 
+    def alphas_of(self, controller: str) -> list[str]:
+        """The alphas at which `all` evaluates a controller: every alpha, or ``rollout_alphas`` for one whose
+        mode calibrates by rollouts."""
+        return self.rollout_alphas if MODES[parse_controller(controller).mode].closed_loop else self.alphas
+
     def evaluation_cells(self) -> list[str]:
         controllers = self.member_controllers + self.member_mode_controllers + self.ensemble_controllers
-        return [self.layout.cell("nominal")] + [self.layout.cell(c, a) for a in self.alphas for c in controllers]
+        return [self.layout.cell("nominal")] + [self.layout.cell(c, a) for a in self.alphas for c in controllers
+                                                if a in self.alphas_of(c)]
 
     def rollout_owners(self, modes) -> list[str]:
         """Every member and the full ensemble in each of ``modes`` calibrated by rollouts, as their quantile

@@ -65,12 +65,12 @@ def coverage_summary_job(inputs: Sequence[str], out_stem, *, alpha: float) -> No
 def deployment_table_job(cells: Sequence[str], coverage_csvs: Sequence[str], out_stem, *, alpha: float,
                          margins: dict, trials=None) -> None:
     """Every member and the full ensemble in every mode at one alpha (``hjcp.report.deployment``), with the
-    coverage summaries of the audits that cover them."""
+    coverage summaries of the audits that cover them (``latest_audits``)."""
     from hjcp.evaluate.coverage import AUDIT_COLUMNS, TEST_COLUMNS
-    from hjcp.report.deployment import deployment_markdown, deployment_table
+    from hjcp.report.deployment import deployment_markdown, deployment_table, latest_audits
 
-    coverage = pd.concat([read_table(p, (*AUDIT_COLUMNS, *TEST_COLUMNS), "coverage_summary") for p in coverage_csvs],
-                         ignore_index=True)
+    coverage = latest_audits([read_table(p, (*AUDIT_COLUMNS, *TEST_COLUMNS), "coverage_summary")
+                              for p in coverage_csvs])
     table = deployment_table(read_cells(cells, trials), coverage, alpha, margins)
     markdown = deployment_markdown(table, margins)
     write_csv_markdown(out_stem, table, markdown)

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from hjcp.core.layout import FIELD_PATTERNS, field_text
-from hjcp.evaluate.names import (CONTROLLER_PATTERN, SUBSET_PATTERN, ensemble_name, member_name, owner_name,
+from hjcp.evaluate.names import (CONTROLLER_PATTERN, SUBSET_PATTERN, controller_pattern, ensemble_name, member_name,
+                                 owner_name,
                                  parse_controller, parse_owner, parse_subset, subset_label)
 from hjcp.report import figures as figure_registry
 from hjcp.safety.modes import MODES, PAPER_MODE, score_modes
@@ -52,15 +53,17 @@ def _policy_inputs(plan, controller, alpha):
     return {"members": plan.member_files(controller), "quantiles": plan.quantile_files(controller, alpha)}
 
 
-def _audit_inputs(plan, policies, modes):
+def _audit_inputs(plan, policies, modes, every_alpha: bool = False):
     """A coverage audit's inputs: the members' files, calibrations and fresh states, the full ensemble's joint
-    residuals, the (b) states of every audited policy at every alpha, and the quantile files of the modes
-    calibrated by rollouts."""
+    residuals, the (b) states of every audited policy at each alpha that `all` evaluates it at (every alpha,
+    for the deployment target's audit), and the quantile files of the modes calibrated by rollouts."""
     L, seeds = plan.layout, plan.seeds
+    rollout = plan.alphas if every_alpha else plan.rollout_alphas
     return {"members": _member_inputs(plan, seeds), "calibrations": _calibrations(plan, seeds),
             "fresh": [L.fresh(s) for s in seeds], "joint": [L.joint_residuals(plan.full)],
-            "deployed": [L.deployed(c, a) for a in plan.alphas for c in policies],
-            "stored": [L.owner_quantile(o, a) for a in plan.alphas for o in plan.rollout_owners(modes)]}
+            "deployed": [L.deployed(c, a) for a in plan.alphas for c in policies
+                         if every_alpha or a in plan.alphas_of(c)],
+            "stored": [L.owner_quantile(o, a) for a in rollout for o in plan.rollout_owners(modes)]}
 
 
 def _closed_loop_inputs(plan, owner):
@@ -114,13 +117,14 @@ def _scene_inputs(plan):
 
 
 def _risk_inputs(plan):
-    """Every file that Learn then Test reads for the risk policies, once each: their members, and at every alpha
-    their quantile files and their evaluation cells."""
+    """Every file that Learn then Test reads for the risk policies, once each: their members, and at each alpha
+    that `all` evaluates a policy at, its quantile files and its evaluation cells."""
     files = {"members": [], "quantiles": [], "cells": []}
     for policy in plan.risk_policies:
+        alphas = plan.alphas_of(policy)
         found = {"members": plan.member_files(policy),
-                 "cells": [plan.layout.cell(policy, a) for a in plan.alphas],
-                 "quantiles": [q for a in plan.alphas for q in plan.quantile_files(policy, a)]}
+                 "cells": [plan.layout.cell(policy, a) for a in alphas],
+                 "quantiles": [q for a in alphas for q in plan.quantile_files(policy, a)]}
         for key, paths in found.items():
             files[key] += [p for p in paths if p not in files[key]]
     return files
@@ -132,6 +136,26 @@ def _deployment_summary(plan):
 
 def _deployment_table(plan):
     return [plan.layout.table("deployment", e) for e in SUMMARY_EXTS]
+
+
+def _evaluate_outputs(plan, controller, alphas):
+    return {"cells": [plan.layout.cell(controller, a) for a in alphas],
+            "deployed": [plan.layout.deployed(controller, a) for a in alphas]}
+
+
+def _evaluate_inputs(plan, controller, alphas):
+    return {"members": plan.member_files(controller),
+            "quantiles": [q for a in alphas for q in plan.quantile_files(controller, a)]}
+
+
+def _closed_loop_outputs(plan, owner, mode, alphas):
+    return {"quantiles": [plan.layout.owner_quantile(f"{owner}_{mode}", a) for a in alphas]}
+
+
+def _deployment_cells(plan):
+    """The deployment table's cells at tables.alpha: every policy of the coverage audit and of the deployment
+    target's, once each."""
+    return [plan.layout.cell(c, plan.table_alpha) for c in dict.fromkeys(plan.coverage_policies + plan.deploy_policies)]
 
 
 def _draws_table_outputs(plan):
@@ -158,15 +182,26 @@ RULES = {
         lambda p, subset, mode, alpha: {
             "calibrations": _calibrations(p, parse_subset(subset)),
             "joint": [p.layout.joint_residuals(subset)] if MODES[mode].needs_joint else []}),
+    # A mode calibrated by rollouts at the alphas that `all` runs it at (Plan.rollout_alphas), and at the rest of
+    # the grid (Plan.grid_alphas, the deployment target's); each alpha's streams are its own, so the split
+    # changes no file.
     "closed_loop_quantiles": Rule(
-        lambda p, owner, mode: {"quantiles": [p.layout.owner_quantile(f"{owner}_{mode}", a) for a in p.alphas]},
+        lambda p, owner, mode: _closed_loop_outputs(p, owner, mode, p.rollout_alphas),
+        lambda p, owner, mode: _closed_loop_inputs(p, owner)),
+    "closed_loop_quantiles_grid": Rule(
+        lambda p, owner, mode: _closed_loop_outputs(p, owner, mode, p.grid_alphas),
         lambda p, owner, mode: _closed_loop_inputs(p, owner)),
     "evaluate_nominal": Rule(lambda p: {"cell": p.layout.cell("nominal")}, lambda p: {}),
     "evaluate": Rule(
-        lambda p, controller: {"cells": [p.layout.cell(controller, a) for a in p.alphas],
-                               "deployed": [p.layout.deployed(controller, a) for a in p.alphas]},
-        lambda p, controller: {"members": p.member_files(controller),
-                               "quantiles": [q for a in p.alphas for q in p.quantile_files(controller, a)]}),
+        lambda p, controller: _evaluate_outputs(p, controller, p.alphas),
+        lambda p, controller: _evaluate_inputs(p, controller, p.alphas)),
+    # A controller in a mode calibrated by rollouts, likewise in two parts.
+    "evaluate_rollout": Rule(
+        lambda p, controller: _evaluate_outputs(p, controller, p.rollout_alphas),
+        lambda p, controller: _evaluate_inputs(p, controller, p.rollout_alphas)),
+    "evaluate_rollout_grid": Rule(
+        lambda p, controller: _evaluate_outputs(p, controller, p.grid_alphas),
+        lambda p, controller: _evaluate_inputs(p, controller, p.grid_alphas)),
     "evaluate_selection": Rule(
         lambda p, controller, alpha: {"cell": p.layout.selection(controller, alpha)},
         lambda p, controller, alpha: _policy_inputs(p, controller, alpha)),
@@ -189,7 +224,7 @@ RULES = {
     "cell_figure": Rule(
         lambda p, figure: {"figure": _figure(p, figure)},
         lambda p, figure: {"cells": [p.layout.cell(c, a) for c in p.cell_figures()[figure]["read"]
-                                     for a in p.alphas]}),
+                                     for a in p.alphas_of(c)]}),
     "fig3b_certificate": Rule(
         lambda p: {"figure": _figure(p, "fig3b_certificate")},
         lambda p: {"certificate": [p.layout.certificate(p.ensemble_main, p.cert_alpha)]}),
@@ -235,13 +270,13 @@ RULES = {
                    "members": _member_cells(p, p.seeds), "selection": _selection_cells(p, p.seeds)}),
     "deployment_audit": Rule(
         lambda p: {"audits": [p.layout.deployment_audit(a) for a in p.alphas]},
-        lambda p: _audit_inputs(p, p.deploy_policies, p.deploy_modes)),
+        lambda p: _audit_inputs(p, p.deploy_policies, p.deploy_modes, every_alpha=True)),
     "deployment_summary": Rule(
         lambda p: {"summary": _deployment_summary(p)},
         lambda p: {"audits": [p.layout.deployment_audit(a) for a in p.alphas]}),
     "deployment_table": Rule(
         lambda p: {"table": _deployment_table(p)},
-        lambda p: {"cells": [p.layout.cell(c, p.table_alpha) for c in p.coverage_policies + p.deploy_policies],
+        lambda p: {"cells": _deployment_cells(p),
                    "coverage": [p.layout.coverage_summary("csv"), p.layout.deployment_summary("csv")]}),
     "deployment": Rule(None, lambda p: {"outputs": _deployment_table(p) + _deployment_summary(p)}),
     "draw_cells": Rule(
@@ -287,8 +322,12 @@ def rule_patterns(rule: str) -> dict[str, str]:
     """The wildcard constraints of one rule beyond ``WILDCARD_PATTERNS``."""
     score = "|".join(m for m in score_modes(MODES) if m != PAPER_MODE) or "(?!)"
     rollout = "|".join(m for m in MODES if MODES[m].closed_loop) or "(?!)"
+    owner = {"owner": rf"member\d+|ensemble{SUBSET_PATTERN}", "mode": rollout}
     return {"ensemble_quantiles": {"subset": SUBSET_PATTERN, "mode": score},
-            "closed_loop_quantiles": {"owner": rf"member\d+|ensemble{SUBSET_PATTERN}", "mode": rollout},
+            "closed_loop_quantiles": owner, "closed_loop_quantiles_grid": owner,
+            "evaluate": {"controller": controller_pattern(rollout=False)},
+            "evaluate_rollout": {"controller": controller_pattern(rollout=True)},
+            "evaluate_rollout_grid": {"controller": controller_pattern(rollout=True)},
             "joint_residuals": {"subset": SUBSET_PATTERN},
             "cell_figure": {"figure": "|".join(figure_registry.cell_figures())},
             "subset_cells": {"size": FIELD_PATTERNS["size"], "last": FIELD_PATTERNS["last"]},
@@ -313,7 +352,7 @@ _BY_KIND = {"member": "train", "training_log": "train", "calibration": "calibrat
             "findings": "findings", "comparison": "compare_reference"}
 # The wildcards of each rule that has any, as its outputs name them.
 _WILDCARDS = {"train": ("seed",), "calibrate": ("seed",), "quantile": ("seed", "alpha"), "quantiles": ("seed",),
-              "evaluate": ("controller",), "evaluate_selection": ("controller", "alpha"),
+              "evaluate": ("controller",), "evaluate_rollout": ("controller",), "evaluate_rollout_grid": ("controller",), "evaluate_selection": ("controller", "alpha"),
               "certify": ("controller", "alpha"), "joint_residuals": ("subset",), "evaluate_primary": ("controller",),
               "subset_cells": ("size", "last"), "draw_cells": ("index",)}
 
@@ -328,7 +367,8 @@ def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:
             if mode != PAPER_MODE and owner.endswith(f"_{mode}"):
                 who = owner[: -len(mode) - 1]
                 if MODES[mode].closed_loop:
-                    return "closed_loop_quantiles", (("mode", mode), ("owner", who))
+                    grid = "_grid" if alpha not in plan.rollout_alphas else ""
+                    return f"closed_loop_quantiles{grid}", (("mode", mode), ("owner", who))
                 subset = subset_label(parse_owner(who)[1])
                 return "ensemble_quantiles", (("alpha", alpha), ("mode", mode), ("subset", subset))
         raise ValueError(f"{path}: no calibration mode writes the quantiles of {owner!r}")
@@ -343,4 +383,6 @@ def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:
     if kind == "table":
         return _TABLE_RULES[fields["name"]], ()
     rule = _BY_KIND[kind]
+    if rule == "evaluate" and MODES[parse_controller(fields["controller"]).mode].closed_loop:
+        rule = "evaluate_rollout" + ("_grid" if field_text(fields["alpha"]) not in plan.rollout_alphas else "")
     return rule, tuple(sorted((name, field_text(fields[name])) for name in _WILDCARDS.get(rule, ())))

@@ -19,6 +19,19 @@ from hjcp.evaluate.subsets import paired_differences
 from hjcp.safety.modes import PAPER_MODE, ordered
 
 
+def latest_audits(summaries) -> pd.DataFrame:
+    """Coverage summaries as one table, each policy, mode and strategy from the last summary that audits it: a
+    mode that `all` audits at some alphas and the deployment target at every alpha (closed_loop_tested under
+    ``evaluation.rollout_every_alpha: false``) keeps the deployment target's rows, so that each alpha and its
+    Holm family count once."""
+    kept, later = [], set()
+    for summary in reversed(list(summaries)):
+        keys = [tuple(k) for k in summary[["policy", "mode", "strategy"]].astype(str).to_numpy()]
+        kept.insert(0, summary[[k not in later for k in keys]])
+        later |= set(keys)
+    return pd.concat(kept, ignore_index=True)
+
+
 def deployment_table(cells: pd.DataFrame, coverage: pd.DataFrame, alpha: float, margins: dict) -> pd.DataFrame:
     """One row per controller of ``cells`` (each at ``alpha``), with its paper-mode twin's paired differences
     (``margins``: the non-inferiority margins of violation and success) and its coverage tests."""

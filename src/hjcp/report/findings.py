@@ -234,7 +234,7 @@ def _group_sentence(name: str, alphas: list[int], rejected: list[int], detectabl
         of = f"of {ms[0]} alphas respectively" if len(ms) == 1 else f"of {_counts(alphas)} alphas respectively"
         return (f"{name}: coverage >= 1 - alpha rejected at {_counts(rejected)} {of} (Holm over each policy's "
                 f"alphas, family-wise {LEVEL:g}).")
-    tested = f"any of {ms[0]} alphas" if len(ms) == 1 else f"any of the {ms[0]} to {ms[-1]} alphas each was tested at"
+    tested = _alphas(ms[0]) if len(ms) == 1 else f"any of the {ms[0]} to {ms[-1]} alphas each was tested at"
     d = [x for x in detectable if x is not None and np.isfinite(x)]
     if len(d) == len(detectable):
         scale = f"{min(d):.3f}" if np.isclose(min(d), max(d), atol=5e-4) else f"{min(d):.3f} to {max(d):.3f}"

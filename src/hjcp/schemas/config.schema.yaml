@@ -166,7 +166,7 @@ properties:
     default: {}
     properties:
       modes:
-        description: "the deployment target's modes calibrated by rollouts (hjcp.safety.modes.MODES entries with closed_loop); those in evaluation.modes run in all"
+        description: "the deployment target's modes calibrated by rollouts (hjcp.safety.modes.MODES entries with closed_loop), each at every alpha; those also in evaluation.modes run in all too, at the alphas that evaluation.rollout_every_alpha gives"
         type: array
         items: {type: string}
         uniqueItems: true
@@ -216,6 +216,13 @@ properties:
         minItems: 1
         uniqueItems: true
         default: [per_member, bonferroni, joint, closed_loop_tested]
+      rollout_every_alpha:
+        description: >-
+          whether all runs the modes of evaluation.modes that calibrate by rollouts (closed_loop_tested) at every
+          alpha; false (their cost: a calibration by rollouts per alpha) runs them at tables.alpha and
+          certify.alpha only, and the deployment target (snakemake deployment) at the rest of the grid
+        type: boolean
+        default: false
   coverage:
     description: the coverage audit (hjcp.evaluate.coverage); its (b) states come from the evaluation trials (evaluation.trials)
     type: object

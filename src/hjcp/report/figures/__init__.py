@@ -49,7 +49,8 @@ FIGURES = {
     "fig3a_strategies": Figure(
         "cells.strategies",
         "The full ensemble's switching strategies (single, multiple) in each calibration mode across alpha: line "
-        "plots with 95% Wilson intervals, and the paper's radar form (Figure 3a).", cells=True),
+        "plots with 95% Wilson intervals, and the paper's radar form (Figure 3a). A mode calibrated by rollouts "
+        "shows at the alphas at which the run evaluates it (``evaluation.rollout_every_alpha``).", cells=True),
     "fig3b_certificate": Figure(
         "audits.certificate",
         "Theorem 1's Beta(N_cert - k, k + 1) densities of the ensemble's safety probability for each N_cert, with "

@@ -96,11 +96,16 @@ def strategies(summary: pd.DataFrame, controllers: Mapping[str, str]):
         ax.set_ylim(bottom=0)
         ax.legend()
         radar = fig.add_subplot(2, 2, col + 3, projection="polar")
-        alphas = next(iter(frames.values())).alpha.to_numpy()
+        # One spoke per alpha of any configuration; one evaluated at fewer alphas (a mode calibrated by rollouts,
+        # evaluation.rollout_every_alpha) shows at its own spokes, its polygon closed only over every spoke.
+        alphas = np.array(sorted(set().union(*(set(f.alpha) for f in frames.values()))))
         angles = np.linspace(0, 2 * np.pi, len(alphas), endpoint=False)
         for name, cells in frames.items():
+            at = angles[np.searchsorted(alphas, cells.alpha.to_numpy())]
             r = cells[f"{metric}_rate"].to_numpy()
-            radar.plot(np.append(angles, angles[0]), np.append(r, r[0]), marker="o", label=name)
+            if len(at) == len(alphas):
+                at, r = np.append(at, at[0]), np.append(r, r[0])
+            radar.plot(at, r, marker="o", label=name)
         step = RADAR_RING_STEP[metric]
         largest = float(max(f[f"{metric}_rate"].max() for f in frames.values()))
         top = min(step * max(np.ceil(largest / step - 1e-9), 1), 1.0)
