@@ -1,4 +1,4 @@
-commit: 2ec9173130dc5baf72613953d3b304dcc73a43ef
+commit: dac683dc674b9657d3c1ea9db7f85648a30dca66
 command: make run
 machine:
   cpu: AMD EPYC
@@ -7,7 +7,7 @@ machine:
   torch: 2.13.0+cpu
   hjcp: 0.2.0
   system: Linux 6.18.44-fc-v5725
-  bench_train: 243.3 updates/s
+  bench_train: 243.4 updates/s
 config:
   results: results
   reference: reference/highway
@@ -76,6 +76,7 @@ config:
     - bonferroni
     - joint
     - closed_loop_tested
+    rollout_every_alpha: false
   tables:
     alpha: 0.06
   certify:
@@ -148,21 +149,21 @@ config:
     - closed_loop_tested
   figures:
     env_seed: 0
-wall: 12.0 min of Snakemake for `all` (202 jobs) and 0.6 min for the known answer, 793 s in all on a fresh
+wall: 10.9 min of Snakemake for `all` (202 jobs) and 0.6 min for the known answer, 746 s in all on a fresh
   clone with the creation of .venv, nothing else running
 job_seconds:
-  train: 431.4
-  eval: 228.9
-  quantiles: 208.8
-  primary: 190.7
-  subsets: 140.8
-  coverage: 47.4
-  certify: 47.3
-  figures: 41.5
-  calibrate: 35.3
-  calibration: 20.6
-  risk: 14.5
-  tables: 9.3
-  results_page: 1.3
-  compare_reference: 0.7
+  train: 439.4
+  primary: 187.7
+  eval: 177.1
+  subsets: 145.2
+  quantiles: 58.4
+  certify: 47.5
+  figures: 41.0
+  coverage: 40.4
+  calibrate: 37.7
+  compare_reference: 33.2
+  calibration: 21.3
+  risk: 15.8
+  tables: 12.1
+  results_page: 1.5
   findings: 0.3
