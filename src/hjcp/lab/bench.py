@@ -210,6 +210,18 @@ def bench_train(args) -> None:
     print(f"{args.updates} updates of {args.config}'s recipe, seed {args.seed}, {args.threads} thread(s), "
           f"{args.repeats} run(s): median {wall:.2f} s wall, {cpu:.2f} s CPU, {args.updates / wall:.1f} updates/s; "
           f"weights digest {', '.join(sorted(digests))}")
+    if args.flops:
+        # One more run, untimed, under torch's FLOP counter (which slows it): the floating-point work of the run
+        # above, every matmul of the updates, their backward passes and the validations included.
+        with FlopCounterMode(display=False) as counter:
+            fit(cfg, args.seed, env=Highway(), log=lambda line: None)
+        flops = counter.get_total_flops()
+        torch.set_num_threads(args.threads)
+        peak = matmul_peak()
+        achieved = flops / wall / 1e9
+        print(f"learner: {flops / 1e9:.0f} GFLOP counted by FlopCounterMode ({flops / args.updates / 1e9:.3f} per "
+              f"update), {achieved:.1f} GFLOP/s; matmul peak {peak:.1f} GFLOP/s (2048^3 fp32, {args.threads} "
+              f"thread(s)); achieved/peak {achieved / peak:.0%}, so at most {peak / achieved:.2f}x faster at peak")
 
 
 def build_parser() -> Parser:
@@ -240,6 +252,8 @@ def build_parser() -> Parser:
     tr.add_argument("--trials", type=count, default=200, help="trials and calibration trajectories per validation")
     tr.add_argument("--seed", type=seed, default=1)
     tr.add_argument("--repeats", type=count, default=1)
+    tr.add_argument("--flops", action="store_true",
+                    help="also count the run's FLOPs (one more run) and print the learner's share of the matmul peak")
     add_threads(tr, 1)
     tr.set_defaults(run=bench_train)
     return parser

@@ -78,35 +78,47 @@ def headline_rates(folder: str | os.PathLike) -> pd.DataFrame:
 def fisher_power(p_run: float, p_reference: float, n_run: int, n_reference: int, level: float) -> float:
     """The exact probability that the two-sided Fisher test at ``level`` rejects when the run's count is
     Binomial(n_run, p_run) and the reference's Binomial(n_reference, p_reference), independent: over every
-    total t (Fisher conditions on it), the counts whose conditional p-value is at most ``level``, weighted by
-    their probability. Outcomes beyond 1e-10 of either binomial's tail are left out (a loss of power of at most
-    4e-10), and counts beyond 14 standard deviations of each total's conditional law."""
-    from scipy import special, stats
+    total t (Fisher conditions on it), the counts whose conditional p-value is at most ``level``
+    (``_fisher_rejects``), weighted by their probability. Outcomes beyond 1e-10 of either binomial's tail are
+    left out (a loss of power of at most 4e-10)."""
+    from scipy import stats
 
     n, m = int(n_run), int(n_reference)
     a_lo, a_hi = (int(x) for x in stats.binom.ppf([1e-10, 1 - 1e-10], n, p_run))
     b_lo, b_hi = (int(x) for x in stats.binom.ppf([1e-10, 1 - 1e-10], m, p_reference))
-    totals = np.arange(a_lo + b_lo, a_hi + b_hi + 1)[:, None]
-    # Each total's conditional (hypergeometric) law within 14 of its standard deviations: the counts beyond
-    # hold less than 1e-40 of it, nothing to a p-value.
-    big, share = totals[-1, 0], n / (n + m)
-    spread = 14 * np.sqrt(max(big, 1) * share * (1 - share)) + 10
-    first = min(a_lo, int(totals[0, 0] * share - spread))  # and every count the run's law can take
-    a = np.arange(max(0, first), min(n, max(a_hi, int(big * share + spread))) + 1)[None, :]
-    valid = (a >= totals - m) & (a <= totals)
+    pa = stats.binom.pmf(np.arange(a_lo, a_hi + 1), n, p_run)
+    pb = stats.binom.pmf(np.arange(b_lo, b_hi + 1), m, p_reference)
+    power = 0.0
+    for total in range(a_lo + b_lo, a_hi + b_hi + 1):
+        a = np.arange(max(a_lo, total - b_hi), min(a_hi, total - b_lo) + 1)
+        first, rejected = _fisher_rejects(n, m, float(level), total)
+        inside = (a >= first) & (a < first + rejected.size)
+        # a count beyond the total's band is further than 14 standard deviations from its conditional mean:
+        # its p-value is below 1e-40, so the test rejects it
+        reject = np.where(inside, rejected[np.clip(a - first, 0, rejected.size - 1)], True)
+        power += float((pa[a - a_lo] * pb[total - a - b_lo])[reject].sum())
+    return power
+
+
+@functools.lru_cache(maxsize=None)
+def _fisher_rejects(n: int, m: int, level: float, total: int) -> tuple[int, np.ndarray]:
+    """For one total of the two counts: the first run count of its band and, count by count from there,
+    whether Fisher's two-sided test at ``level`` rejects. The band is the total's conditional (hypergeometric)
+    law within 14 of its binomial standard deviations, and 10 counts more: the counts beyond hold less than
+    1e-40 of it, nothing to a p-value. Cached, since a search for a detectable shift asks for the same totals
+    at every step."""
+    from scipy import special
+
+    share = n / (n + m)
+    spread = 14 * np.sqrt(max(total, 1) * share * (1 - share)) + 10
+    a = np.arange(max(0, total - m, int(total * share - spread)), min(n, total, int(total * share + spread)) + 1)
     lc = lambda k, j: special.gammaln(k + 1) - special.gammaln(j + 1) - special.gammaln(k - j + 1)  # noqa: E731
-    b = np.where(valid, totals - a, 0)
-    log_pmf = np.where(valid, lc(n, a) + lc(m, b) - lc(n + m, totals), -np.inf)
-    pmf = np.exp(log_pmf)
-    order = np.sort(pmf, axis=1)
-    cumulative = np.cumsum(order, axis=1)
-    reject = np.zeros_like(valid)
-    for i in range(len(totals)):  # two-sided p of each count: the mass of the counts no more likely than it
-        p = cumulative[i][np.searchsorted(order[i], pmf[i] * (1 + 1e-7), side="right") - 1]
-        reject[i] = valid[i] & (p <= level)
-    weight = np.where(reject & (a >= a_lo) & (a <= a_hi) & (b >= b_lo) & (b <= b_hi),
-                      stats.binom.pmf(a, n, p_run) * stats.binom.pmf(b, m, p_reference), 0.0)
-    return float(weight.sum())
+    pmf = np.exp(lc(n, a) + lc(m, total - a) - lc(n + m, total))
+    order = np.sort(pmf)
+    cumulative = np.cumsum(order)
+    # two-sided p of each count: the mass of the counts no more likely than it
+    p = cumulative[np.searchsorted(order, pmf * (1 + 1e-7), side="right") - 1]
+    return int(a[0]), p <= level
 
 
 def detectable_difference(rate: float, n_run: int, n_reference: int, level: float, power: float = POWER) -> float:
