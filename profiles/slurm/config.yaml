@@ -25,6 +25,7 @@ set-threads:
   train: 1
   calibrate: 1
   evaluate: 1
+  evaluate_rollout: 1
   evaluate_nominal: 1
   evaluate_selection: 1
   certify: 1
@@ -36,6 +37,9 @@ set-resources:
     runtime: 15
     mem_mb: 3000
   evaluate:
+    runtime: 20
+    mem_mb: 2000
+  evaluate_rollout:
     runtime: 20
     mem_mb: 2000
   evaluate_selection:

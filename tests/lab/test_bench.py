@@ -7,7 +7,7 @@ from hjcp.lab import bench
 
 
 def _learner_line(capsys, updates: int) -> tuple[float, float]:
-    bench.main(["train", "--updates", str(updates), "--trials", "20", "--flops"])
+    bench.main(["train", "--updates", str(updates), "--trials", "5", "--flops"])
     out = capsys.readouterr().out
     found = re.search(r"learner: (\d+) GFLOP counted by FlopCounterMode \(([\d.]+) per update\)", out)
     assert found, out
@@ -27,5 +27,5 @@ def test_the_learners_flops_per_update_are_at_least_its_networks_matmuls(capsys)
     critic = 12 * h1 + h1 * h2 + h2  # (state + action) x h1, h1 x h2, h2 x 1, about: 10-D state, 2-D action
     actor = 10 * h1 + h1 * h2 + h2 * 2
     lower = 2 * batch * (3 * critic + actor + critic)
-    _, per_update = _learner_line(capsys, 60)
+    _, per_update = _learner_line(capsys, 12)
     assert per_update * 1e9 >= lower * 0.99

@@ -66,11 +66,13 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
         for ext in ("pdf", "png"):
             assert (r / "figures" / f"{fig}.{ext}").stat().st_size > 1000
     audit = pd.read_csv(r / "coverage/summary.csv")
-    # Every member in the paper's mode and in closed_loop_tested, and the full ensemble in each of the four modes
-    # and two strategies, at every alpha of the smoke config.
+    # Every member in the paper's mode and the full ensemble in each of the three modes from scores and two
+    # strategies, at every alpha of the smoke config; closed_loop_tested (members and the ensemble) at tables.alpha
+    # only, the one alpha at which `all` runs it (evaluation.rollout_every_alpha: false)
     n = len(SMOKE_SEEDS)
     modes = {"per_member", "bonferroni", "joint", "closed_loop_tested"}
-    assert len(audit) == len(SMOKE_ALPHAS) * (2 * n + 4 * 2) and set(audit["mode"]) == modes
+    assert set(audit["mode"]) == modes and len(audit) == len(SMOKE_ALPHAS) * (n + 3 * 2) + (n + 2)
+    assert set(audit[audit["mode"] == "closed_loop_tested"].alpha) == {0.06}
     subsets = pd.read_csv(r / "tables/subsets.csv")
     n_subsets = 2 ** n - n - 1  # every subset of two or more members
     assert len(subsets) == n_subsets * 3 * 2 and subsets.subset.nunique() == n_subsets  # every mode and strategy
@@ -81,13 +83,13 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
     assert len(primary) == 8 and primary.configuration.nunique() == 8
     assert (primary.trials <= 200).all() and set(primary.verdict) <= {"shown non-inferior", "not shown non-inferior"}
     # the deployment target: every member and the ensemble in each rollout mode beside the modes of `all`; its own
-    # audit covers the mode that `all` lacks, closed_loop
+    # audit covers both rollout modes at every alpha: closed_loop, which `all` lacks, and closed_loop_tested
     deployment = pd.read_csv(r / "tables/deployment.csv")
     rollout = ["closed_loop", "closed_loop_tested"]
     assert set(deployment["mode"]) == {"per_member", "bonferroni", "joint", *rollout}
     assert len(deployment[deployment["mode"].isin(rollout)]) == 2 * (n + 2)
     audit = pd.read_csv(r / "coverage/deployment/summary.csv")
-    assert len(audit) == len(SMOKE_ALPHAS) * (n + 2) and set(audit["mode"]) == {"closed_loop"}
+    assert len(audit) == len(SMOKE_ALPHAS) * 2 * (n + 2) and set(audit["mode"]) == set(rollout)
     draws = pd.read_csv(r / "draws/draws.csv")
     smoke = yaml.safe_load(SMOKE.read_text())
     assert draws.subset.nunique() == smoke["draws"]["count"]
@@ -256,12 +258,13 @@ def test_slurm_profile_dry_run_bundles_cells_and_keeps_trivial_rules_local(fresh
     assert "Congratulations" in lint.stdout + lint.stderr
 
 
-def test_every_rule_the_slurm_profile_names_exists(fresh):
+def test_every_rule_the_slurm_profile_names_exists():
+    """Against the registry, which tests/pipeline/test_plan.py holds equal to the Snakefile's rules."""
+    from hjcp.pipeline.rules import RULES
+
     profile = yaml.safe_load((ROOT / "profiles/slurm/config.yaml").read_text())
     named = set(profile["groups"]) | set(profile["set-threads"]) | set(profile["set-resources"])
-    listing = snakemake("--list-rules", cwd=fresh).stdout.splitlines()
-    rules = {line.split()[0] for line in listing if line and not line[0].isspace()}  # "name (docstring)"
-    assert named - rules == set()
+    assert named and named - set(RULES) == set()
 
 
 @pytest.fixture(scope="module")
