@@ -42,6 +42,9 @@ set-resources:
   evaluate_rollout:
     runtime: 20
     mem_mb: 2000
+  closed_loop_quantiles:
+    runtime: 20
+    mem_mb: 2000
   evaluate_selection:
     runtime: 10
     mem_mb: 2000

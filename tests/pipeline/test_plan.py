@@ -254,6 +254,14 @@ def test_all_runs_the_rollout_modes_at_the_tables_and_certificates_alpha_and_dep
     assert producer(plan, L.cell(tested, "0.1")) == ("evaluate_rollout", (("controller", tested),))
     assert producer(plan, L.owner_quantile(tested, "0.2"))[0] == "closed_loop_quantiles_grid"
     assert producer(plan, L.cell("member2", "0.2"))[0] == "evaluate"
+    # closed_loop_tested left out of deployment.modes still runs at the grid's other alphas there
+    unlisted = Plan(workflow_config(overrides={"deployment": {"modes": ["closed_loop"]}}))
+    assert unlisted.deploy_modes == ["closed_loop", "closed_loop_tested"]
+    # a deployment target with no mode of its own is the deployment table of `all`'s modes, with no audit
+    bare = Plan(workflow_config(overrides={"evaluation": {"rollout_every_alpha": True},
+                                           "deployment": {"modes": ["closed_loop_tested"]}}))
+    assert bare.deploy_modes == [] and "deployment_audit" not in counts(bare.jobs("deployment"))
+    assert bare.inputs("deployment_table")["coverage"] == [bare.layout.coverage_summary("csv")]
     every = Plan(workflow_config(overrides={"evaluation": {"rollout_every_alpha": True}}))
     assert every.rollout_alphas == every.alphas and every.grid_alphas == []
     assert every.deploy_modes == ["closed_loop"]  # closed_loop_tested is all `all`'s

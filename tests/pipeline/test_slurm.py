@@ -27,7 +27,8 @@ pytestmark = pytest.mark.slow
 SCRIPT = ROOT / "scripts" / "slurm-local.sh"
 # No accounting database on the local cluster: job states come from squeue, and no account is given.
 SLURM_ARGS = ["--profile", "profiles/slurm", "--slurm-status-command", "squeue", "--slurm-no-account",
-              "--slurm-init-seconds-before-status-checks", "5", "--latency-wait", "5"]
+              "--slurm-init-seconds-before-status-checks", "1", "--seconds-between-status-checks", "1",
+              "--latency-wait", "5"]
 
 
 @pytest.fixture(scope="module")

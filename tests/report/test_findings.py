@@ -153,7 +153,7 @@ def test_guarantees_hold_at_their_confidence_and_a_risk_search_that_found_nothin
     assert F.certificate_sentence("member 1", 0.99031, 5000, 0.05) == (
         "member 1: P(safe) >= 0.9903 holds with confidence 0.95 (Theorem 1 on 5,000 fresh trials).")
     assert F.risk_sentence("members", None, 0.02, 0.05, None, None, 5000) == (
-        "members: no alpha of the grid passed Learn then Test at epsilon = 0.02.")
+        "members: no alpha it was tested at passed Learn then Test at epsilon = 0.02.")
     assert F.risk_sentence("member 1", 0.1, 0.02, 0.05, 0.011, 0.9852, 5000) == (
         "member 1: alpha = 0.1, where trial violation <= 0.02 holds with confidence 0.95; on 5,000 fresh trials, "
         "violation 0.0110 and P(safe) >= 0.9852 (Theorem 1, the same confidence).")

@@ -64,8 +64,9 @@ rule ensemble_quantiles:
 
 rule closed_loop_quantiles:
     """One member's or the full ensemble's quantiles in a mode calibrated by rollouts of the deployed filter
-    (hjcp.safety.closed_loop), at the alphas at which `all` runs it (evaluation.rollout_every_alpha): one job,
-    so that torch and the members load once."""
+    (hjcp.safety.closed_loop), at Plan.rollout_alphas (tables.alpha and certify.alpha, or every alpha with
+    evaluation.rollout_every_alpha; closed_loop_quantiles_grid has the rest): one job, so that torch and the
+    members load once."""
     input:
         unpack(inputs("closed_loop_quantiles")),
     output:

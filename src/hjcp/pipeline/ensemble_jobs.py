@@ -65,8 +65,9 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     def modes_at(alpha):
         found = [m for m in modes if not MODES[m].closed_loop or at_every_alpha is None or alpha in at_every_alpha]
         if not found and not paper_rows:
+            where = "every alpha" if at_every_alpha is None else f"alphas {sorted(at_every_alpha)} only"
             raise ValueError(f"the coverage audit has no policy at alpha {alpha:g}: its modes {modes} are audited "
-                             f"at alphas {sorted(at_every_alpha)} only")
+                             f"at {where}")
         return found
 
     missing = {a: sorted(set(audit_policies(seeds, strategies, modes_at(a), paper_rows)) - set(deployed[a]))

@@ -72,9 +72,11 @@ class Plan:
                                [a for a in self.alphas if a in (self.table_alpha, self.cert_alpha)])
         self.grid_alphas = [a for a in self.alphas if a not in self.rollout_alphas]
         # The deployment target's modes: rollout modes, for every member and the full ensemble, at every alpha:
-        # those that `all` lacks, and those that `all` runs at rollout_alphas only.
-        self.deploy_modes = [m for m in in_mode_order(c["deployment"]["modes"])
-                             if m not in self.eval_modes or self.grid_alphas]
+        # those of deployment.modes that `all` lacks, and every one of evaluation.modes that `all` runs at
+        # rollout_alphas only (whether deployment.modes names it or not, so that no alpha of the grid goes unrun).
+        rollout_in_all = [m for m in self.eval_modes if MODES[m].closed_loop] if self.grid_alphas else []
+        self.deploy_modes = in_mode_order({*(m for m in c["deployment"]["modes"] if m not in self.eval_modes),
+                                           *rollout_in_all})
         # Each ensemble configuration (a strategy in a mode), mode by mode: its key as tables name it, and the full
         # ensemble under it (Table 1, Fig. 3a).
         self.configurations = ensemble_configurations(c)

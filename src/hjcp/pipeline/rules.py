@@ -277,8 +277,11 @@ RULES = {
     "deployment_table": Rule(
         lambda p: {"table": _deployment_table(p)},
         lambda p: {"cells": _deployment_cells(p),
-                   "coverage": [p.layout.coverage_summary("csv"), p.layout.deployment_summary("csv")]}),
-    "deployment": Rule(None, lambda p: {"outputs": _deployment_table(p) + _deployment_summary(p)}),
+                   "coverage": [p.layout.coverage_summary("csv")]
+                   + ([p.layout.deployment_summary("csv")] if p.deploy_modes else [])}),
+    # Without a mode of its own (deploy_modes empty) the target is the deployment table of `all`'s modes alone.
+    "deployment": Rule(None, lambda p: {"outputs": _deployment_table(p) + (_deployment_summary(p) if p.deploy_modes
+                                                                          else [])}),
     "draw_cells": Rule(
         lambda p, index: {"cells": p.layout.draw_job(index)},
         lambda p, index: {"members": _member_inputs(p, p.draw_job_seeds(index)),

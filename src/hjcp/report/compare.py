@@ -84,6 +84,8 @@ def fisher_power(p_run: float, p_reference: float, n_run: int, n_reference: int,
     from scipy import stats
 
     n, m = int(n_run), int(n_reference)
+    if not level >= 1e-30:  # the counts beyond a total's band are taken as rejected: right above 1e-40 only
+        raise ValueError(f"fisher_power: level must be at least 1e-30, got {level!r}")
     a_lo, a_hi = (int(x) for x in stats.binom.ppf([1e-10, 1 - 1e-10], n, p_run))
     b_lo, b_hi = (int(x) for x in stats.binom.ppf([1e-10, 1 - 1e-10], m, p_reference))
     pa = stats.binom.pmf(np.arange(a_lo, a_hi + 1), n, p_run)

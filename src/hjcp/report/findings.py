@@ -91,7 +91,7 @@ def risk_sentence(policy: str, alpha: float | None, epsilon: float, delta: float
                   certified: float | None, trials: int | None) -> str:
     """Learn then Test's chosen alpha: its exact fixed-sequence test controls the trial violation."""
     if alpha is None or not np.isfinite(alpha):
-        return f"{policy}: no alpha of the grid passed Learn then Test at epsilon = {epsilon:g}."
+        return f"{policy}: no alpha it was tested at passed Learn then Test at epsilon = {epsilon:g}."
     out = f"{policy}: alpha = {alpha:g}, where trial violation <= {epsilon:g} holds with confidence {1 - delta:g}"
     if fresh_violation is not None and np.isfinite(fresh_violation):
         out += f"; on {trials:,} fresh trials, violation {fresh_violation:.4f}"
@@ -288,7 +288,7 @@ def risk_section(r: pd.DataFrame) -> Section:
             None if alpha is None else float(row.certified_safe), int(row.fresh_trials)))
     if len(none) > 1:
         names = [_controller_label(row.policy) if row.policy != "members" else "members" for row in none]
-        s.sentences.append(f"{_join(names)}: no alpha of the grid passed Learn then Test at epsilon = "
+        s.sentences.append(f"{_join(names)}: no alpha each was tested at passed Learn then Test at epsilon = "
                            f"{float(none[0].epsilon):g}.")
     return s
 

@@ -253,7 +253,7 @@ def risk_markdown(t: pd.DataFrame) -> str:
     lines = [f"Risk-controlled alpha: Learn then Test for a trial violation <= epsilon = {first.epsilon:g} with "
              f"confidence 1 - delta = {1 - first.delta:g} (fixed-sequence exact binomial tests from the smallest "
              f"alpha up, {int(first.selection_trials)} selection trials), then Phase 2 on "
-             f"{int(first.fresh_trials)} fresh trials. '-': no alpha of the grid passed.", "",
+             f"{int(first.fresh_trials)} fresh trials. '-': no alpha it was tested at passed.", "",
              "| policy | mode | alpha | selection violation | fresh violation | fresh success | certified P(safe) >= |",
              "|---|---|---|---|---|---|---|"]
     for r in t.itertuples():

@@ -160,13 +160,13 @@ properties:
       max_trials: {description: "the stream's size at most (the power reached there is reported when it falls short)", type: integer, minimum: 1, default: 40000}
       seed: {description: seed of the primary stream of initial states, type: integer, minimum: 0, default: 0}
   deployment:
-    description: "calibration by rollouts of the deployed filter (hjcp.safety.closed_loop): the settings of every such mode, and the deployment target (snakemake deployment), which adds its modes that evaluation.modes lacks, for every member and the full ensemble, with their coverage audit and the deployment table"
+    description: "calibration by rollouts of the deployed filter (hjcp.safety.closed_loop): the settings of every such mode, and the deployment target (snakemake deployment), which runs every member and the full ensemble at every alpha in its modes that evaluation.modes lacks and in the rollout modes of evaluation.modes that all runs at fewer alphas (evaluation.rollout_every_alpha), with their coverage audit and the deployment table"
     type: object
     additionalProperties: false
     default: {}
     properties:
       modes:
-        description: "the deployment target's modes calibrated by rollouts (hjcp.safety.modes.MODES entries with closed_loop), each at every alpha; those also in evaluation.modes run in all too, at the alphas that evaluation.rollout_every_alpha gives"
+        description: "modes calibrated by rollouts (hjcp.safety.modes.MODES entries with closed_loop) that the deployment target runs at every alpha; a rollout mode of evaluation.modes runs in all (at the alphas that evaluation.rollout_every_alpha gives) and, where all leaves alphas out, here at every alpha whether listed or not"
         type: array
         items: {type: string}
         uniqueItems: true
@@ -208,9 +208,10 @@ properties:
         description: >-
           calibration modes in hjcp.safety.modes.MODES, which checks them (a new mode is one entry there).
           per_member (the paper's) is evaluated for every subset at every alpha; each other mode for the full
-          ensemble at every alpha and, if it is computed from scores alone, for every subset at tables.alpha;
-          a mode that also calibrates one member (closed_loop_tested, calibrated by rollouts of the deployed
-          filter with the deployment section's settings) for every member at every alpha
+          ensemble and, if it is computed from scores alone, for every subset at tables.alpha; a mode that also
+          calibrates one member (closed_loop_tested, calibrated by rollouts of the deployed filter with the
+          deployment section's settings) for every member too. A mode computed from scores runs at every alpha,
+          one calibrated by rollouts at the alphas of evaluation.rollout_every_alpha
         type: array
         items: {type: string}
         minItems: 1
