@@ -45,6 +45,12 @@ set-resources:
   closed_loop_quantiles:
     runtime: 20
     mem_mb: 2000
+  closed_loop_quantiles_grid:
+    runtime: 30
+    mem_mb: 2000
+  evaluate_rollout_grid:
+    runtime: 20
+    mem_mb: 2000
   evaluate_selection:
     runtime: 10
     mem_mb: 2000
