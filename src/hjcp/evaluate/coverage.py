@@ -289,12 +289,13 @@ def audit_policies(seeds, strategies, modes, paper_rows: bool = True) -> list[st
     from hjcp.safety.modes import MODES, PAPER_MODE
     from hjcp.evaluate.names import ControllerSpec
 
+    modes = list(MODES if modes is None else modes)
     names = [ControllerSpec("member", (int(s),)).name for s in seeds] if paper_rows else []
-    names += [ControllerSpec("member", (int(s),), mode=m).name for m in (MODES if modes is None else modes)
+    names += [ControllerSpec("member", (int(s),), mode=m).name for m in modes
               if m != PAPER_MODE and MODES[m].for_members for s in seeds]
     if len(seeds) > 1:
         names += [ControllerSpec("ensemble", tuple(int(s) for s in seeds), st, m).name
-                  for m in (MODES if modes is None else modes) for st in strategies]
+                  for m in modes for st in strategies]
     return names
 
 

@@ -87,7 +87,7 @@ def config_problems(config: dict) -> list[str]:
     (``training_recipe``), the tables' and certificate's alphas, and seeds that
     subsets and policies name but ``seeds`` lacks.
     """
-    from hjcp.safety.modes import MODES, config_problems as mode_problems
+    from hjcp.safety.modes import MODES, config_problems as mode_problems, rollout_modes
     from hjcp.core.layout import alpha_label
     from hjcp.evaluate.names import parse_controller, parse_subset
     from hjcp.safety.strategies import config_problems as strategy_problems
@@ -109,7 +109,7 @@ def config_problems(config: dict) -> list[str]:
             problems.append(f"{name}.alpha = {alpha} is not in alphas {alphas}")
     deployment = config.get("deployment") or {}
     problems += [f"deployment.modes: {name!r} is {'no' if name not in MODES else 'not a'} mode calibrated by rollouts; "
-                 f"those are {[m for m in MODES if MODES[m].closed_loop]}"
+                 f"those are {rollout_modes(MODES)}"
                  for name in deployment.get("modes", []) if name not in MODES or not MODES[name].closed_loop]
     problems += primary_problems(config, problems)
     draws = config.get("draws") or {}

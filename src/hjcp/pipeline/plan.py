@@ -25,7 +25,8 @@ from hjcp.evaluate.subsets import subset_jobs, subsets_of_job
 from hjcp.pipeline.rules import FIGURE_EXTS, RULES, SUMMARY_EXTS, TABLE_EXTS, TARGETS, member_figure, producer
 from hjcp.report import figures as figure_registry
 from hjcp.safety import strategies as strategy_registry
-from hjcp.safety.modes import MODES, PAPER_MODE, member_modes, ordered as in_mode_order, score_modes
+from hjcp.safety.modes import (MODES, PAPER_MODE, member_modes, ordered as in_mode_order, rollout_modes,
+                               score_modes)
 from hjcp.systems import KNOWN_ANSWER_SYSTEMS, SCENE_FIGURE_SYSTEMS
 
 
@@ -74,7 +75,7 @@ class Plan:
         # The deployment target's modes: rollout modes, for every member and the full ensemble, at every alpha:
         # those of deployment.modes that `all` lacks, and every one of evaluation.modes that `all` runs at
         # rollout_alphas only (whether deployment.modes names it or not, so that no alpha of the grid goes unrun).
-        rollout_in_all = [m for m in self.eval_modes if MODES[m].closed_loop] if self.grid_alphas else []
+        rollout_in_all = rollout_modes(self.eval_modes) if self.grid_alphas else []
         self.deploy_modes = in_mode_order({*(m for m in c["deployment"]["modes"] if m not in self.eval_modes),
                                            *rollout_in_all})
         # Each ensemble configuration (a strategy in a mode), mode by mode: its key as tables name it, and the full
@@ -148,7 +149,7 @@ class Plan:
     def rollout_owners(self, modes) -> list[str]:
         """Every member and the full ensemble in each of ``modes`` calibrated by rollouts, as their quantile
         files name them (``member3_closed_loop``, ``ensemble1-5_closed_loop``)."""
-        modes = [m for m in modes if MODES[m].closed_loop]
+        modes = rollout_modes(modes)
         owners = [owner_name("member", (s,), m) for m in modes if MODES[m].for_members for s in self.seeds]
         return owners + ([owner_name("ensemble", self.seeds, m) for m in modes] if len(self.seeds) > 1 else [])
 

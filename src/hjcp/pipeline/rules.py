@@ -17,7 +17,7 @@ from hjcp.evaluate.names import (CONTROLLER_PATTERN, SUBSET_PATTERN, controller_
                                  owner_name,
                                  parse_controller, parse_owner, parse_subset, subset_label)
 from hjcp.report import figures as figure_registry
-from hjcp.safety.modes import MODES, PAPER_MODE, score_modes
+from hjcp.safety.modes import MODES, PAPER_MODE, rollout_modes, score_modes
 
 FIGURE_EXTS = ("pdf", "png")
 SUMMARY_EXTS = ("csv", "md")
@@ -324,7 +324,7 @@ WILDCARD_PATTERNS = {"seed": FIELD_PATTERNS["seed"], "alpha": FIELD_PATTERNS["al
 def rule_patterns(rule: str) -> dict[str, str]:
     """The wildcard constraints of one rule beyond ``WILDCARD_PATTERNS``."""
     score = "|".join(m for m in score_modes(MODES) if m != PAPER_MODE) or "(?!)"
-    rollout = "|".join(m for m in MODES if MODES[m].closed_loop) or "(?!)"
+    rollout = "|".join(rollout_modes(MODES)) or "(?!)"
     owner = {"owner": rf"member\d+|ensemble{SUBSET_PATTERN}", "mode": rollout}
     return {"ensemble_quantiles": {"subset": SUBSET_PATTERN, "mode": score},
             "closed_loop_quantiles": owner, "closed_loop_quantiles_grid": owner,
@@ -355,9 +355,16 @@ _BY_KIND = {"member": "train", "training_log": "train", "calibration": "calibrat
             "findings": "findings", "comparison": "compare_reference"}
 # The wildcards of each rule that has any, as its outputs name them.
 _WILDCARDS = {"train": ("seed",), "calibrate": ("seed",), "quantile": ("seed", "alpha"), "quantiles": ("seed",),
-              "evaluate": ("controller",), "evaluate_rollout": ("controller",), "evaluate_rollout_grid": ("controller",), "evaluate_selection": ("controller", "alpha"),
+              "evaluate": ("controller",), "evaluate_rollout": ("controller",),
+              "evaluate_rollout_grid": ("controller",), "evaluate_selection": ("controller", "alpha"),
               "certify": ("controller", "alpha"), "joint_residuals": ("subset",), "evaluate_primary": ("controller",),
               "subset_cells": ("size", "last"), "draw_cells": ("index",)}
+
+
+def _part(plan, alpha) -> str:
+    """Which rule of a mode calibrated by rollouts writes its files at ``alpha``: ``""`` for `all`'s alphas
+    (Plan.rollout_alphas), ``"_grid"`` for the rest of the grid."""
+    return "" if field_text(alpha) in plan.rollout_alphas else "_grid"
 
 
 def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:
@@ -370,8 +377,7 @@ def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:
             if mode != PAPER_MODE and owner.endswith(f"_{mode}"):
                 who = owner[: -len(mode) - 1]
                 if MODES[mode].closed_loop:
-                    grid = "_grid" if alpha not in plan.rollout_alphas else ""
-                    return f"closed_loop_quantiles{grid}", (("mode", mode), ("owner", who))
+                    return f"closed_loop_quantiles{_part(plan, alpha)}", (("mode", mode), ("owner", who))
                 subset = subset_label(parse_owner(who)[1])
                 return "ensemble_quantiles", (("alpha", alpha), ("mode", mode), ("subset", subset))
         raise ValueError(f"{path}: no calibration mode writes the quantiles of {owner!r}")
@@ -387,5 +393,5 @@ def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:
         return _TABLE_RULES[fields["name"]], ()
     rule = _BY_KIND[kind]
     if rule == "evaluate" and MODES[parse_controller(fields["controller"]).mode].closed_loop:
-        rule = "evaluate_rollout" + ("_grid" if field_text(fields["alpha"]) not in plan.rollout_alphas else "")
+        rule = f"evaluate_rollout{_part(plan, fields['alpha'])}"
     return rule, tuple(sorted((name, field_text(fields[name])) for name in _WILDCARDS.get(rule, ())))

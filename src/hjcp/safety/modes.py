@@ -202,6 +202,11 @@ def score_modes(names) -> list[str]:
     return [name for name in ordered(names) if not MODES[name].closed_loop]
 
 
+def rollout_modes(names) -> list[str]:
+    """Of ``names``, in the registry's order, the modes calibrated by rollouts of the deployed filter: the rest."""
+    return [name for name in ordered(names) if MODES[name].closed_loop]
+
+
 def member_modes(names) -> list[str]:
     """Of ``names``, the modes other than the paper's that also calibrate a single member."""
     return [name for name in ordered(names) if MODES[name].for_members and name != PAPER_MODE]
