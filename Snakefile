@@ -41,6 +41,7 @@ include: "workflow/rules/primary.smk"
 include: "workflow/rules/findings.smk"
 include: "workflow/rules/deployment.smk"
 include: "workflow/rules/draws.smk"
+include: "workflow/rules/adaptive.smk"
 include: "workflow/rules/page.smk"
 
 
@@ -67,6 +68,8 @@ localrules:
     deployment,
     draws_table,
     draws,
+    adaptive_table,
+    adaptive,
     findings,
     compare_reference,
     results_page,

@@ -124,6 +124,19 @@ deployment:
   final_trials: 2000
   delta: 0.05
 
+# `snakemake -c2 adaptive` (not part of `all`): the adaptive mode (hjcp.safety.adaptive), whose threshold starts
+# at the open-loop quantile and moves after each batch of trials by the bound's errors observed at release states,
+# beside the fixed modes on the same trials at tables.alpha, at the training distribution and under each shift.
+adaptive:
+  step: 0.1             # per release state, in units of the scores' scale: q += step * scale * (errors - alpha * states)
+  batch: 50             # trials per batch; a batch's errors move the next batch's threshold
+  trials: 5000          # per sequence, a multiple of batch
+  seed: 0
+  shifts:                 # per system, as recipes: a system without an entry runs the training distribution only
+    highway:
+      hard_start: {initial: hard_reset}      # trials start in the system's hardest encounter
+      lateral: {env: {oncoming: lateral}}    # the paper's prose: the lateral vehicle is the oncoming one
+
 # `snakemake -c2 draws` (not part of `all`): 30 random five-member ensembles from a pool of ten members, each
 # in every mode and strategy against its own best member (hjcp.evaluate.draws).
 draws:

@@ -202,7 +202,7 @@ def _prepare_smoke(work: Path) -> None:
 # the smoke run and the unit tests come first and it takes the cores they leave.
 KNOWN_ANSWER = ("configs/double_integrator.yaml", "tests/known_answer_members.yaml")
 RUNS = {
-    "smoke": WorkflowRun("smoke", ["-c2", "all", "deployment", "draws", "--configfile", "smoke.yaml"],
+    "smoke": WorkflowRun("smoke", ["-c2", "all", "deployment", "draws", "adaptive", "--configfile", "smoke.yaml"],
                          {"smoke_run", "smoke_report", "trigger_run"}, _prepare_smoke, record_streams=True),
     "known answer": WorkflowRun("known_answer", ["-c2", "known_answer", "--configfile",
                                                  *(str(ROOT / path) for path in KNOWN_ANSWER)],
@@ -212,7 +212,7 @@ RUNS = {
 
 @pytest.fixture(scope="session")
 def smoke_run():
-    """A real run of the whole DAG on the smoke config (`all` and the `deployment` and `draws` targets), in a
+    """A real run of the whole DAG on the smoke config (`all` and the `deployment`, `draws` and `adaptive` targets), in a
     fresh copy of the workflow, beside some of a full run's files (shared by test modules)."""
     return RUNS["smoke"].wait()
 

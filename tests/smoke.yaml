@@ -41,6 +41,9 @@ draws:
   size: 2
   count: 2
   per_job: 1
+adaptive:
+  trials: 40
+  batch: 10
 primary:
   step: 50
   max_trials: 200

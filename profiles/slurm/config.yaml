@@ -29,6 +29,7 @@ set-threads:
   evaluate_nominal: 1
   evaluate_selection: 1
   certify: 1
+  adaptive_run: 1
 set-resources:
   train:
     runtime: 30
@@ -78,3 +79,7 @@ set-resources:
   known_answer:
     runtime: 10
     mem_mb: 2000
+  # The adaptive target: one job per distribution, about 2.5 minutes each at 5,000 trials on a 2-core EPYC
+  adaptive_run:
+    runtime: 30
+    mem_mb: 3000

@@ -129,6 +129,17 @@ BAD_CONFIGS = [
     ({"train": {"select_by": "success"}}, ["train.select_by: now train.validation.rule"]),
     ({"train": {"validation": {"rule": "success"}}}, ["validation.alphas applies to the curve rule only"]),
     ({"train": {"validation": {"every": 0}}}, ["validation", "every", "minimum"]),
+    ({"evaluation": {"modes": ["per_member", "adaptive"]}},
+     ["evaluation.modes", "'adaptive' has no fixed quantile", "snakemake -c2 adaptive"]),
+    ({"draws": {"modes": ["per_member", "adaptive"]}}, ["draws.modes", "'adaptive' has no fixed quantile"]),
+    ({"deployment": {"modes": ["adaptive"]}}, ["deployment.modes", "'adaptive' is not a mode calibrated by rollouts"]),
+    ({"adaptive": {"trials": 130}}, ["adaptive.trials = 130 is not a multiple of adaptive.batch = 50"]),
+    ({"adaptive": {"step": -1}}, ["step", "minimum"]),
+    ({"adaptive": {"shifts": {"highway": {"sideways": {"env": {"oncoming": "rear"}}}}}},
+     ["adaptive.shifts.highway.sideways", "oncoming", "'rear'"]),
+    ({"adaptive": {"shifts": {"highway": {"none": {}}}}}, ["adaptive.shifts.highway.none", "training distribution"]),
+    ({"adaptive": {"shifts": {"pendulum": {}}}}, ["adaptive.shifts", "['pendulum'] are no systems"]),
+    ({"adaptive": {"shifts": {"highway": {"far": {"initial": "moon"}}}}}, ["initial", "enum"]),
 ]
 
 

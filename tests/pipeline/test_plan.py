@@ -12,13 +12,13 @@ import yaml
 from conftest import ROOT, workflow_config
 from hjcp.core.layout import TEMPLATES, Layout, parse_path
 from hjcp.core.schema import ConfigError
-from hjcp.evaluate.names import ControllerSpec, controller_name, parse_controller, parse_subset
+from hjcp.evaluate.names import ControllerSpec, controller_name, owner_name, parse_controller, parse_subset
 from hjcp.pipeline.plan import Plan
 from hjcp.pipeline.rules import RULES, producer
 
 CONFIGS = {"default": (), "smoke": ("tests/smoke.yaml",), "double integrator": ("configs/double_integrator.yaml",),
            "ten seeds": ("configs/double_integrator.yaml", "configs/double_integrator_ten_seeds.yaml")}
-TARGETS = ("all", "deployment", "draws")
+TARGETS = ("all", "deployment", "draws", "adaptive")
 
 
 @pytest.fixture(scope="module", params=list(CONFIGS))
@@ -177,6 +177,31 @@ def test_the_deployment_and_draws_targets_plan_their_own_jobs():
     assert draws["draw_cells"] == 6 and plan.draw_jobs[0] == plan.draws[:5]  # 30 draws, 5 a job, in order
     assert len(set(plan.draws)) == 30 and all(len(d) == 5 for d in plan.draws)
     assert "deployment_audit" not in draws
+
+
+def test_the_adaptive_target_plans_one_sequence_per_distribution_against_the_fixed_modes():
+    plan = Plan(workflow_config())
+    jobs = counts(plan.jobs("adaptive"))
+    assert jobs["adaptive_run"] == 3 and jobs["adaptive_table"] == 1  # none, hard_start, lateral
+    assert plan.adaptive_shifts == ["none", "hard_start", "lateral"]
+    assert plan.adaptive_shift("lateral") == {"env": {"oncoming": "lateral"}} and plan.adaptive_shift("none") == {}
+    inputs = plan.inputs("adaptive_run", shift="lateral")
+    owners = [owner_name("member", (s,), "closed_loop_tested") for s in range(1, 6)]
+    assert inputs["tested"] == [plan.layout.owner_quantile(o, "0.06")
+                                for o in owners + [owner_name("ensemble", range(1, 6), "closed_loop_tested")]]
+    assert inputs["quantiles"] == [plan.layout.quantile(s, "0.06") for s in range(1, 6)]
+    assert inputs["joint"] == [plan.layout.joint_residuals("1-5")]
+    # it needs no evaluation cell, audit or table of `all`: only members, their calibration and the quantiles
+    assert set(jobs) == {"train", "calibrate", "quantile", "joint_residuals", "closed_loop_quantiles",
+                         "adaptive_run", "adaptive_table", "adaptive"}
+    assert "adaptive_run" not in counts(plan.jobs("all"))
+    with pytest.raises(ValueError, match="no distribution 'sideways'"):
+        plan.adaptive_shift("sideways")
+
+
+def test_a_system_without_shifts_runs_the_training_distribution_only():
+    plan = Plan(workflow_config("configs/double_integrator.yaml"))
+    assert plan.adaptive_shifts == ["none"] and counts(plan.jobs("adaptive"))["adaptive_run"] == 1
 
 
 def test_members_train_in_seed_order_before_anything_else():

@@ -43,7 +43,7 @@ def test_the_snakefile_plans_exactly_the_jobs_of_the_plan(fresh, name):
     tests/pipeline/test_plan.py holds), each with the same outputs and inputs, and the members first."""
     overlays = DRY_RUNS[name]
     plan = Plan(workflow_config(*overlays))
-    targets = ("all", "deployment", "draws")
+    targets = ("all", "deployment", "draws", "adaptive")
     planned = {(j.rule, tuple(sorted(j.outputs))): j.inputs for j in plan.jobs(*targets)}  # inputs in order
     args = [a for overlay in overlays for a in ("--configfile", str(ROOT / overlay))]
     found = dry_run(*targets, *args, cwd=fresh)
@@ -94,6 +94,11 @@ def test_smoke_run_writes_every_table_and_figure(smoke_run):
     smoke = yaml.safe_load(SMOKE.read_text())
     assert draws.subset.nunique() == smoke["draws"]["count"]
     assert (r / "tables/draws.md").stat().st_size > 0 and (r / "figures/draws.png").stat().st_size > 1000
+    # the adaptive target: each distribution, every member in three modes and the ensemble in four, same trials
+    adaptive = pd.read_csv(r / "tables/adaptive.csv")
+    assert list(dict.fromkeys(adaptive["shift"])) == ["none", "hard_start", "lateral"]
+    assert len(adaptive) == 3 * (3 * n + 4) and (adaptive.trials == smoke["adaptive"]["trials"]).all()
+    assert (r / "figures/adaptive.png").stat().st_size > 1000
     assert not list(r.rglob("*.tmp"))  # nothing half-written left behind
 
 

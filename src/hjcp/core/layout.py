@@ -46,6 +46,7 @@ TEMPLATES = {
     "subset_job": "subsets/size{size}_last{last}.csv",
     "draw_job": "draws/job{index}.csv",
     "draws": "draws/draws.csv",
+    "adaptive_trials": "adaptive/{shift}.csv",
     "primary_plan": "primary/plan.json",
     "primary_cell": "primary/cells/{controller}/alpha{alpha}.csv",
     "known_answer": "known_answer/summary.{ext}",
@@ -248,6 +249,9 @@ class Layout:
 
     def subset_job(self, size, last):
         return self.path("subset_job", size=size, last=last)
+
+    def adaptive_trials(self, shift: str):
+        return self.path("adaptive_trials", shift=shift)
 
     def draw_job(self, index):
         return self.path("draw_job", index=index)

@@ -232,7 +232,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
     """
     import torch
 
-    from hjcp.safety.modes import MODES, PAPER_MODE
+    from hjcp.safety.modes import MODES, PAPER_MODE, fixed_modes
     from hjcp.evaluate.names import ControllerSpec
 
     seeds = list(members)
@@ -257,7 +257,7 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
                         f"{name}_n": c.n if c is not None else 0})
         rows.append(out)
 
-    modes = list(MODES if modes is None else modes)
+    modes = fixed_modes() if modes is None else list(modes)
     for s in seeds if paper_rows else []:
         q = conformal_quantile(scores[s], alpha)
         row(ControllerSpec("member", (s,)), [q], fresh_coverage(fresh_scores[s], q), len(scores[s]))
@@ -286,10 +286,10 @@ def audit(env, members: dict, scores: dict, fresh_scores: dict, alpha: float, de
 
 def audit_policies(seeds, strategies, modes, paper_rows: bool = True) -> list[str]:
     """The workflow names of the controllers that ``audit`` reads (b) states of, in its order."""
-    from hjcp.safety.modes import MODES, PAPER_MODE
+    from hjcp.safety.modes import MODES, PAPER_MODE, fixed_modes
     from hjcp.evaluate.names import ControllerSpec
 
-    modes = list(MODES if modes is None else modes)
+    modes = fixed_modes() if modes is None else list(modes)
     names = [ControllerSpec("member", (int(s),)).name for s in seeds] if paper_rows else []
     names += [ControllerSpec("member", (int(s),), mode=m).name for m in modes
               if m != PAPER_MODE and MODES[m].for_members for s in seeds]

@@ -32,7 +32,7 @@ CONTROLLER_PATTERN = (rf"nominal|member\d+(?:_(?:{member_suffix_pattern()}))?"
 def controller_pattern(*, rollout: bool) -> str:
     """The controller names whose mode calibrates by rollouts (``rollout``; ``member3_closed_loop_tested``) or
     does not (pi_nom, the paper's mode, the modes computed from scores): a regex, as CONTROLLER_PATTERN."""
-    modes = [m for m in MODES if m != PAPER_MODE and MODES[m].closed_loop == rollout]
+    modes = [m for m in MODES if m != PAPER_MODE and MODES[m].closed_loop == rollout and not MODES[m].online]
     members = "|".join(m for m in modes if MODES[m].for_members) or "(?!)"
     ensembles = "|".join(modes) or "(?!)"
     ensemble = rf"ensemble{SUBSET_PATTERN}_(?:{strategy_pattern()})"

@@ -115,8 +115,11 @@ def config_problems(config: dict) -> list[str]:
     draws = config.get("draws") or {}
     problems += [f"draws.modes: unknown calibration mode {name!r}; known modes: {list(MODES)}"
                  for name in draws.get("modes", []) if name not in MODES]
+    problems += [f"draws.modes: {name!r} has no fixed quantile to evaluate in cells; it runs in its own target "
+                 "(snakemake -c2 adaptive)" for name in draws.get("modes", []) if name in MODES and MODES[name].online]
     if draws and int(draws.get("size", 5)) > len(draws.get("pool", [])):
         problems.append(f"draws.size = {draws['size']} is larger than the pool of {len(draws['pool'])} seeds")
+    problems += adaptive_problems(config)
     seeds = [int(s) for s in config["seeds"]]
     for label in config["evaluation"]["subsets"]:
         unknown = sorted(set(parse_subset(label)) - set(seeds))
@@ -132,4 +135,47 @@ def config_problems(config: dict) -> list[str]:
             continue
         if unknown:
             problems.append(f"certify.policies entry {policy!r} names seeds {unknown} that are not in seeds {seeds}")
+    return problems
+
+
+def adaptive_shifts(config: dict) -> dict:
+    """The adaptive target's distributions for the config's system: ``none`` (the training distribution), then
+    each shift of ``adaptive.shifts.<system>``, name -> its mapping."""
+    from hjcp.evaluate.adaptive import DEFAULT_SHIFT
+
+    system = config["env"].get("system", "highway")
+    shifts = ((config.get("adaptive") or {}).get("shifts") or {}).get(system) or {}
+    return {DEFAULT_SHIFT: {}, **{str(k): dict(v or {}) for k, v in shifts.items()}}
+
+
+def adaptive_problems(config: dict) -> list[str]:
+    """What in the adaptive section cannot run: trials that are no whole number of batches, shifts of no known
+    system, a shift named like the training distribution or unfit for a file name, and a shift the system
+    cannot take."""
+    import re
+
+    from hjcp.evaluate.adaptive import DEFAULT_SHIFT
+    from hjcp.systems import SYSTEM_HOOKS, SYSTEMS, check_options
+
+    section = config.get("adaptive") or {}
+    problems = []
+    trials, batch = int(section.get("trials", 5000)), int(section.get("batch", 50))
+    if trials % batch:
+        problems.append(f"adaptive.trials = {trials} is not a multiple of adaptive.batch = {batch}")
+    shifts = section.get("shifts") or {}
+    strangers = sorted(set(shifts) - set(SYSTEMS))
+    if strangers:
+        problems.append(f"adaptive.shifts: {strangers} are no systems; the systems are {sorted(SYSTEMS)}")
+    system = config["env"].get("system", "highway")
+    for name, shift in (shifts.get(system) or {}).items():
+        where = f"adaptive.shifts.{system}.{name}"
+        if not re.fullmatch(r"[a-z][a-z0-9_]*", str(name)) or name == DEFAULT_SHIFT:
+            problems.append(f"{where}: a shift's name is lower case letters, digits and _, and not "
+                            f"{DEFAULT_SHIFT!r} (the training distribution)")
+        try:
+            check_options({**config["env"], **(shift or {}).get("env", {})})
+        except ValueError as exc:
+            problems.append(f"{where}: {exc}")
+        if (shift or {}).get("initial") == "hard_reset" and "hard_reset" not in SYSTEM_HOOKS.get(system, ()):
+            problems.append(f"{where}: initial hard_reset, but system {system!r} has no hard_reset box")
     return problems

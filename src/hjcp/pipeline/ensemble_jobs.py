@@ -10,6 +10,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from hjcp.artifacts import (artifact_error, read_ensemble_quantiles, read_joint_residuals, read_scores, read_table,
@@ -51,7 +52,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     member's V* of a state is computed once."""
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.coverage import SafeReturns, audit, audit_policies, deployment_columns, deployment_from_frame
-    from hjcp.safety.modes import MODES, joint_calibration
+    from hjcp.safety.modes import MODES, fixed_modes, joint_calibration
     from hjcp.learn.member import load_member
     from hjcp.systems import make_env
 
@@ -59,7 +60,7 @@ def coverage_audit_job(members: Sequence[str], calibrations: Sequence[str], fres
     environment = make_env(env)
     outs, deployed, stored = one_by_alpha(outs), by_alpha(deployed, "controller"), by_alpha(stored, "owner")
     alphas = same_alphas("the coverage audit", outs=outs, deployed=deployed)
-    modes = list(MODES) if modes is None else list(modes)
+    modes = fixed_modes() if modes is None else list(modes)
     at_every_alpha = None if rollout_alphas is None else {float(a) for a in rollout_alphas}
 
     def modes_at(alpha):
@@ -122,7 +123,7 @@ def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_cs
     stage's cells at ``alpha`` of some of these ensembles, which are read, not run again."""
     from hjcp.core.device import resolve_device
     from hjcp.evaluate.names import parse_subset
-    from hjcp.safety.modes import MODES, joint_calibration
+    from hjcp.safety.modes import fixed_modes, joint_calibration
     from hjcp.evaluate.trials import TrialSet
     from hjcp.learn.member import load_member
     from hjcp.evaluate.subsets import evaluate_subsets, known_outcomes, subsets_of_job
@@ -142,7 +143,7 @@ def subset_cells_job(members: Sequence[str], calibrations: Sequence[str], out_cs
     known = known_outcomes({c: read_table(p, ("trial", "alpha", "violated", "success"), "evaluate")
                             for c, p in cells.items()}, alpha, trials)
     table = evaluate_subsets(environment, loaded, scores, chosen, alpha, x0, strategies=strategies,
-                             modes=list(modes or MODES), n_joint=n_joint, joints=joints, horizon=horizon,
+                             modes=list(modes or fixed_modes()), n_joint=n_joint, joints=joints, horizon=horizon,
                              known=known)
     print(f"read {len(known)} cells from the evaluate stage: {', '.join(sorted(cells))}")
     write_csv(out_csv, table)
@@ -172,3 +173,55 @@ def draw_cells_job(members: Sequence[str], calibrations: Sequence[str], out_csv,
                              closed_loop=ClosedLoopSettings.from_config(closed_loop))
     write_csv(out_csv, table)
     print(table.drop(columns=["violated_trials", "success_trials"]).round(4).to_string(index=False))
+
+
+def _tested_threshold(path, alpha: float, seeds: Sequence[int]) -> float:
+    """A ``closed_loop_tested`` record's threshold: one member's q, or an ensemble's multiplier of its scales."""
+    qs = read_ensemble_quantiles(path, alpha, seeds, "closed_loop_tested")
+    if len(seeds) == 1:
+        return qs[int(seeds[0])]
+    multiplier = json.loads(Path(path).read_text()).get("closed_loop", {}).get("multiplier")
+    if multiplier is None:
+        raise artifact_error(path, "holds no closed_loop multiplier", "closed_loop_quantiles")
+    return float("inf") if multiplier == "inf" else float(multiplier)
+
+
+def adaptive_job(members: Sequence[str], calibrations: Sequence[str], quantiles: Sequence[str], tested: Sequence[str],
+                 joint_csv, out_csv, *, seeds, alpha: float, settings: dict, shift_name: str, shift: dict,
+                 n_cal=None, horizon=None, env: dict, device: str) -> None:
+    """One distribution's sequences (``hjcp.evaluate.adaptive.adaptive_sequences``): every member and the full
+    ensemble in the adaptive mode and in the fixed modes, on the same trials. ``calibrations`` give each member's
+    scale (its residuals' standard deviation), ``quantiles`` are the members' quantile files at ``alpha`` in the
+    paper's mode, ``tested`` the ``closed_loop_tested`` files of each member
+    and of the full ensemble at ``alpha`` (whose each is comes from its name)."""
+    from hjcp.artifacts import read_calibration, read_quantile
+    from hjcp.core.device import resolve_device
+    from hjcp.evaluate.adaptive import adaptive_sequences, shift_env
+    from hjcp.evaluate.names import parse_owner
+    from hjcp.learn.member import load_member
+    from hjcp.safety.adaptive import AdaptiveSettings
+    from hjcp.safety.modes import joint_calibration
+
+    device = resolve_device(device)
+    seeds = [int(s) for s in seeds]
+    environment, sample = shift_env(env, shift)
+    loaded = {s: load_member(p, device) for s, p in zip(seeds, members)}
+    paper = {s: read_quantile(p, alpha) for s, p in zip(seeds, quantiles)}
+    scales = {}
+    for s, path in zip(seeds, calibrations):
+        table = read_calibration(path, n_cal)
+        scales[s] = max(float(np.std(table.v_theta.to_numpy() - table.v_star.to_numpy())), 1e-6)  # as joint sigma_j
+    thresholds = {}
+    for path in tested:
+        owner = parse_path(path).fields["owner"].removesuffix("_closed_loop_tested")
+        kind, owner_seeds = parse_owner(owner)
+        thresholds[owner if kind == "member" else "ensemble"] = _tested_threshold(path, alpha, owner_seeds)
+    joint = joint_calibration(read_joint_residuals(joint_csv, seeds)["calibration"]) if len(seeds) > 1 else None
+    section = {k: v for k, v in settings.items() if k in ("step", "batch", "trials")}
+    table = adaptive_sequences(environment, sample, loaded, paper, scales, thresholds, joint, alpha,
+                               AdaptiveSettings(**section), shift=shift_name, seed=int(settings.get("seed", 0)),
+                               device=device, horizon=horizon)
+    write_csv(out_csv, table)
+    released = table[table.released]
+    print(released.groupby(["controller", "mode"], sort=False).error.mean().rename("miscoverage").round(4)
+          .to_string())

@@ -20,7 +20,7 @@ from hjcp.evaluate.coverage import audit_policies
 from hjcp.evaluate.draws import choose_draws, draw_jobs
 from hjcp.evaluate.names import (configuration_label, ensemble_name, member_name, owner_name,
                                  parse_configuration, parse_controller, parse_owner, parse_subset, subset_label)
-from hjcp.pipeline.config_checks import ensemble_configurations, primary_configurations
+from hjcp.pipeline.config_checks import adaptive_shifts, ensemble_configurations, primary_configurations
 from hjcp.evaluate.subsets import subset_jobs, subsets_of_job
 from hjcp.pipeline.rules import FIGURE_EXTS, RULES, SUMMARY_EXTS, TABLE_EXTS, TARGETS, member_figure, producer
 from hjcp.report import figures as figure_registry
@@ -122,6 +122,12 @@ class Plan:
         self.draws = choose_draws(self.draw_pool, d["size"], d["count"], d["seed"])
         self.draw_jobs = draw_jobs(self.draws, d["per_job"])
         self.draw_modes = in_mode_order(d["modes"])
+        # The adaptive target: one sequence per distribution (the training one, "none", then each shift of the
+        # system's), each against the fixed modes' thresholds at tables.alpha
+        self._adaptive_shifts = adaptive_shifts(c)
+        self.adaptive_shifts = list(self._adaptive_shifts)
+        self.adaptive_tested = [owner_name("member", (s,), "closed_loop_tested") for s in self.seeds] + (
+            [owner_name("ensemble", self.seeds, "closed_loop_tested")] if len(self.seeds) > 1 else [])
 
     # -- what is evaluated ------------------------------------------------------------------------
 
@@ -285,6 +291,12 @@ class Plan:
     def rollout_seeds(self, owner: str) -> list[int]:
         """The members of a closed-loop calibration's owner (``member3``, ``ensemble1-5``)."""
         return list(parse_owner(owner)[1])
+
+    def adaptive_shift(self, name: str) -> dict:
+        """The adaptive target's distribution ``name``: its env options and initial law (``{}`` for ``none``)."""
+        if name not in self._adaptive_shifts:
+            raise ValueError(f"adaptive: no distribution {name!r}; the config's are {self.adaptive_shifts}")
+        return self._adaptive_shifts[name]
 
     # -- each rule's outputs and inputs --------------------------------------------------------------
 

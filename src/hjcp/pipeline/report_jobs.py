@@ -143,6 +143,34 @@ def draws_table_job(inputs: Sequence[str], member_cells: Sequence[str], selectio
     print(markdown)
 
 
+def adaptive_table_job(inputs: Sequence[str], out_stem, figure_stem, *, alpha: float, step: float, batch: int,
+                       margins: dict, trials: int | None = None) -> None:
+    """The adaptive table (``hjcp.report.adaptive``, csv and md) and its figure from every distribution's
+    sequences (``hjcp.evaluate.adaptive.COLUMNS``), each checked to hold ``trials`` trials per controller and
+    mode."""
+    from hjcp.artifacts import artifact_error
+    from hjcp.evaluate.adaptive import COLUMNS
+    from hjcp.evaluate.subsets import MARGINS
+    from hjcp.report.adaptive import adaptive_markdown, adaptive_table
+    from hjcp.report.figures.audits import adaptive
+    from hjcp.report.figures.base import save
+
+    frames = []
+    for path in inputs:
+        frame = read_table(path, COLUMNS, "adaptive_run")
+        sizes = frame.groupby(["controller", "mode"]).size()
+        if trials is not None and not (sizes == int(trials)).all():
+            raise artifact_error(path, f"holds {sorted(set(sizes))} trials per controller and mode, not {trials}",
+                                 "adaptive_run")
+        frames.append(frame)
+    sequences = pd.concat(frames, ignore_index=True)
+    table = adaptive_table(sequences, {**MARGINS, **(margins or {})})
+    markdown = adaptive_markdown(table, alpha, step, batch)
+    write_csv_markdown(out_stem, table, markdown)
+    save(adaptive(sequences, alpha), figure_stem)
+    print(markdown)
+
+
 # -- the paper's tables, and the figures ---------------------------------------------------------
 
 def table1_job(cells: Sequence[str], quantiles: Sequence[str], out_stem, *, seeds, alpha, configurations,

@@ -158,6 +158,22 @@ def _deployment_cells(plan):
     return [plan.layout.cell(c, plan.table_alpha) for c in dict.fromkeys(plan.coverage_policies + plan.deploy_policies)]
 
 
+def _adaptive_inputs(plan):
+    """The adaptive sequences' inputs: every member, its calibration table (the scale of its scores) and its
+    quantile file at tables.alpha in the paper's mode, the
+    closed_loop_tested files of each member and the full ensemble there, and the full ensemble's joint residuals
+    (its scales and its start)."""
+    L, seeds, alpha = plan.layout, plan.seeds, plan.table_alpha
+    return {"members": _member_inputs(plan, seeds), "calibrations": _calibrations(plan, seeds),
+            "quantiles": [L.quantile(s, alpha) for s in seeds],
+            "tested": [L.owner_quantile(o, alpha) for o in plan.adaptive_tested],
+            "joint": [L.joint_residuals(plan.full)] if len(seeds) > 1 else []}
+
+
+def _adaptive_table_outputs(plan):
+    return {"table": [plan.layout.table("adaptive", e) for e in SUMMARY_EXTS], "figure": _figure(plan, "adaptive")}
+
+
 def _draws_table_outputs(plan):
     L = plan.layout
     return {"draws": L.draws(), "table": [L.table("draws", e) for e in SUMMARY_EXTS], "figure": _figure(plan, "draws")}
@@ -292,6 +308,13 @@ RULES = {
                    "members": _member_cells(p, p.draw_pool), "selection": _selection_cells(p, p.draw_pool)}),
     "draws": Rule(None, lambda p: {"outputs": [p.layout.draws(), *_draws_table_outputs(p)["table"],
                                                *_draws_table_outputs(p)["figure"]]}),
+    "adaptive_run": Rule(
+        lambda p, shift: {"trials": p.layout.adaptive_trials(shift)},
+        lambda p, shift: _adaptive_inputs(p)),
+    "adaptive_table": Rule(
+        _adaptive_table_outputs,
+        lambda p: {"trials": [p.layout.adaptive_trials(s) for s in p.adaptive_shifts]}),
+    "adaptive": Rule(None, lambda p: {"outputs": [f for files in _adaptive_table_outputs(p).values() for f in files]}),
     "primary_plan": Rule(
         lambda p: {"plan": p.layout.primary_plan()},
         lambda p: {"cells": [p.layout.cell(c, p.table_alpha) for c in p.primary_controllers],
@@ -318,6 +341,7 @@ RULES = {
 TARGETS = tuple(name for name, rule in RULES.items() if rule.outputs is None)  # rules that only gather others
 
 # What each wildcard may match: the workflow's (seed, alpha, controller), and those of the rules that have more.
+SHIFT_PATTERN = r"[a-z][a-z0-9_]*"  # a distribution of the adaptive target (hjcp.pipeline.config_checks)
 WILDCARD_PATTERNS = {"seed": FIELD_PATTERNS["seed"], "alpha": FIELD_PATTERNS["alpha"], "controller": CONTROLLER_PATTERN}
 
 
@@ -334,15 +358,17 @@ def rule_patterns(rule: str) -> dict[str, str]:
             "joint_residuals": {"subset": SUBSET_PATTERN},
             "cell_figure": {"figure": "|".join(figure_registry.cell_figures())},
             "subset_cells": {"size": FIELD_PATTERNS["size"], "last": FIELD_PATTERNS["last"]},
-            "draw_cells": {"index": FIELD_PATTERNS["index"]}}[rule]
+            "draw_cells": {"index": FIELD_PATTERNS["index"]},
+            "adaptive_run": {"shift": SHIFT_PATTERN}}[rule]
 
 # Figures by name that a rule of their own draws (the cell figures go to cell_figure, a member's to
 # member_figures); tables likewise.
 _FIGURE_RULES = {"fig3b_certificate": "fig3b_certificate", "fig4_env": "fig4_env", "value_slice": "value_slice",
-                 "coverage_validity": "coverage_validity", "subsets": "subsets_table", "draws": "draws_table"}
+                 "coverage_validity": "coverage_validity", "subsets": "subsets_table", "draws": "draws_table",
+                 "adaptive": "adaptive_table"}
 _TABLE_RULES = {"table1": "table1", "table2": "table2", "risk": "risk_table", "subsets": "subsets_table",
                 "primary": "primary_table",
-                "deployment": "deployment_table", "draws": "draws_table"}
+                "deployment": "deployment_table", "draws": "draws_table", "adaptive": "adaptive_table"}
 _BY_KIND = {"member": "train", "training_log": "train", "calibration": "calibrate", "fresh": "calibrate",
             "joint_residuals": "joint_residuals", "quantile": "quantile", "member_quantiles": "quantiles",
             "nominal_cell": "evaluate_nominal", "cell": "evaluate", "deployed": "evaluate",
@@ -350,6 +376,7 @@ _BY_KIND = {"member": "train", "training_log": "train", "calibration": "calibrat
             "certify_summary": "certify_summary", "coverage": "coverage_audit", "coverage_summary": "coverage_summary",
             "deployment_audit": "deployment_audit", "deployment_summary": "deployment_summary", "risk": "risk",
             "subset_job": "subset_cells", "draw_job": "draw_cells", "draws": "draws_table",
+            "adaptive_trials": "adaptive_run",
             "primary_plan": "primary_plan", "primary_cell": "evaluate_primary",
             "known_answer": "known_answer", "safe_sets": "known_answer", "page": "results_page",
             "findings": "findings", "comparison": "compare_reference"}
@@ -358,7 +385,8 @@ _WILDCARDS = {"train": ("seed",), "calibrate": ("seed",), "quantile": ("seed", "
               "evaluate": ("controller",), "evaluate_rollout": ("controller",),
               "evaluate_rollout_grid": ("controller",), "evaluate_selection": ("controller", "alpha"),
               "certify": ("controller", "alpha"), "joint_residuals": ("subset",), "evaluate_primary": ("controller",),
-              "subset_cells": ("size", "last"), "draw_cells": ("index",)}
+              "subset_cells": ("size", "last"), "draw_cells": ("index",),
+              "adaptive_run": ("shift",)}
 
 
 def _part(plan, alpha) -> str:

@@ -404,33 +404,37 @@ def job_seconds(results: str | os.PathLike) -> dict[str, float]:
 
 
 def make_reference(results: str | os.PathLike, out: str | os.PathLike, *, commit: str, command: str,
-                   config: dict, rate: str | None = None, wall: str | None = None) -> list[Path]:
-    """Copy a finished run's tables (``SOURCES`` and ``hjcp.report.compare.TABLES``) from ``results`` into the
-    reference folder ``out``, with ``run.yaml``: the run's commit, command, config and machine, the wall time
-    its user measured (``wall``) and its jobs' seconds by stage."""
+                   config: dict, rate: str | None = None, wall: str | None = None,
+                   tables: dict[str, str] | None = None, stages=None) -> list[Path]:
+    """Copy a finished run's tables (``tables``, name -> path under ``results``, the first required; default
+    ``SOURCES`` and ``hjcp.report.compare.TABLES``, Table 1 required) into the reference folder ``out``, with
+    ``run.yaml``: the run's commit, command, config and machine, the wall time its user measured (``wall``) and
+    its jobs' seconds by stage (only ``stages``, if given: a target's own)."""
     import shutil
 
     from hjcp.report.compare import TABLES
     from hjcp.report.page import machine
 
     results, out = Path(results), Path(out)
+    tables = tables or {**SOURCES, **TABLES}
+    required = tables.get("table1", next(iter(tables.values())))
     written = []
-    for relative in sorted(set(SOURCES.values()) | set(TABLES.values())):
+    for relative in sorted(set(tables.values())):
         source = results / relative
         if source.is_file():
             target = out / relative
             target.parent.mkdir(parents=True, exist_ok=True)
             atomic_write(target, lambda tmp, source=source: shutil.copyfile(source, tmp))
             written.append(target)
-    if not (out / SOURCES["table1"]).is_file():
-        raise FileNotFoundError(f"{results}: no {SOURCES['table1']}; is it a results folder of a finished run?")
+    if not (out / required).is_file():
+        raise FileNotFoundError(f"{results}: no {required}; is it a results folder of a finished run?")
     run = {"commit": commit, "command": command, "machine": machine(), "config": config}
     if rate:
         run["machine"]["bench_train"] = rate
     if wall:
         run["wall"] = wall
     if (results / "benchmarks").is_dir():
-        run["job_seconds"] = job_seconds(results)
+        run["job_seconds"] = {k: v for k, v in job_seconds(results).items() if stages is None or k in stages}
     atomic_write(out / RUN_FILE, lambda tmp: Path(tmp).write_text(yaml.safe_dump(run, sort_keys=False, width=100)))
     return written + [out / RUN_FILE]
 

@@ -24,8 +24,12 @@ probability >= 1 - alpha, and all of them together only with >= 1 - M alpha.
   (Algorithm 1) and for the ensemble, whose multiplier scales the joint mode's
   sigma_j. Their quantiles come from rollouts, so a job of their own computes
   them (``closed_loop_record``) and the others read them.
+* ``adaptive``: no fixed quantile; the threshold moves while the filter runs, from the errors of the bound it
+  observes at its release states (``hjcp.safety.adaptive``), for one member and for the ensemble (a multiplier
+  of the joint mode's sigma_j). It runs as a sequence of trials of its own (``hjcp.evaluate.adaptive``, the
+  workflow's ``adaptive`` target), not in the evaluation cells.
 
-Every mode ends in one quantile per member, so Algorithm 2 runs unchanged.
+Every fixed mode ends in one quantile per member, so Algorithm 2 runs unchanged.
 """
 
 from __future__ import annotations
@@ -124,6 +128,11 @@ def _bonferroni(scores: Sequence[np.ndarray], joint: JointCalibration | None, al
     return joint.bonferroni(alpha)
 
 
+def _online(scores, joint, alpha):
+    raise ValueError("the adaptive mode has no fixed quantile: its threshold moves while the filter runs "
+                     "(hjcp.evaluate.adaptive.adaptive_sequences)")
+
+
 def _from_rollouts(scores, joint, alpha):
     raise ValueError("closed-loop quantiles come from rollouts of the deployed filter "
                      "(hjcp.safety.closed_loop.closed_loop_calibration), not from scores; read its quantile file")
@@ -139,6 +148,7 @@ class Mode:
     needs_joint: bool  # calibrated on the ensemble's own states (a JointCalibration), not the members' sets
     closed_loop: bool = False  # calibrated by rollouts of the deployed filter, in a job of its own
     for_members: bool = False  # also calibrates a single member (Algorithm 1), as ``member3_<mode>``
+    online: bool = False  # no fixed quantile: the threshold moves as trials run, in a target of its own
     # How many exchangeable scores stand behind the quantiles (Lemma 1's n); the members' sets by default
     calibration_size: Callable[[Sequence[np.ndarray], JointCalibration | None], int] = \
         lambda scores, joint: len(scores[0])
@@ -167,6 +177,9 @@ MODES: Mapping[str, Mode] = {m.name: m for m in (
     Mode("closed_loop_tested", "the largest of a fixed sequence of thresholds whose coverage on its own release "
          "states an exact test shows (w.p. >= 1 - delta)", _from_rollouts, True, closed_loop=True,
          for_members=True),
+    Mode("adaptive", "online: the threshold moves between batches of trials by the bound's observed errors at "
+         "release states; long-run miscoverage within (B + step) / (step T) of alpha for any sequence",
+         _online, True, for_members=True, online=True),
 )}
 
 
@@ -197,19 +210,25 @@ def member_suffix_pattern() -> str:
     return "|".join(name for name, m in MODES.items() if m.for_members and name != PAPER_MODE)
 
 
+def fixed_modes(names=None) -> list[str]:
+    """Of ``names`` (default: the registry), in the registry's order, the modes that fix one quantile per member
+    before deployment: every mode but the online ones, and all that the evaluation cells run."""
+    return [name for name in ordered(MODES if names is None else names) if not MODES[name].online]
+
+
 def score_modes(names) -> list[str]:
     """Of ``names``, in the registry's order, the modes computed from scores alone (no rollouts of their own)."""
-    return [name for name in ordered(names) if not MODES[name].closed_loop]
+    return [name for name in fixed_modes(names) if not MODES[name].closed_loop]
 
 
 def rollout_modes(names) -> list[str]:
-    """Of ``names``, in the registry's order, the modes calibrated by rollouts of the deployed filter: the rest."""
-    return [name for name in ordered(names) if MODES[name].closed_loop]
+    """Of ``names``, in the registry's order, the fixed modes calibrated by rollouts of the deployed filter."""
+    return [name for name in fixed_modes(names) if MODES[name].closed_loop]
 
 
 def member_modes(names) -> list[str]:
     """Of ``names``, the modes other than the paper's that also calibrate a single member."""
-    return [name for name in ordered(names) if MODES[name].for_members and name != PAPER_MODE]
+    return [name for name in fixed_modes(names) if MODES[name].for_members and name != PAPER_MODE]
 
 
 def config_problems(config: dict) -> list[str]:
@@ -217,6 +236,9 @@ def config_problems(config: dict) -> list[str]:
     modes = config["evaluation"].get("modes", [PAPER_MODE])
     problems = [f"evaluation.modes: unknown calibration mode {name!r}; known modes: {list(MODES)}"
                 for name in modes if name not in MODES]
+    problems += [f"evaluation.modes: {name!r} has no fixed quantile to evaluate in cells; it runs in its own "
+                 "target (snakemake -c2 adaptive, config section adaptive)" for name in modes
+                 if name in MODES and MODES[name].online]
     if PAPER_MODE not in modes:
         problems.append(f"evaluation.modes must keep the paper's mode {PAPER_MODE!r}: Tables 1 and 2 set the "
                         "paper's numbers beside it")

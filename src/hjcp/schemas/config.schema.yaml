@@ -176,6 +176,31 @@ properties:
       tolerance: {description: "closed_loop's fixed point: the quantile rose by at most this share of itself", type: number, minimum: 0, exclusiveMaximum: 1, default: 0.02}
       final_trials: {description: "closed_loop's final stream at the converged threshold, whose release states give q_hat", type: integer, minimum: 1, default: 2000}
       delta: {description: "closed_loop_tested's level: its threshold fails to cover at 1 - alpha with probability at most delta", type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.05}
+  adaptive:
+    description: "the adaptive target (snakemake adaptive; not in all): the adaptive mode (hjcp.safety.adaptive), whose threshold moves between batches of trials by the bound's observed errors, beside the paper's mode, the joint mode and closed_loop_tested on the same trials at tables.alpha, for every member and the full ensemble, at the training distribution and under each shift"
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      step: {description: "the update per release state in units of the scores' scale (a member's: its calibration residuals' standard deviation; the ensemble's multiplier is in units of the joint scales): q += step * scale * (errors - alpha * states) after each batch", type: number, minimum: 0, default: 0.1}
+      batch: {description: "trials per batch: the threshold is fixed within one, and a batch's errors move the next one's", type: integer, minimum: 1, default: 50}
+      trials: {description: "trials of each sequence, a multiple of batch", type: integer, minimum: 1, default: 5000}
+      seed: {description: seed of the sequences' initial states, type: integer, minimum: 0, default: 0}
+      shifts:
+        description: "system -> name -> a distribution that no mode was calibrated for, for that system's runs: env, options of the system that replace env's; initial, where trials start (paper: the system's initial law; hard_reset: its hardest encounter). The training distribution (none) always runs"
+        type: object
+        additionalProperties:
+          type: object
+          additionalProperties:
+            type: object
+            additionalProperties: false
+            properties:
+              env: {type: object}
+              initial: {type: string, enum: [paper, hard_reset]}
+        default:
+          highway:
+            hard_start: {initial: hard_reset}
+            lateral: {env: {oncoming: lateral}}
   alphas:
     description: miscoverage levels evaluated; must include tables.alpha and certify.alpha
     type: array

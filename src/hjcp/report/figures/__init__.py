@@ -8,7 +8,7 @@ by what they draw from, and each figure is written as ``.pdf`` and ``.png`` by `
 * ``cells``: from the summary of evaluation cells (Fig. 2, the members' alpha curves, Fig. 3a);
 * ``members``: one member's training log and calibration scores;
 * ``scene``: the highway's scenes (Fig. 4 and the value slice);
-* ``audits``: the certificate (Fig. 3b), the coverage audit, the subsets and the draws;
+* ``audits``: the certificate (Fig. 3b), the coverage audit, the subsets, the draws and the adaptive mode;
 * ``known_answer``: a known-answer system's safe sets.
 
 This module imports no plotting library, so the workflow's plan reads the captions for free.
@@ -90,6 +90,14 @@ FIGURES = {
         "audits.draws",
         "Across draws of members: each draw's difference from its own best member in violation (left) and "
         "success (right), one row per calibration mode and strategy, with the non-inferiority margins dashed."),
+    "adaptive": Figure(
+        "audits.adaptive",
+        "The adaptive mode's running miscoverage at release states (the share of scored release states so far "
+        "where the deployed bound failed) over its sequence of trials, one panel per distribution: the full "
+        "ensemble (thick) beside its fixed modes on the same trials (dashed: the paper's mode; dotted: "
+        "closed_loop_tested), and each member's adaptive filter (thin; the members' fixed modes are in the "
+        "table). The grey band is the full ensemble's deterministic long-run envelope alpha +/- (B + eta n_max) / "
+        "(eta N); the black line is alpha."),
     "safe_sets": Figure(
         "known_answer.safe_sets",
         "Each member's learned safe set against the double integrator's true one, over the training box at "

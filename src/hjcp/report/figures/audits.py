@@ -1,5 +1,5 @@
 """The figures of the stages that test the filters: the certificate (Fig. 3b), the coverage audit's validity,
-every subset against its best member, and the draws."""
+every subset against its best member, the draws, and the adaptive mode's running miscoverage."""
 
 from __future__ import annotations
 
@@ -133,3 +133,49 @@ def draws(table: pd.DataFrame, margins: Mapping[str, float]):
     fig.tight_layout()
     return fig
 
+
+
+def adaptive(trials: pd.DataFrame, alpha: float):
+    """The adaptive mode's running miscoverage at release states over its sequence, one panel per distribution:
+    the full ensemble thick, with its fixed modes on the same trials dashed (the paper's) and dotted
+    (closed_loop_tested), each member's adaptive filter thin, and the full ensemble's long-run envelope."""
+    from hjcp.safety.adaptive import long_run_bound, running_miscoverage
+
+    shifts = list(dict.fromkeys(trials["shift"]))
+    fig, axes = plt.subplots(1, len(shifts), figsize=(4.2 * len(shifts), 3.6), sharey=True, squeeze=False)
+    styles = {"adaptive": "-", "per_member": "--", "closed_loop_tested": ":"}
+    controllers = list(dict.fromkeys(trials.controller))
+    colors = {c: f"C{i % 10}" for i, c in enumerate(controllers)}
+    top = 0.0
+    for ax, shift in zip(axes[0], shifts):
+        part = trials[trials["shift"] == shift]
+        for controller in controllers:
+            ensemble = controller.startswith("ensemble")
+            for mode, style in styles.items():
+                if not ensemble and mode != "adaptive":  # the members' fixed modes are in the table
+                    continue
+                rows = part[(part.controller == controller) & (part["mode"] == mode)].sort_values("trial")
+                released = rows[rows.released.astype(bool)]
+                if released.empty:
+                    continue
+                running = running_miscoverage(np.ones(len(released)), released.error.to_numpy())
+                x = np.arange(1, len(released) + 1)
+                ax.plot(x, running, style, color=colors[controller], lw=2.0 if ensemble else 0.8,
+                        alpha=1.0 if ensemble else 0.6,
+                        label=f"{controller}, {mode}")
+                top = max(top, float(np.nanmax(running[len(running) // 10:])))
+                if ensemble and mode == "adaptive":
+                    q1, eta = float(rows.q.iloc[0]), float(rows.eta.iloc[0])
+                    b = max(q1, float(released.score.max()))
+                    n_max = int(released.groupby("batch").size().max())
+                    radius = np.array([long_run_bound(b, eta, n_max, n) for n in x])
+                    ax.fill_between(x, np.maximum(0, alpha - radius), alpha + radius, color="0.85", zorder=0)
+        ax.axhline(alpha, color="black", lw=0.8)
+        ax.set_title(f"distribution: {shift}", fontsize=9)
+        ax.set_xlabel("release states scored so far")
+        ax.set_xscale("log")
+    axes[0, 0].set_ylabel("running miscoverage at release")
+    axes[0, 0].set_ylim(0, min(1.0, max(3 * alpha, 1.15 * top)))
+    axes[0, 0].legend(fontsize=6, loc="upper right")
+    fig.tight_layout()
+    return fig
