@@ -140,7 +140,8 @@ def _span(rows) -> str:
     found = [r.miscoverage for r in rows if r.release_states]
     if not found:
         return "none measured (no release state)"
-    return f"{min(found):.3f}" if len(found) == 1 else f"{min(found):.3f} to {max(found):.3f}"
+    low, high = f"{min(found):.3f}", f"{max(found):.3f}"
+    return low if low == high else f"{low} to {high}"
 
 
 def _join(names) -> str:
