@@ -116,7 +116,8 @@ def test_the_update_follows_each_batchs_errors(stage_files, tested, paper, tmp_p
 
 
 def test_a_step_of_zero_is_the_fixed_filter_on_the_same_trials(stage_files):
-    """With eta = 0 the batched sequence keeps q_1 and its trials are those of the fixed filter at q_1."""
+    """With eta = 0 the batched sequence keeps q_1, and its trials, release states, scores and errors are those of
+    the fixed filter at q_1 run in one batch (the same picks: on the CPU a stream drawn in pieces draws the same)."""
     from hjcp.core.seeding import stream
     from hjcp.learn.member import load_member
     from hjcp.systems import make_env
@@ -126,12 +127,34 @@ def test_a_step_of_zero_is_the_fixed_filter_on_the_same_trials(stage_files):
     x0 = env.sample_initial(40, generator=torch.Generator().manual_seed(5))
     make = lambda q: SwitchingFilter(member, q, env=env)  # noqa: E731
     score = lambda r: np.maximum(0.0, r.max(axis=1)) if r.shape[0] else np.zeros(0)  # noqa: E731
-    runs = [run_sequence(env, make, [member], score, x0, q1=0.5, eta=0.0, alpha=0.06, batch=b, pick=stream("t", b),
+    runs = [run_sequence(env, make, [member], score, x0, q1=0.0, eta=0.0, alpha=0.06, batch=b, pick=stream("t", 0),
                          horizon=STAGE["horizon"]) for b in (10, 40)]
     (t10, rows10), (t40, rows40) = runs
-    assert np.all(t10.q == 0.5) and math.isinf(t10.bound)
-    for column in ("violated", "success", "timed_out", "released"):
-        assert (rows10[column] == rows40[column]).all(), column
+    assert np.all(t10.q == 0.0) and math.isinf(t10.bound)
+    assert rows10.released.sum() > 5  # at q = 0 the tiny member releases pi_nom in some trials
+    pd.testing.assert_frame_equal(rows10.drop(columns="batch"), rows40.drop(columns="batch"))
+
+
+def test_the_scores_are_the_bounds_residuals_computed_independently(stage_files):
+    """A release state's score is the simultaneous score of the closed-loop modes (one member or scaled
+    members), and the paper's ensemble score is positive exactly where some member's own bound fails."""
+    from hjcp.evaluate.adaptive import _score_each, _score_scaled, residual_matrix
+    from hjcp.learn.member import load_member
+    from hjcp.safety.calibration import safe_return
+    from hjcp.safety.closed_loop import simultaneous_scores
+    from hjcp.systems import make_env
+
+    env = make_env({})
+    members = [load_member(stage_files.member(s), "cpu") for s in STAGE["seeds"]]
+    x = env.sample_initial(64, generator=torch.Generator().manual_seed(3))
+    r = residual_matrix(env, members, x, STAGE["horizon"]).numpy()
+    scales = [0.7, 1.3]
+    assert np.allclose(_score_scaled(scales)(r), simultaneous_scores(env, members, scales, x, STAGE["horizon"]))
+    q = np.array([0.05, 0.2])
+    failed = np.zeros(64, dtype=bool)
+    for j, m in enumerate(members):  # the bound V_j - q_j above V*_j, member by member
+        failed |= (m.value(x) - q[j] > safe_return(env, m, x, m.gamma, STAGE["horizon"])).numpy()
+    assert ((_score_each(q)(r) > 0) == failed).all() and 0 < failed.sum() < 64
 
 
 def test_the_table_sets_adaptive_beside_the_fixed_modes_with_its_bound(stage_files, tested, paper, tmp_path):
@@ -151,7 +174,7 @@ def test_the_table_sets_adaptive_beside_the_fixed_modes_with_its_bound(stage_fil
     assert paper.paper_violation_difference.isna().all() and adaptive.paper_violation_difference.notna().all()
     assert (tmp_path / "fig.png").stat().st_size > 1000
     md = (tmp_path / "adaptive.md").read_text()
-    assert "## Distribution: hard_start" in md and "within" in md
+    assert "## Distribution: hard_start" in md and "(radius " in md
     with pytest.raises(ValueError, match="trials per controller and mode, not 50"):
         adaptive_table_job([str(inputs[0])], tmp_path / "x", tmp_path / "y", alpha=0.06, step=0.2, batch=10,
                            margins={}, trials=50)

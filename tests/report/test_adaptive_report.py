@@ -54,8 +54,8 @@ def test_the_table_counts_rates_coverage_and_the_bound_by_hand():
     assert paper.violation_rate == pytest.approx(0.1) and np.isnan(paper.bound)
     # adaptive: B is the largest of q_1 and the scores, n_max the largest batch, N every release state
     a = frame[frame["mode"] == "adaptive"]
-    b = max(2.0, a.score.max())
-    assert adaptive.bound == pytest.approx((b + 0.5 * 10) / (0.5 * 40))
+    b, low = max(2.0, a.score.max()), min(2.0, a.score.min())
+    assert adaptive.bound == pytest.approx((b - low + 0.5 * 10) / (0.5 * 40))
     assert np.isnan(adaptive.miscoverage_low) and adaptive.q_start == 2.0 and adaptive.q_end == 2.8
     # paired on the same trials: two violations fewer than either fixed mode
     assert adaptive.paper_violation_difference == pytest.approx(-0.05)
@@ -72,16 +72,27 @@ def test_the_findings_are_worded_by_what_stands_behind_them():
     sentences = A.adaptive_sentences(t, ALPHA)
     ensemble = next(s for s in sentences if s.startswith("none, ensemble1-2_multiple: `adaptive`"))
     a = t[(t["shift"] == "none") & (t.controller == "ensemble1-2_multiple") & (t["mode"] == "adaptive")].iloc[0]
-    assert f"{a.bound:.3f} for any sequence, holds here at {abs(a.miscoverage - ALPHA):.3f}" in ensemble
+    gap = abs(a.miscoverage - ALPHA)
+    assert gap <= a.bound and f"holds: |miscoverage - alpha| = {gap:.3f} <= {a.bound:.3f}" in ensemble
     paper = t[(t["shift"] == "none") & (t.controller == "ensemble1-2_multiple") & (t["mode"] == "per_member")].iloc[0]
-    where = "above" if paper.miscoverage_low > ALPHA else "around"
+    where = "above" if paper.miscoverage_low > ALPHA else "below" if paper.miscoverage_high < ALPHA else "around"
     assert f"per_member {paper.miscoverage:.3f} [{paper.miscoverage_low:.3f}, {paper.miscoverage_high:.3f}] " \
-           f"(its interval {where} alpha)" in ensemble
-    assert any("paired on 40 trials" in s and "violation -0.050 [" in s for s in sentences)
-    stuck = next(s for s in sentences if s.startswith("hard_start, members"))
-    assert "stops releasing pi_nom observes no error and stays: member1 released in 10 of 40 trials" in stuck
-    assert not any("stops releasing" in s for s in sentences if s.startswith("none"))
+           f"(its interval {where} alpha)" in ensemble and "no test" in ensemble
+    assert any("paired on 40 trials" in s and "violation -0.050 [" in s and "approximate" in s for s in sentences)
+    fewer = next(s for s in sentences if s.startswith("hard_start, members"))
+    assert "fewer releases are fewer observations" in fewer and "released pi_nom in 10 of 40 trials" in fewer
+    assert "fewer releases" not in next(s for s in sentences if s.startswith("none, members"))
     assert "holds" not in " ".join(s for s in sentences if "paired" in s)  # a difference is never said to hold
+
+
+def test_a_bound_that_the_run_exceeds_is_said_to_be_exceeded():
+    """The verdict is computed, not assumed: a table whose radius is below the gap says so."""
+    t = A.adaptive_table(pd.concat([_sequences(), _sequences().assign(controller="ensemble1-2_multiple")]),
+                         {"violation": 0.005, "success": 0.01})
+    row = (t.controller == "ensemble1-2_multiple") & (t["mode"] == "adaptive")
+    t.loc[row, "bound"] = 0.0001
+    text = next(s for s in A.adaptive_sentences(t, ALPHA) if s.startswith("none, ensemble1-2_multiple: `adaptive`"))
+    assert "is exceeded" in text and "its conditions were not met" in text and "holds" not in text
 
 
 def test_the_pages_block_is_what_the_generator_writes_from_the_reference_run(monkeypatch):

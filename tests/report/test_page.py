@@ -60,12 +60,13 @@ def test_markup_in_a_tables_text_is_escaped_not_run(tmp_path):
 
 def _expected(r: Path):
     """What `all` builds for the smoke config: its tables and summaries (formatted, and raw), its findings, and
-    every figure of figures/ but the draws target's."""
+    every figure of figures/ but those of the targets outside `all` (the smoke run drives them too)."""
+    outside = ("deployment", "draws", "adaptive")
     tables = sorted([*r.glob("tables/*.csv"), r / "eval/summary.csv", r / "certify/summary.csv",
                      r / "coverage/summary.csv"])
-    tables = [t for t in tables if t.stem not in ("deployment", "draws")]  # outside `all`
+    tables = [t for t in tables if t.stem not in outside]
     formatted = [t.with_suffix(".md") for t in tables if t.with_suffix(".md").is_file()]
-    figures = sorted(f for f in r.glob("figures/*.png") if f.stem != "draws")
+    figures = sorted(f for f in r.glob("figures/*.png") if f.stem not in outside)
     return tables, formatted, figures
 
 

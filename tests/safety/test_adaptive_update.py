@@ -41,12 +41,23 @@ def test_long_run_miscoverage_within_the_bound(make, eta):
     n = int(t.states.sum())
     radius = long_run_bound(b, eta, int(t.states.max()), n)
     assert abs(t.miscoverage - ALPHA) <= radius + 1e-12
+    assert abs(t.miscoverage - ALPHA) <= t.bound + 1e-12  # the radius the run reports, from what it observed
     # The telescoping identity behind it, exactly: q_{K+1} - q_1 = eta (E - alpha N)
     assert t.q[-1] - t.q[0] == pytest.approx(eta * (t.errors.sum() - ALPHA * n))
     # and the iterate's range
     assert t.q.min() >= -eta * ALPHA * t.states.max() - 1e-12
     assert t.q.max() <= b + eta * (1 - ALPHA) * t.states.max() + 1e-12
-    assert t.bound <= radius + 1e-12  # B is observed (max of q_1 and the scores seen), at most b
+    assert t.bound <= radius + 1e-12  # B and L are observed (of q_1 and the scores seen), within [0, b]
+
+
+@pytest.mark.parametrize("q1", [-3.0, 0.0, 12.0])
+def test_the_bound_holds_from_any_start_with_the_observed_range(q1):
+    """A start outside the scores' range widens the range the radius takes (L = min(q_1, scores),
+    B = max(q_1, scores)); the adversary then drives the threshold hardest."""
+    for make in (_iid, _adversary, _drift):
+        t = track(make(), 300, q1=q1, eta=0.05, alpha=ALPHA)
+        assert abs(t.miscoverage - ALPHA) <= t.bound + 1e-12
+        assert t.q.min() >= min(q1, t.score_min) - 0.05 * ALPHA * t.states.max() - 1e-12
 
 
 def test_the_bound_is_tight_enough_to_matter():
@@ -89,7 +100,8 @@ def test_running_miscoverage_counts_states_not_batches():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"step": -0.1}, "step must be a number >= 0"),
+    ({"step": -0.1}, "step must be a finite number >= 0"),
+    ({"step": float("inf")}, "step must be a finite number >= 0"),
     ({"batch": 0}, "batch must be a positive integer"),
     ({"trials": 130, "batch": 50}, "must be a multiple of batch"),
 ])
@@ -98,8 +110,17 @@ def test_settings_refuse_bad_values(kwargs, message):
         AdaptiveSettings(**kwargs)
 
 
-def test_track_refuses_bad_alpha_and_step():
+def test_track_refuses_bad_alpha_step_start_and_scores():
     with pytest.raises(ValueError, match="alpha must be in"):
         track(lambda k, q: np.zeros(1), 1, 0.0, 0.1, 1.0)
     with pytest.raises(ValueError, match="eta must be"):
         track(lambda k, q: np.zeros(1), 1, 0.0, -1.0, 0.1)
+    with pytest.raises(ValueError, match="eta must be"):
+        track(lambda k, q: np.zeros(1), 1, 0.0, float("inf"), 0.1)
+    with pytest.raises(ValueError, match="must be finite to be updated"):
+        track(lambda k, q: np.zeros(1), 1, float("inf"), 0.1, 0.1)
+    # a NaN score would count as a state but never as an error, and hide from B: refused
+    with pytest.raises(ValueError, match="batch 1: a score is not finite"):
+        track(lambda k, q: np.array([0.5, np.nan if k else 0.1]), 3, 1.0, 0.1, 0.1)
+    # a threshold that never moves may be infinite (pi_nom never released, nothing scored)
+    assert np.all(track(lambda k, q: np.zeros(0), 2, float("inf"), 0.0, 0.1).q == float("inf"))

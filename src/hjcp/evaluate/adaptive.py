@@ -12,7 +12,7 @@ and for the full ensemble (Algorithm 2, ``multiple``):
 
 Every trial records its outcome and, if pi_nom acted in it, one release state drawn uniformly among its nominal
 steps, its score (``score``, against the threshold ``q``; for the ensemble in the paper's mode, whose members keep
-their own thresholds, ``max_j (max(0, r_j) - q_j)`` against 0) and whether the deployed bound failed there
+their own thresholds, ``max_j (r_j - q_j)`` against 0) and whether the deployed bound failed there
 (``error``; pi_safe rolled out from it gives ``V*``): the coverage at the filter's own release states.
 
 A shift is a mapping with ``env``, options of the system that replace the config's (``oncoming: lateral``), and
@@ -74,9 +74,9 @@ def _score_scaled(scales: Sequence[float]) -> Callable:
 
 
 def _score_each(quantiles: Sequence[float]) -> Callable:
-    """The score against fixed per-member thresholds q_j: ``max_j (max(0, r_j) - q_j)``; a bound fails iff > 0."""
+    """The score against fixed per-member thresholds q_j: ``max_j (r_j - q_j)``; some bound fails iff > 0."""
     q = np.asarray(quantiles, dtype=np.float64)
-    return lambda r: (np.maximum(0.0, r) - q).max(axis=1) if r.shape[0] else np.zeros(0)
+    return lambda r: (r - q).max(axis=1) if r.shape[0] else np.zeros(0)
 
 
 def run_sequence(env, make_filter: Callable[[float], object], members: Sequence, score: Callable, x0, *,
@@ -119,8 +119,9 @@ def run_sequence(env, make_filter: Callable[[float], object], members: Sequence,
     return tracked, pd.concat(rows, ignore_index=True)
 
 
-def shift_key(name: str) -> int:
-    """A shift's name as a stream key (its own streams, whatever else the config lists)."""
+def name_key(name: str) -> int:
+    """A name (a shift's, a mode's) as a stream key: its streams stay its own whatever else the config or the
+    registry lists, and in whatever order."""
     return zlib.crc32(name.encode())
 
 
@@ -144,14 +145,17 @@ def adaptive_sequences(env, sample, members: Mapping[int, object], paper: Mappin
     from hjcp.safety.filters import EnsembleFilter, SwitchingFilter
     from hjcp.safety.modes import MODES
 
-    key = shift_key(shift)
+    key = name_key(shift)
     x0 = sample(settings.trials, stream("adaptive-trials", int(seed), key, device=device))
     seeds = sorted(int(s) for s in members)
-    mode_keys = {m: i for i, m in enumerate(MODES)}
     frames = []
 
     def run(controller, owner_key, mode, make, ordered, score, q1, eta, batch):
-        pick = stream("adaptive-pick", int(seed), key, owner_key, mode_keys[mode], device=device)
+        # keys: the sequence, the owner (0 and its seed for a member, 1 and its seeds as bits for an ensemble)
+        # and the mode
+        if mode not in MODES:
+            raise ValueError(f"unknown calibration mode {mode!r}")
+        pick = stream("adaptive-pick", int(seed), key, *owner_key, name_key(mode), device=device)
         _, rows = run_sequence(env, make, ordered, score, x0, q1=q1, eta=eta, alpha=alpha, batch=batch,
                                pick=pick, horizon=horizon)
         frames.append(rows.assign(shift=shift, controller=controller, mode=mode))
@@ -162,16 +166,16 @@ def adaptive_sequences(env, sample, members: Mapping[int, object], paper: Mappin
         make = lambda q, member=member: SwitchingFilter(member, q, env=env)  # noqa: E731
         score = _score_scaled([1.0])
         q0 = float(paper[s])
-        run(member_name(s), s, PAPER_MODE, make, [member], score, q0, 0.0, whole)
+        run(member_name(s), (0, s), PAPER_MODE, make, [member], score, q0, 0.0, whole)
         if member_name(s) in tested:
-            run(member_name(s), s, "closed_loop_tested", make, [member], score, float(tested[member_name(s)]), 0.0,
-                whole)
+            run(member_name(s), (0, s), "closed_loop_tested", make, [member], score,
+                float(tested[member_name(s)]), 0.0, whole)
         if math.isfinite(q0):
-            run(member_name(s), s, "adaptive", make, [member], score, q0, settings.step * float(scales[s]),
+            run(member_name(s), (0, s), "adaptive", make, [member], score, q0, settings.step * float(scales[s]),
                 settings.batch)
     if len(seeds) > 1:
         ordered = [members[s] for s in seeds]
-        owner_key = sum(1 << s for s in seeds)
+        owner_key = (1, sum(1 << s for s in seeds))
         name = ensemble_name(seeds, "multiple")
         sigma = [float(v) for v in joint.sigma]
         scaled = lambda q: EnsembleFilter(ordered, [c * q for c in sigma], "multiple", env=env)  # noqa: E731

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from hjcp.core.layout import FIELD_PATTERNS
-from hjcp.safety.modes import MODES, PAPER_MODE, member_suffix_pattern, suffix, suffix_pattern
+from hjcp.safety.modes import MODES, PAPER_MODE, fixed_modes, member_suffix_pattern, suffix, suffix_pattern
 from hjcp.safety.strategies import pattern as strategy_pattern
 
 SUBSET_PATTERN = FIELD_PATTERNS["subset"]  # a subset label: "1-5", "1+3+5"
@@ -140,7 +140,7 @@ def configuration(strategy: str, mode: str = PAPER_MODE) -> str:
 def parse_configuration(key: str) -> tuple[str, str]:
     """``multiple_joint`` -> ``("multiple", "joint")``; ``multiple`` -> ``("multiple", "per_member")``: the
     inverse of ``configuration``."""
-    for mode in MODES:
+    for mode in fixed_modes():
         if suffix(mode) and key.endswith(suffix(mode)):
             return key[:-len(suffix(mode))], mode
     return key, PAPER_MODE

@@ -53,11 +53,11 @@ def _load_members(paths) -> dict:
 
 def _configuration_flags(parser, modes: bool = True) -> None:
     """The ensemble configurations a command measures: strategies and calibration modes, all by default."""
-    from hjcp.safety.modes import MODES
+    from hjcp.safety.modes import fixed_modes
 
     parser.add_argument("--strategies", nargs="+", default=list(STRATEGIES), choices=list(STRATEGIES))
     if modes:
-        parser.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
+        parser.add_argument("--modes", nargs="+", default=fixed_modes(), choices=fixed_modes())
 
 
 def _calibrated_members(args, env) -> tuple[dict, dict]:

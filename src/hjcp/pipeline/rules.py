@@ -403,6 +403,8 @@ def producer(plan, path: str) -> tuple[str, tuple[tuple[str, str], ...]]:
         owner, alpha = fields["owner"], field_text(fields["alpha"])
         for mode in MODES:
             if mode != PAPER_MODE and owner.endswith(f"_{mode}"):
+                if MODES[mode].online:
+                    raise ValueError(f"{path}: mode {mode!r} has no quantile file; its threshold moves online")
                 who = owner[: -len(mode) - 1]
                 if MODES[mode].closed_loop:
                     return f"closed_loop_quantiles{_part(plan, alpha)}", (("mode", mode), ("owner", who))

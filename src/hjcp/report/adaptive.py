@@ -7,8 +7,10 @@ the paper's mode and from ``closed_loop_tested`` on the same trials (``hjcp.eval
 
 The miscoverage of a fixed mode comes with a 95% Wilson interval: its release states are one per trial, from
 independent trials, at one threshold. That of ``adaptive`` does not (its threshold depends on the earlier
-errors); it comes with the deterministic radius of ``hjcp.safety.adaptive`` instead, ``(B + eta n_max) /
-(eta N)`` with ``B`` the largest of the start and the scores observed.
+errors); it comes with the deterministic radius of ``hjcp.safety.adaptive`` for this run instead,
+``(B - L + eta n_max) / (eta N)`` with ``B`` and ``L`` the largest and smallest of the start and the scores
+observed. Adaptive's rate intervals and paired differences treat its trials as independent, as the fixed modes'
+are; its threshold's dependence on earlier batches makes them approximate.
 """
 
 from __future__ import annotations
@@ -40,10 +42,12 @@ def _coverage(frame: pd.DataFrame, mode: str) -> dict:
     row = {"release_states": n, "errors": e, "miscoverage": e / n if n else np.nan,
            "q_start": float(frame.q.iloc[0]), "q_end": float(frame.q.iloc[-1])}
     if mode == "adaptive":
-        eta = float(frame.eta.iloc[0])
-        b = max(row["q_start"], float(released.score.max()) if n else 0.0)
+        eta, q1 = float(frame.eta.iloc[0]), row["q_start"]
+        b = max(q1, float(released.score.max())) if n else q1
+        low = min(q1, float(released.score.min())) if n else q1
         n_max = int(released.groupby("batch").size().max()) if n else 0
-        row.update({"miscoverage_low": np.nan, "miscoverage_high": np.nan, "bound": long_run_bound(b, eta, n_max, n)})
+        row.update({"miscoverage_low": np.nan, "miscoverage_high": np.nan,
+                    "bound": long_run_bound(b, eta, n_max, n, low=low)})
     else:
         low, high = wilson_interval(e, n) if n else (np.nan, np.nan)
         row.update({"miscoverage_low": low, "miscoverage_high": high, "bound": np.nan})
@@ -79,7 +83,7 @@ def _miss(r) -> str:
     if not r.release_states:
         return "no release state"
     if np.isfinite(r.bound):
-        return f"{r.miscoverage:.3f} (within {r.bound:.3f} of alpha for any sequence)"
+        return f"{r.miscoverage:.3f} (radius {r.bound:.3f})"
     return f"{r.miscoverage:.3f} [{r.miscoverage_low:.3f}, {r.miscoverage_high:.3f}]"
 
 
@@ -104,8 +108,11 @@ def adaptive_markdown(t: pd.DataFrame, alpha: float, step: float, batch: int) ->
         "alpha for each (`hjcp.safety.adaptive`); the fixed modes keep theirs. "
         "Miscoverage is the share of scored release states (one per trial in which pi_nom acted) where the "
         "deployed bound failed, V* < V - q: a fixed mode's with its 95% Wilson interval, adaptive's with its "
-        "deterministic long-run radius. Rates carry 95% Wilson intervals; differences are paired on the same "
-        "trials (95% intervals), against the paper's mode and against `closed_loop_tested`. q: a member's "
+        "deterministic long-run radius for this run. Rates carry 95% Wilson intervals; differences are paired on "
+        "the same trials (95% intervals), against the paper's mode and against `closed_loop_tested`; for "
+        "`adaptive`, whose threshold depends on earlier batches, both treat its trials as independent and are "
+        "approximate. The paper's mode promises each member's bound at alpha, and the ensemble's jointly only "
+        "at M alpha. q: a member's "
         "threshold, the ensemble's multiplier of the joint scales (the paper's mode keeps per-member thresholds).",
         "",
     ]
@@ -162,30 +169,34 @@ def adaptive_sentences(t: pd.DataFrame, alpha: float) -> list[str]:
             a = rows.get((name, "adaptive"))
             if a is None or not a.release_states:
                 continue
+            gap = abs(a.miscoverage - alpha)
+            verdict = (f"holds: |miscoverage - alpha| = {gap:.3f} <= {a.bound:.3f}" if gap <= a.bound else
+                       f"is exceeded, {gap:.3f} > {a.bound:.3f}: its conditions were not met")
             text = (f"{shift}, {name}: `adaptive` ends at miscoverage {a.miscoverage:.3f} at {a.release_states:,} "
-                    f"release states (alpha {alpha:g}; its long-run bound, |miscoverage - alpha| <= "
-                    f"{a.bound:.3f} for any sequence, holds here at {abs(a.miscoverage - alpha):.3f}; multiplier "
-                    f"{a.q_start:.2f} -> {a.q_end:.2f})")
+                    f"release states (alpha {alpha:g}; the long-run bound, deterministic, with this run's radius, "
+                    f"{verdict}; multiplier {a.q_start:.2f} -> {a.q_end:.2f})")
             fixed = [f"{mode} {_against_alpha(rows[(name, mode)], alpha)}" for mode in ("per_member", "joint",
                                                                                           "closed_loop_tested")
                      if (name, mode) in rows]
-            sentences.append(text + "; the fixed modes on the same trials: " + ", ".join(fixed) + ".")
+            sentences.append(text + "; the fixed modes on the same trials (95% Wilson intervals, no test; the "
+                             "paper's mode promises alpha per member, M alpha jointly): " + ", ".join(fixed) + ".")
             sentences.append(f"{shift}, {name}, paired on {a.trials:,} trials, `adaptive` minus the paper's mode: "
                              f"violation {_difference(a, 'paper', 'violation')}, success "
                              f"{_difference(a, 'paper', 'success')}; minus `closed_loop_tested`: violation "
                              f"{_difference(a, 'tested', 'violation')}, success {_difference(a, 'tested', 'success')} "
-                             "(95% intervals).")
-        adaptive = [rows[(m, "adaptive")] for m in members if (m, "adaptive") in rows]
-        paper = [rows[(m, PAPER_MODE)] for m in members if (m, PAPER_MODE) in rows]
-        if adaptive and paper:
-            text = (f"{shift}, members {_join(members)}: miscoverage at release in `adaptive` {_span(adaptive)}, "
-                    f"in the paper's mode {_span(paper)}")
-            stuck = [(m, a, p) for m, a, p in zip(members, adaptive, paper)
-                     if a.release_states < 0.5 * p.release_states]
-            if stuck:
-                text += ("; a threshold that stops releasing pi_nom observes no error and stays: " + ", ".join(
-                    f"{m} released in {a.release_states:,} of {a.trials:,} trials (the paper's mode in "
-                    f"{p.release_states:,}), its q rising {a.q_start:.2f} -> {a.q_end:.2f}" for m, a, p in stuck))
+                             "(95% intervals, approximate for `adaptive`, whose threshold depends on earlier "
+                             "batches).")
+        triples = [(m, rows.get((m, "adaptive")), rows.get((m, PAPER_MODE))) for m in members]
+        triples = [(m, a, p) for m, a, p in triples if a is not None and p is not None]
+        if triples:
+            text = (f"{shift}, members {_join([m for m, _, _ in triples])}: miscoverage at release in `adaptive` "
+                    f"{_span([a for _, a, _ in triples])}, in the paper's mode {_span([p for _, _, p in triples])}")
+            fewer = [(m, a, p) for m, a, p in triples if a.release_states < 0.5 * p.release_states]
+            if fewer:
+                text += ("; fewer releases are fewer observations (none leave the threshold where it is): " +
+                         ", ".join(f"{m} in `adaptive` released pi_nom in {a.release_states:,} of {a.trials:,} "
+                                   f"trials, in the paper's mode in {p.release_states:,}, its q going "
+                                   f"{a.q_start:.2f} -> {a.q_end:.2f}" for m, a, p in fewer))
             sentences.append(text + ".")
     return sentences
 

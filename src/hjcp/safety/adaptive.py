@@ -23,21 +23,26 @@ with ``sigma`` the scale of the scores (a member's: the standard deviation of it
 delayed by up to one batch, and no update uses an error that would not be known by then. A threshold at which
 pi_nom is never released scores no state, so it observes nothing and stays where it is.
 
-**What it guarantees.** For any sequence of scores in ``[0, B]`` with ``q_1`` in ``[0, B]`` (adversarial,
+**What it guarantees.** For any sequence of scores in ``[L, B]`` with ``q_1`` in ``[L, B]`` (adversarial,
 drifting, dependent on the thresholds themselves), the miscoverage over all ``N = sum N_k`` release states
-satisfies, deterministically,
+after the last batch satisfies, deterministically,
 
-    |E / N - alpha| <= (B + eta n_max) / (eta N),        n_max = max_k N_k,
+    |E / N - alpha| <= (B - L + eta n_max) / (eta N),        n_max = max_k N_k,
 
 because the sum telescopes, ``q_{K+1} - q_1 = eta (E - alpha N)``, and the iterate stays in
-``[-eta alpha n_max, B + eta (1 - alpha) n_max]`` (above ``B`` no state errs, so q falls; below 0 every state
-errs, so q rises). With ``step = 0`` the threshold stays at ``q_1``: the fixed open-loop filter. The bound is
-about the running miscoverage at the states the filter releases at, under whatever law they come from; it says
-nothing of any single batch, and nothing of violations, which the trials count on their own.
+``[L - eta alpha n_max, B + eta (1 - alpha) n_max]`` (above ``B`` no state errs, so q falls; below ``L`` every
+state errs, so q rises). The radius a run reports takes ``B`` and ``L`` as the largest and the smallest of
+``q_1`` and the scores it observed (the scores are ``>= 0``, so ``L >= 0``), and holds at the end of each batch,
+not within one. With ``step = 0`` the threshold stays at ``q_1``: the fixed open-loop filter. The bound is about
+the running miscoverage at the states the filter releases at, under whatever law they come from; it says
+nothing of any single batch, and nothing of violations, which the trials count on their own. Should the
+threshold dip below 0 (by at most ``eta alpha n_max``, after a run of covered states), every scored state there
+counts as an error, the bound's or not (the score is clipped at 0): conservative, and what the update needs.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -53,8 +58,8 @@ class AdaptiveSettings:
     trials: int = 5000
 
     def __post_init__(self):
-        if not (isinstance(self.step, (int, float)) and self.step >= 0):
-            raise ValueError(f"adaptive step must be a number >= 0, got {self.step!r}")
+        if not (isinstance(self.step, (int, float)) and math.isfinite(self.step) and self.step >= 0):
+            raise ValueError(f"adaptive step must be a finite number >= 0, got {self.step!r}")
         for name in ("batch", "trials"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
@@ -77,6 +82,7 @@ class Tracked:
     eta: float
     alpha: float
     score_max: float  # the largest score observed (B is max(q_1, this))
+    score_min: float = 0.0  # the smallest (L is min(q_1, this))
 
     @property
     def miscoverage(self) -> float:
@@ -86,17 +92,19 @@ class Tracked:
 
     @property
     def bound(self) -> float:
-        """``(B + eta n_max) / (eta N)`` with ``B = max(q_1, largest score)``: the guarantee's radius (inf for
-        ``eta = 0`` or no release state)."""
-        return long_run_bound(max(float(self.q[0]), self.score_max), self.eta, int(self.states.max(initial=0)),
-                              int(self.states.sum()))
+        """``(B - L + eta n_max) / (eta N)`` with ``B``, ``L`` the largest and smallest of ``q_1`` and the scores:
+        the guarantee's radius for this run (inf for ``eta = 0`` or no release state)."""
+        q1 = float(self.q[0])
+        return long_run_bound(max(q1, self.score_max), self.eta, int(self.states.max(initial=0)),
+                              int(self.states.sum()), low=min(q1, self.score_min))
 
 
-def long_run_bound(b: float, eta: float, n_max: int, n: int) -> float:
-    """The deterministic radius of ``|E / N - alpha|`` for scores in ``[0, b]``: ``(b + eta n_max) / (eta n)``."""
+def long_run_bound(b: float, eta: float, n_max: int, n: int, low: float = 0.0) -> float:
+    """The deterministic radius of ``|E / N - alpha|`` for scores and start in ``[low, b]``:
+    ``(b - low + eta n_max) / (eta n)``."""
     if eta <= 0 or n <= 0:
         return float("inf")
-    return (float(b) + eta * n_max) / (eta * n)
+    return (float(b) - float(low) + eta * n_max) / (eta * n)
 
 
 def update(q: float, errors: int, states: int, eta: float, alpha: float) -> float:
@@ -110,20 +118,26 @@ def track(observe: Callable[[int, float], np.ndarray], batches: int, q1: float, 
     its release states (known once it has ended); each batch's errors update the next batch's threshold."""
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
-    if eta < 0:
-        raise ValueError(f"eta must be >= 0, got {eta!r}")
-    qs, states, errors, score_max = [float(q1)], [], [], 0.0
+    if not (math.isfinite(eta) and eta >= 0):
+        raise ValueError(f"eta must be a finite number >= 0, got {eta!r}")
+    if math.isnan(q1) or (eta > 0 and not math.isfinite(q1)):
+        raise ValueError(f"the start threshold must be finite to be updated, got {q1!r}")
+    qs, states, errors = [float(q1)], [], []
+    score_max, score_min = -math.inf, math.inf
     for k in range(int(batches)):
         scores = np.asarray(observe(k, qs[-1]), dtype=np.float64)
+        if not np.isfinite(scores).all():
+            raise ValueError(f"batch {k}: a score is not finite; an error must be observed, not guessed")
         e = int((scores > qs[-1]).sum())
         states.append(int(scores.size))
         errors.append(e)
         if scores.size:
-            score_max = max(score_max, float(scores.max()))
+            score_max, score_min = max(score_max, float(scores.max())), min(score_min, float(scores.min()))
         qs.append(update(qs[-1], e, scores.size, eta, alpha))
     return Tracked(q=np.asarray(qs), states=np.asarray(states, dtype=np.int64),
                    errors=np.asarray(errors, dtype=np.int64), eta=float(eta), alpha=float(alpha),
-                   score_max=score_max)
+                   score_max=score_max if math.isfinite(score_max) else float(q1),
+                   score_min=score_min if math.isfinite(score_min) else float(q1))
 
 
 def running_miscoverage(states: Sequence[int], errors: Sequence[int]) -> np.ndarray:

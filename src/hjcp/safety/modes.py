@@ -178,7 +178,7 @@ MODES: Mapping[str, Mode] = {m.name: m for m in (
          "states an exact test shows (w.p. >= 1 - delta)", _from_rollouts, True, closed_loop=True,
          for_members=True),
     Mode("adaptive", "online: the threshold moves between batches of trials by the bound's observed errors at "
-         "release states; long-run miscoverage within (B + step) / (step T) of alpha for any sequence",
+         "release states; long-run miscoverage within (B - L + eta n_max) / (eta N) of alpha for any sequence",
          _online, True, for_members=True, online=True),
 )}
 
@@ -195,19 +195,23 @@ def ordered(names) -> list[str]:
 
 
 def suffix(name: str) -> str:
-    """What a mode adds to an ensemble's controller name and table key: nothing for the paper's mode."""
-    mode(name)
+    """What a mode adds to an ensemble's controller name and table key: nothing for the paper's mode. An online
+    mode has none: it names no controller of the evaluation cells."""
+    if mode(name).online:
+        raise ValueError(f"mode {name!r} has no fixed quantile, so no controller of the evaluation cells; its "
+                         "sequences (hjcp.evaluate.adaptive) name their mode in a column")
     return "" if name == PAPER_MODE else f"_{name}"
 
 
 def suffix_pattern() -> str:
-    """The alternatives of the mode suffixes in a controller-name regex (the paper's mode has none)."""
-    return "|".join(name for name in MODES if name != PAPER_MODE)
+    """The alternatives of the mode suffixes in a controller-name regex (the paper's mode has none; an online
+    mode names no controller of the cells: its sequences name theirs by a column)."""
+    return "|".join(name for name in fixed_modes() if name != PAPER_MODE)
 
 
 def member_suffix_pattern() -> str:
     """The alternatives of the suffixes a single member's controller name may carry (``member3_closed_loop``)."""
-    return "|".join(name for name, m in MODES.items() if m.for_members and name != PAPER_MODE)
+    return "|".join(name for name in fixed_modes() if MODES[name].for_members and name != PAPER_MODE)
 
 
 def fixed_modes(names=None) -> list[str]:

@@ -96,8 +96,8 @@ FIGURES = {
         "where the deployed bound failed) over its sequence of trials, one panel per distribution: the full "
         "ensemble (thick) beside its fixed modes on the same trials (dashed: the paper's mode; dotted: "
         "closed_loop_tested), and each member's adaptive filter (thin; the members' fixed modes are in the "
-        "table). The grey band is the full ensemble's deterministic long-run envelope alpha +/- (B + eta n_max) / "
-        "(eta N); the black line is alpha."),
+        "table). The grey band is the full ensemble's deterministic long-run envelope alpha +/- (B - L + eta "
+        "n_max) / (eta N) at the end of each batch; the black line is alpha."),
     "safe_sets": Figure(
         "known_answer.safe_sets",
         "Each member's learned safe set against the double integrator's true one, over the training box at "

@@ -164,12 +164,14 @@ def adaptive(trials: pd.DataFrame, alpha: float):
                         alpha=1.0 if ensemble else 0.6,
                         label=f"{controller}, {mode}")
                 top = max(top, float(np.nanmax(running[len(running) // 10:])))
-                if ensemble and mode == "adaptive":
+                if ensemble and mode == "adaptive":  # the radius holds at the end of each batch
                     q1, eta = float(rows.q.iloc[0]), float(rows.eta.iloc[0])
-                    b = max(q1, float(released.score.max()))
-                    n_max = int(released.groupby("batch").size().max())
-                    radius = np.array([long_run_bound(b, eta, n_max, n) for n in x])
-                    ax.fill_between(x, np.maximum(0, alpha - radius), alpha + radius, color="0.85", zorder=0)
+                    b, low = max(q1, float(released.score.max())), min(q1, float(released.score.min()))
+                    per_batch = released.groupby("batch").size()
+                    ends = np.cumsum(per_batch.to_numpy())
+                    radius = np.array([long_run_bound(b, eta, int(per_batch.max()), n, low=low) for n in ends])
+                    ax.fill_between(ends, np.maximum(0, alpha - radius), alpha + radius, color="0.85", zorder=0,
+                                    step="post")
         ax.axhline(alpha, color="black", lw=0.8)
         ax.set_title(f"distribution: {shift}", fontsize=9)
         ax.set_xlabel("release states scored so far")
