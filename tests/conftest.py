@@ -212,8 +212,8 @@ RUNS = {
 
 @pytest.fixture(scope="session")
 def smoke_run():
-    """A real run of the whole DAG on the smoke config (`all` and the `deployment`, `draws` and `adaptive` targets), in a
-    fresh copy of the workflow, beside some of a full run's files (shared by test modules)."""
+    """A real run of the whole DAG on the smoke config (`all` and the `deployment`, `draws` and `adaptive`
+    targets), in a fresh copy of the workflow, beside some of a full run's files (shared by test modules)."""
     return RUNS["smoke"].wait()
 
 

@@ -1,4 +1,4 @@
-commit: 4c250095dc1161a020c85bf396792ca56004f99b
+commit: 129e2cd3bae58b8dfa7eb6df579431d105f57242
 command: snakemake -c2 adaptive --rerun-triggers mtime
 machine:
   cpu: AMD EPYC
@@ -161,7 +161,7 @@ config:
     - closed_loop_tested
   figures:
     env_seed: 0
-wall: 4.0 min of Snakemake (5 jobs; 3 sequences on 2 cores), over the members, calibrations and quantiles
+wall: 4.2 min of Snakemake (5 jobs; 3 sequences on 2 cores), over the members, calibrations and quantiles
   of a make run whose files are the reference run's bytes, nothing else running
 job_seconds:
-  adaptive: 375.3
+  adaptive: 378.4

@@ -133,12 +133,12 @@ def adaptive_sequences(env, sample, members: Mapping[int, object], paper: Mappin
     trials: one row per controller, mode and trial (``COLUMNS``).
 
     ``paper``: seed -> the paper's quantile at ``alpha``; ``scales``: seed -> the scale of the member's scores
-    (the standard deviation of its calibration residuals ``V - V*``), which its step is a share of; ``tested``: owner (``member3``, ``ensemble``) -> its
-    ``closed_loop_tested`` threshold (a member's q, the ensemble's multiplier of the scales; an owner left out is
-    not run in that mode); ``joint``: the full ensemble's ``JointCalibration`` (its scales, and its multiplier's
-    open-loop quantile, where its adaptive filter starts). The ``q`` column is the threshold (a member's) or the
-    multiplier (the ensemble's) in force; NaN for the ensemble in the paper's mode, whose thresholds are its
-    members' own."""
+    (the standard deviation of its calibration residuals ``V - V*``), which its step is a share of; ``tested``:
+    owner (``member3``, ``ensemble``) -> its ``closed_loop_tested`` threshold (a member's q, the ensemble's
+    multiplier of the scales; an owner left out is not run in that mode); ``joint``: the full ensemble's
+    ``JointCalibration`` (its scales, and its multiplier's open-loop quantile, where its adaptive filter starts).
+    The ``q`` column is the threshold (a member's) or the multiplier (the ensemble's) in force; NaN for the
+    ensemble in the paper's mode, whose thresholds are its members' own."""
     from hjcp.core.conformal import conformal_quantile
     from hjcp.core.seeding import stream
     from hjcp.evaluate.names import ensemble_name, member_name

@@ -193,7 +193,8 @@ def adaptive_sentences(t: pd.DataFrame, alpha: float) -> list[str]:
                     f"{_span([a for _, a, _ in triples])}, in the paper's mode {_span([p for _, _, p in triples])}")
             fewer = [(m, a, p) for m, a, p in triples if a.release_states < 0.5 * p.release_states]
             if fewer:
-                text += ("; fewer releases are fewer observations (none leave the threshold where it is): " +
+                text += ("; fewer releases are fewer observations (a threshold that releases none stays where it "
+                         "is): " +
                          ", ".join(f"{m} in `adaptive` released pi_nom in {a.release_states:,} of {a.trials:,} "
                                    f"trials, in the paper's mode in {p.release_states:,}, its q going "
                                    f"{a.q_start:.2f} -> {a.q_end:.2f}" for m, a, p in fewer))
