@@ -37,6 +37,10 @@ recipes:
     # count (docs/training.md).
     stop_quality: 0.97
     stop_plateau: 4
+    # A member that stops at that plateau below 0.97 trains again from fresh streams of its own, at most twice;
+    # the member is the attempt of best validated quality. Only a member short of its target restarts, so the
+    # others' weights are those of a recipe without this key (docs/training.md).
+    stop_restarts: 2
 
 # Overrides of the running system's recipe, key by key (tests/smoke.yaml shrinks the members this way).
 train: {}

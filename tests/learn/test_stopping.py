@@ -94,6 +94,48 @@ def test_training_stops_at_the_rule_with_the_weights_of_a_run_without_it():
         assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+@pytest.mark.slow
+def test_a_plateau_below_the_target_trains_again_from_fresh_streams_and_keeps_the_better_attempt():
+    """Attempt 0 plateaus at 0.5 (3 validations, stopped at update 150); attempt 1, on restart streams, reaches
+    the target; the member is attempt 1's, whose weights are not attempt 0's, and its outcome lists both."""
+    env = Highway()
+    cfg = DDPGConfig(**TINY, stop_quality=0.97, stop_patience=2, stop_plateau=2, stop_restarts=2)
+    script = Scripted([0.5, 0.5, 0.5, 0.9, 0.98, 0.99])  # attempt 0: 3 calls; attempt 1: the rest
+    lines = []
+    result = train(cfg, 3, env=env, log=lines.append, validate=script, rank=by_quality)
+    assert script.calls == 6 and result.stop["attempt"] == 1
+    assert [a["reason"] for a in result.stop["attempts"]] == [PLATEAU, REACHED]
+    assert result.stop["attempts"][0]["stopped_update"] == 150 and result.stop["reason"] == REACHED
+    assert result.member.info["training_stop"] == result.stop
+    assert any("training again from fresh streams (attempt 1 of at most 3)" in line for line in lines)
+    assert result.history["update"].max() == 150  # attempt 1's own log: three validations, every 50 updates
+    first = train(DDPGConfig(**TINY, stop_quality=0.97, stop_patience=2, stop_plateau=2), 3, env=env,
+                  log=lambda line: None, validate=Scripted([0.5] * 3), rank=by_quality)
+    assert first.stop["reason"] == PLATEAU
+    a, b = result.member.actor.state_dict(), first.member.actor.state_dict()
+    assert not all(torch.equal(a[k], b[k]) for k in a)  # a fresh attempt, not the first one again
+    # a first attempt that reaches the target has the weights of a run without restarts
+    again = train(cfg, 3, env=env, log=lambda line: None, validate=Scripted([0.98, 0.99]), rank=by_quality)
+    plain = train(DDPGConfig(**TINY, stop_quality=0.97, stop_patience=2, stop_plateau=2), 3, env=env,
+                  log=lambda line: None, validate=Scripted([0.98, 0.99]), rank=by_quality)
+    assert again.stop["attempts"] == [plain.stop] and again.stop["attempt"] == 0
+    a, b = again.member.actor.state_dict(), plain.member.actor.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.slow
+def test_when_every_attempt_plateaus_the_best_one_is_kept():
+    env = Highway()
+    cfg = DDPGConfig(**TINY, stop_quality=0.97, stop_patience=2, stop_plateau=2, stop_restarts=1)
+    result = train(cfg, 3, env=env, log=lambda line: None,
+                   validate=Scripted([0.5, 0.5, 0.5, 0.5, 0.8, 0.8, 0.8]), rank=by_quality)
+    assert result.stop["attempt"] == 1 and result.stop["best_quality"] == 0.8
+    assert [a["reason"] for a in result.stop["attempts"]] == [PLATEAU, PLATEAU]
+    result = train(cfg, 3, env=env, log=lambda line: None,
+                   validate=Scripted([0.8, 0.8, 0.8, 0.8, 0.5, 0.5]), rank=by_quality)
+    assert result.stop["attempt"] == 0 and result.stop["best_quality"] == 0.8
+
+
 def test_a_target_without_a_quality_column_is_refused():
     class NoQuality:
         columns = ("val_success",)

@@ -129,6 +129,9 @@ class DDPGConfig:
     stop_quality: float | None = None
     stop_patience: int = 2
     stop_plateau: int | None = None
+    # A training that stops at that plateau below stop_quality trains again from fresh streams of its own, at
+    # most this many times; the member is the attempt whose chosen checkpoint ranks first (hjcp.learn.ddpg.train).
+    stop_restarts: int = 0
     # The alphas of each curve validation (select_by: curve); null is the workflow's alpha grid. A subset is a
     # cheaper validation whose quality can only be lower, on the same trials, than the whole grid's.
     eval_alphas: list[float] | None = None

@@ -37,7 +37,7 @@ from hjcp.learn.guard import DivergenceGuard
 from hjcp.learn.member import DDPGMember, build_networks
 from hjcp.learn.networks import Critic
 from hjcp.learn.replay import Batch, Collector, ReplayBuffer
-from hjcp.learn.stopping import StopRule
+from hjcp.learn.stopping import PLATEAU, StopRule
 from hjcp.systems import check_env_hooks
 # PROGRESS_EVERY_S: seconds between two progress lines, so that a run is never silent for longer.
 from hjcp.core.progress import PROGRESS_EVERY_S, terminal_bar
@@ -225,6 +225,40 @@ def train(
 ) -> TrainResult:
     """Train one member with seed ``seed``; return the checkpoint that ``rank`` puts first.
 
+    With ``stop_restarts``, a training that stops at a plateau below ``stop_quality`` (``PLATEAU``, not at the
+    target and not at the budget) is followed by another from fresh streams of its own (``train-restart``,
+    ``init-restart``: the seed and the attempt), at most ``stop_restarts`` times; the member is the attempt
+    whose chosen checkpoint ``rank`` puts first, with its own log, and its outcome lists every attempt's. A
+    training that reaches the target at its first attempt has the weights of one without restarts. The
+    validations are the seed's at every attempt.
+    """
+    outcomes: list[dict] = []
+    chosen = None
+    wall = updates = 0.0
+    for attempt in range(cfg.stop_restarts + 1):
+        result, key = _attempt(cfg, seed, env, attempt, log, validate, rank, on_row, bar)
+        outcomes.append(dict(result.stop))
+        wall, updates = wall + result.wall_s, updates + result.wall_s * result.updates_per_s
+        if chosen is None or key > chosen[1]:
+            chosen = (result, key, attempt)
+        if result.stop["reason"] != PLATEAU or attempt == cfg.stop_restarts:
+            break
+        log(f"member {seed}: attempt {attempt} stopped below its target at a plateau; training again from fresh "
+            f"streams (attempt {attempt + 1} of at most {cfg.stop_restarts + 1})")
+    result, _, attempt = chosen
+    if cfg.stop_restarts:
+        result.stop.update(attempt=attempt, attempts=outcomes)
+        result.member.info["training_stop"] = result.stop
+        if len(outcomes) > 1:
+            log(f"member {seed}: kept attempt {attempt} of {len(outcomes)}")
+    # the time and rate of every attempt together: what the member cost
+    return dataclasses.replace(result, wall_s=wall, updates_per_s=updates / max(wall, 1e-9))
+
+
+def _attempt(cfg: DDPGConfig, seed: int, env: Env, attempt: int, log, validate, rank, on_row, bar):
+    """One training run of ``train``: attempt 0 on the seed's streams, a later one on restart streams of its
+    own. Returns its result and the rank key of its chosen checkpoint.
+
     Every ``eval_every`` updates past ``select_after`` of the budget (and at the
     last one) ``validate`` scores the current networks, and the checkpoint that
     ``rank(metrics, update)`` orders highest becomes the member. Without a
@@ -240,8 +274,12 @@ def train(
     torch.set_num_threads(cfg.threads)
     # Weights that decay towards zero turn into denormals, which slow CPU float math several-fold.
     torch.set_flush_denormal(True)
-    g_data = stream("train", seed, device=device)
-    learner = _Learner(cfg, env, stream("init", seed, device=device), device)
+    if attempt == 0:
+        g_data, g_init = stream("train", seed, device=device), stream("init", seed, device=device)
+    else:
+        g_data = stream("train-restart", seed, attempt, device=device)
+        g_init = stream("init-restart", seed, attempt, device=device)
+    learner = _Learner(cfg, env, g_init, device)
     probe_x = env.sample_initial(cfg.probe_states, generator=stream("probe", seed, device=device))
 
     buffer = ReplayBuffer(cfg.buffer_size, env, device)
@@ -351,7 +389,7 @@ def train(
         training_stop=outcome,
         history=history.to_dict(orient="list"),
     )
-    return TrainResult(member, history, best_update, wall, update / wall, outcome)
+    return TrainResult(member, history, best_update, wall, update / wall, outcome), best
 
 
 def _training_bar(cfg: DDPGConfig, seed: int):

@@ -57,7 +57,7 @@ properties:
       highway: {total_updates: 55000, actor_lr: 0.0002, policy_delay: 2, progress_weight: 0.15,
                 hard_reset_fraction: 0.25, fused_adamw: true,
                 validation: {rule: curve, alphas: [0.005, 0.02, 0.06, 0.1, 0.2], trials: 1000, after: 0.18},
-                stop_quality: 0.97, stop_plateau: 4}
+                stop_quality: 0.97, stop_plateau: 4, stop_restarts: 2}
     additionalProperties: {$ref: "#/properties/train"}
   train:
     description: >
@@ -122,6 +122,7 @@ properties:
       stop_quality: {description: "train to quality (hjcp.learn.stopping): stop once the validated quality is at least this at stop_patience validations in a row; null trains to total_updates", type: [number, "null"], minimum: 0, maximum: 1}
       stop_patience: {description: "validations in a row at stop_quality before training stops", type: integer, minimum: 1}
       stop_plateau: {description: "stop once a positive best quality has not risen for this many validations (null: never)", type: [integer, "null"], minimum: 1}
+      stop_restarts: {description: "a training that stops at that plateau below stop_quality trains again from fresh streams of its own (train-restart, init-restart), at most this many times; the member is the attempt whose chosen checkpoint ranks first", type: integer, minimum: 0}
       log_every: {description: "updates between training-log rows (logging only, not a parameter: changing it reruns nothing)", type: integer, minimum: 1}
       probe_states: {description: "fixed states whose mean V is logged and whose |V| the divergence guard bounds", type: integer, minimum: 1}
   calibration:
