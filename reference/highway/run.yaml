@@ -1,4 +1,4 @@
-commit: dac683dc674b9657d3c1ea9db7f85648a30dca66
+commit: c6699f5ce6521ec12fe95117e0e0d382c8bcd384
 command: make run
 machine:
   cpu: AMD EPYC
@@ -7,7 +7,7 @@ machine:
   torch: 2.13.0+cpu
   hjcp: 0.2.0
   system: Linux 6.18.44-fc-v5725
-  bench_train: 243.4 updates/s
+  bench_train: 226.9 updates/s
 config:
   results: results
   reference: reference/highway
@@ -40,6 +40,7 @@ config:
         after: 0.18
       stop_quality: 0.97
       stop_plateau: 4
+      stop_restarts: 2
   train: {}
   calibration:
     n_cal: 10000
@@ -126,6 +127,18 @@ config:
     tolerance: 0.02
     final_trials: 2000
     delta: 0.05
+  adaptive:
+    step: 0.1
+    batch: 50
+    trials: 5000
+    seed: 0
+    shifts:
+      highway:
+        hard_start:
+          initial: hard_reset
+        lateral:
+          env:
+            oncoming: lateral
   draws:
     pool:
     - 1
@@ -149,21 +162,21 @@ config:
     - closed_loop_tested
   figures:
     env_seed: 0
-wall: 10.9 min of Snakemake for `all` (202 jobs) and 0.6 min for the known answer, 746 s in all on a fresh
+wall: 12.4 min of Snakemake for `all` (202 jobs) and 0.7 min for the known answer, 824 s in all on a fresh
   clone with the creation of .venv, nothing else running
 job_seconds:
-  train: 439.4
-  primary: 187.7
-  eval: 177.1
-  subsets: 145.2
-  quantiles: 58.4
-  certify: 47.5
-  figures: 41.0
-  coverage: 40.4
-  calibrate: 37.7
-  compare_reference: 33.2
-  calibration: 21.3
-  risk: 15.8
-  tables: 12.1
-  results_page: 1.5
-  findings: 0.3
+  train: 493.1
+  primary: 280.7
+  eval: 194.5
+  subsets: 156.6
+  quantiles: 65.3
+  coverage: 58.7
+  certify: 58.0
+  figures: 54.1
+  calibrate: 41.0
+  calibration: 24.3
+  tables: 18.8
+  risk: 17.8
+  compare_reference: 3.8
+  results_page: 2.0
+  findings: 0.4
