@@ -217,17 +217,13 @@ def doc_block(reference) -> str:
 
     import yaml
 
-    from hjcp.report.findings import RUN_FILE
+    from hjcp.report.findings import RUN_FILE, run_header
 
     reference = Path(reference)
     run = yaml.safe_load((reference / RUN_FILE).read_text())
-    m, config = run["machine"], run["config"]
+    config = run["config"]
     alpha, section = float(config["tables"]["alpha"]), config["adaptive"]
-    rate = f", `hjcp bench train` {m['bench_train']}" if m.get("bench_train") else ""
-    head = (f"From `{run['command']}` at commit {run['commit'][:7]} (`config.yaml`), on {m['cpu']} ({m['cores']} "
-            f"cores{rate}), torch {m['torch']}")
-    if run.get("wall"):
-        head += f": {run['wall']}"
+    head = run_header(run)
     seconds = (run.get("job_seconds") or {}).get("adaptive")
     if seconds:
         head += f"; its sequences {seconds:,.0f} job-seconds"
@@ -239,53 +235,30 @@ def doc_block(reference) -> str:
 
 
 def update_doc(text: str, reference) -> str:
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise ValueError("the page has no results block (its BEGIN and END markers)")
-    return text[:start] + doc_block(reference) + text[end + len(END):]
+    from hjcp.report.findings import replace_block
+
+    return replace_block(text, doc_block(reference), BEGIN, END, "the page")
 
 
 def main(argv=None) -> int:
     import argparse
     import sys
-    from pathlib import Path
 
-    import yaml
-
-    from hjcp.core.files import atomic_write
-    from hjcp.report.findings import make_reference
+    from hjcp.report.findings import add_reference_arguments, reference_from_arguments, regenerate
 
     p = argparse.ArgumentParser(prog="python -m hjcp.report.adaptive",
                                 description="the adaptive target's reference run and its page's results block")
     p.add_argument("--doc", nargs=2, metavar=("PAGE", "REFERENCE"), help="regenerate PAGE's results block")
     p.add_argument("--check", action="store_true", help="with --doc: exit 1 if the block is not as generated")
-    p.add_argument("--make-reference", nargs=2, metavar=("RESULTS", "REFERENCE"),
-                   help="copy a finished adaptive run's table into a reference folder")
-    p.add_argument("--commit", help="with --make-reference: the run's commit")
-    p.add_argument("--command", default="snakemake -c2 adaptive", help="with --make-reference: what ran")
-    p.add_argument("--config", default="config.yaml", help="with --make-reference: the run's config file")
-    p.add_argument("--rate", help="with --make-reference: `hjcp bench train`'s rate on the run's machine")
-    p.add_argument("--wall", help="with --make-reference: how long the run took, as measured")
+    add_reference_arguments(p, "snakemake -c2 adaptive")
     args = p.parse_args(argv)
     try:
         if args.doc:
             page, reference = args.doc
-            old = Path(page).read_text()
-            new = update_doc(old, reference)
-            if args.check:
-                if new != old:
-                    print(f"{page}: its results block is not what {reference} generates; run "
-                          f"python -m hjcp.report.adaptive --doc {page} {reference}", file=sys.stderr)
-                    return 1
-                return 0
-            atomic_write(page, lambda tmp: Path(tmp).write_text(new))
+            return regenerate(page, reference, lambda text: update_doc(text, reference), args.check,
+                              f"python -m hjcp.report.adaptive --doc {page} {reference}")
         elif args.make_reference:
-            if not args.commit:
-                p.error("--make-reference needs --commit")
-            for path in make_reference(*args.make_reference, commit=args.commit, command=args.command,
-                                       config=yaml.safe_load(Path(args.config).read_text()), rate=args.rate,
-                                       wall=args.wall, tables={"adaptive": TABLE}, stages=("adaptive",)):
-                print(path)
+            reference_from_arguments(p, args, tables={"adaptive": TABLE}, stages=("adaptive",))
         else:
             p.error("give --doc or --make-reference")
     except (OSError, ValueError, KeyError) as exc:

@@ -472,13 +472,8 @@ def readme_block(reference: str | os.PathLike) -> str:
     """The README's results block, from a reference folder: where the run comes from, Table 1, the findings."""
     reference = Path(reference)
     run = yaml.safe_load((reference / RUN_FILE).read_text())
-    m = run["machine"]
-    rate = f", `hjcp bench train` {m['bench_train']}" if m.get("bench_train") else ""
     t = findings(reference)
-    head = (f"From `{run['command']}` at commit {run['commit'][:7]} (`config.yaml`), on {m['cpu']} "
-            f"({m['cores']} cores{rate}), torch {m['torch']}")
-    if run.get("wall"):
-        head += f": {run['wall']}"
+    head = run_header(run)
     seconds = run.get("job_seconds") or {}
     if seconds:
         total = sum(seconds.values())
@@ -495,12 +490,65 @@ def readme_block(reference: str | os.PathLike) -> str:
     return "\n".join(lines)
 
 
+def run_header(run: dict) -> str:
+    """Where a reference run comes from, as its ``run.yaml`` says: the command, the commit, the machine and the
+    wall time its user measured (a block's first sentence, without its full stop)."""
+    m = run["machine"]
+    rate = f", `hjcp bench train` {m['bench_train']}" if m.get("bench_train") else ""
+    head = (f"From `{run['command']}` at commit {run['commit'][:7]} (`config.yaml`), on {m['cpu']} "
+            f"({m['cores']} cores{rate}), torch {m['torch']}")
+    return head + (f": {run['wall']}" if run.get("wall") else "")
+
+
+def replace_block(text: str, block: str, begin: str = BEGIN, end: str = END, what: str = "the README") -> str:
+    """``text`` with what lies between its ``begin`` and ``end`` markers, the markers included, replaced by
+    ``block`` (which carries them)."""
+    start, stop = text.find(begin), text.find(end)
+    if start < 0 or stop < start:
+        raise ValueError(f"{what} has no results block (its BEGIN and END markers)")
+    return text[:start] + block + text[stop + len(end):]
+
+
 def update_readme(text: str, reference: str | os.PathLike) -> str:
     """``text`` with its results block (between ``BEGIN`` and ``END``) regenerated from ``reference``."""
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise ValueError("the README has no results block (its BEGIN and END markers)")
-    return text[:start] + readme_block(reference) + text[end + len(END):]
+    return replace_block(text, readme_block(reference))
+
+
+def regenerate(page: str | os.PathLike, reference, update, check: bool, command: str) -> int:
+    """Write ``update(page's text)``, its block from ``reference``, over ``page``; with ``check``, only compare:
+    1 (and the ``command`` that regenerates it) where the page is not what ``update`` gives."""
+    old = Path(page).read_text()
+    new = update(old)
+    if check:
+        if new != old:
+            print(f"{page}: its results block is not what {reference} generates; run {command}", file=sys.stderr)
+            return 1
+        return 0
+    atomic_write(page, lambda tmp: Path(tmp).write_text(new))
+    return 0
+
+
+def add_reference_arguments(p, command: str) -> None:
+    """The ``--make-reference`` options of a command that keeps a reference run: its commit, command, config,
+    ``hjcp bench train`` rate and wall time."""
+    p.add_argument("--make-reference", nargs=2, metavar=("RESULTS", "REFERENCE"),
+                   help="copy a finished run's tables into a reference folder")
+    p.add_argument("--commit", help="with --make-reference: the run's commit")
+    p.add_argument("--command", default=command, help="with --make-reference: the command that ran")
+    p.add_argument("--config", default="config.yaml", help="with --make-reference: the run's config file")
+    p.add_argument("--rate", help="with --make-reference: `hjcp bench train`'s rate on the run's machine")
+    p.add_argument("--wall", help="with --make-reference: how long the run took, as measured")
+
+
+def reference_from_arguments(p, args, **kwargs) -> None:
+    """``make_reference`` from the options of ``add_reference_arguments`` (``kwargs``: its tables and stages),
+    printing each file it writes."""
+    if not args.commit:
+        p.error("--make-reference needs --commit")
+    for path in make_reference(*args.make_reference, commit=args.commit, command=args.command,
+                               config=yaml.safe_load(Path(args.config).read_text()), rate=args.rate, wall=args.wall,
+                               **kwargs):
+        print(path)
 
 
 def main(argv=None) -> int:
@@ -510,34 +558,16 @@ def main(argv=None) -> int:
     p.add_argument("--readme", nargs=2, metavar=("README", "REFERENCE"),
                    help="regenerate README's results block from the reference folder")
     p.add_argument("--check", action="store_true", help="with --readme: exit 1 if the block is not as generated")
-    p.add_argument("--make-reference", nargs=2, metavar=("RESULTS", "REFERENCE"),
-                   help="copy a finished run's tables into a reference folder")
-    p.add_argument("--commit", help="with --make-reference: the run's commit")
-    p.add_argument("--command", default="make run", help="with --make-reference: the command that ran")
-    p.add_argument("--config", default="config.yaml", help="with --make-reference: the run's config file")
-    p.add_argument("--rate", help="with --make-reference: `hjcp bench train`'s rate on the run's machine")
-    p.add_argument("--wall", help="with --make-reference: how long the run took, as measured")
+    add_reference_arguments(p, "make run")
     p.add_argument("results", nargs="?", help="a results folder: print its findings")
     args = p.parse_args(argv)
     try:
         if args.readme:
             readme, reference = args.readme
-            old = Path(readme).read_text()
-            new = update_readme(old, reference)
-            if args.check:
-                if new != old:
-                    print(f"{readme}: its results block is not what {reference} generates; run "
-                          f"python -m hjcp.report.findings --readme {readme} {reference}", file=sys.stderr)
-                    return 1
-                return 0
-            atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
+            return regenerate(readme, reference, lambda text: update_readme(text, reference), args.check,
+                              f"python -m hjcp.report.findings --readme {readme} {reference}")
         elif args.make_reference:
-            if not args.commit:
-                p.error("--make-reference needs --commit")
-            for path in make_reference(*args.make_reference, commit=args.commit, command=args.command,
-                                       config=yaml.safe_load(Path(args.config).read_text()), rate=args.rate,
-                                       wall=args.wall):
-                print(path)
+            reference_from_arguments(p, args)
         elif args.results:
             print(findings_markdown(findings(args.results)))
         else:
