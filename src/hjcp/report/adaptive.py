@@ -237,7 +237,7 @@ def doc_block(reference) -> str:
 def update_doc(text: str, reference) -> str:
     from hjcp.report.findings import replace_block
 
-    return replace_block(text, doc_block(reference), BEGIN, END, "the page")
+    return replace_block(text, lambda: doc_block(reference), BEGIN, END, "the page")
 
 
 def main(argv=None) -> int:

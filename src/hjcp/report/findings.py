@@ -500,18 +500,18 @@ def run_header(run: dict) -> str:
     return head + (f": {run['wall']}" if run.get("wall") else "")
 
 
-def replace_block(text: str, block: str, begin: str = BEGIN, end: str = END, what: str = "the README") -> str:
+def replace_block(text: str, make_block, begin: str = BEGIN, end: str = END, what: str = "the README") -> str:
     """``text`` with what lies between its ``begin`` and ``end`` markers, the markers included, replaced by
-    ``block`` (which carries them)."""
+    ``make_block()`` (which carries them), called once the markers are found."""
     start, stop = text.find(begin), text.find(end)
     if start < 0 or stop < start:
         raise ValueError(f"{what} has no results block (its BEGIN and END markers)")
-    return text[:start] + block + text[stop + len(end):]
+    return text[:start] + make_block() + text[stop + len(end):]
 
 
 def update_readme(text: str, reference: str | os.PathLike) -> str:
     """``text`` with its results block (between ``BEGIN`` and ``END``) regenerated from ``reference``."""
-    return replace_block(text, readme_block(reference))
+    return replace_block(text, lambda: readme_block(reference))
 
 
 def regenerate(page: str | os.PathLike, reference, update, check: bool, command: str) -> int:
