@@ -60,11 +60,11 @@ def residual_matrix(env, members: Sequence, x, horizon: int | None = None):
     """``(n, M)`` residuals ``V_j(x) - V*_j(x)``, V* from each member's own pi_safe."""
     import torch
 
-    from hjcp.safety.calibration import safe_return
+    from hjcp.safety.calibration import residuals_at
 
     if x.shape[0] == 0:
         return torch.zeros((0, len(members)), dtype=torch.float64)
-    return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1).double()
+    return residuals_at(env, members, x, horizon).double()
 
 
 def _score_scaled(scales: Sequence[float]) -> Callable:

@@ -50,6 +50,12 @@ def safe_return(
 
 
 @torch.inference_mode()
+def residuals_at(env: Env, members, x: torch.Tensor, horizon: int | None = None) -> torch.Tensor:
+    """``(n, M)`` residuals ``V_j(x) - V*_j(x)`` at each row of ``x``, V* from each member's own pi_safe."""
+    return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
+
+
+@torch.inference_mode()
 def visited_states(env: Env, controller, n: int, *, initial_generator: torch.Generator,
                    pick_generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
     """``n`` trajectories of ``controller`` from ``initial_generator``'s states, and one visited state of each

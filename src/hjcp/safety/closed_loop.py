@@ -145,12 +145,12 @@ def release_states(env, controller, x0: torch.Tensor, generator: torch.Generator
 def simultaneous_scores(env, members: Sequence, scales: Sequence[float], x: torch.Tensor,
                         horizon: int | None = None) -> np.ndarray:
     """``max(0, max_j (V_j(x) - V*_j(x)) / sigma_j)`` per row of ``x``."""
-    from hjcp.safety.calibration import safe_return
+    from hjcp.safety.calibration import residuals_at
 
     if x.shape[0] == 0:
         return np.zeros(0)
-    r = torch.stack([(m.value(x) - safe_return(env, m, x, m.gamma, horizon)) / float(s)
-                     for m, s in zip(members, scales)], dim=1)
+    r = residuals_at(env, members, x, horizon)
+    r = torch.stack([r[:, j] / float(s) for j, s in enumerate(scales)], dim=1)  # column by column, as ever
     return r.max(dim=1).values.clamp(min=0).double().cpu().numpy()
 
 

@@ -75,13 +75,13 @@ def residuals(env, members: Sequence, n: int, *, initial_generator: torch.Genera
     ensemble's training-time switching rule (Algorithm 2 with every q = 0, multiple)."""
     import torch
 
-    from hjcp.safety.calibration import safe_return, visited_states
+    from hjcp.safety.calibration import residuals_at, visited_states
     from hjcp.safety.filters import EnsembleFilter
 
     with torch.inference_mode():
         switching = EnsembleFilter(list(members), [0.0] * len(members), "multiple", env=env)
         x, _ = visited_states(env, switching, n, initial_generator=initial_generator, pick_generator=pick_generator)
-        return torch.stack([m.value(x) - safe_return(env, m, x, m.gamma, horizon) for m in members], dim=1)
+        return residuals_at(env, members, x, horizon)
 
 
 def residual_table(env, members: Sequence, seeds: Sequence[int], n_cal: int, n_fresh: int, device="cpu",
