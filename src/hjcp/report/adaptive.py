@@ -36,18 +36,28 @@ def _rates(frame: pd.DataFrame) -> dict:
     return row
 
 
+def batch_end_radii(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """One controller's adaptive sequence (rows of ``hjcp.evaluate.adaptive.COLUMNS``): the release states scored
+    by the end of each batch that scored any, and the long-run radius there, with this run's B, L and n_max."""
+    released = frame[frame.released.astype(bool)]
+    q1, eta = float(frame.q.iloc[0]), float(frame.eta.iloc[0])
+    if released.empty:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    b, low = max(q1, float(released.score.max())), min(q1, float(released.score.min()))
+    per_batch = released.groupby("batch").size()
+    ends = np.cumsum(per_batch.to_numpy())
+    return ends, np.array([long_run_bound(b, eta, int(per_batch.max()), int(n), low=low) for n in ends])
+
+
 def _coverage(frame: pd.DataFrame, mode: str) -> dict:
     released = frame[frame.released.astype(bool)]
     n, e = len(released), int(released.error.sum())
     row = {"release_states": n, "errors": e, "miscoverage": e / n if n else np.nan,
            "q_start": float(frame.q.iloc[0]), "q_end": float(frame.q.iloc[-1])}
     if mode == "adaptive":
-        eta, q1 = float(frame.eta.iloc[0]), row["q_start"]
-        b = max(q1, float(released.score.max())) if n else q1
-        low = min(q1, float(released.score.min())) if n else q1
-        n_max = int(released.groupby("batch").size().max()) if n else 0
+        radii = batch_end_radii(frame)[1]
         row.update({"miscoverage_low": np.nan, "miscoverage_high": np.nan,
-                    "bound": long_run_bound(b, eta, n_max, n, low=low)})
+                    "bound": float(radii[-1]) if radii.size else float("inf")})
     else:
         low, high = wilson_interval(e, n) if n else (np.nan, np.nan)
         row.update({"miscoverage_low": low, "miscoverage_high": high, "bound": np.nan})

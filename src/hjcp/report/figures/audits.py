@@ -139,7 +139,8 @@ def adaptive(trials: pd.DataFrame, alpha: float):
     """The adaptive mode's running miscoverage at release states over its sequence, one panel per distribution:
     the full ensemble thick, with its fixed modes on the same trials dashed (the paper's) and dotted
     (closed_loop_tested), each member's adaptive filter thin, and the full ensemble's long-run envelope."""
-    from hjcp.safety.adaptive import long_run_bound, running_miscoverage
+    from hjcp.report.adaptive import batch_end_radii
+    from hjcp.safety.adaptive import running_miscoverage
 
     shifts = list(dict.fromkeys(trials["shift"]))
     fig, axes = plt.subplots(1, len(shifts), figsize=(4.2 * len(shifts), 3.6), sharey=True, squeeze=False)
@@ -165,11 +166,7 @@ def adaptive(trials: pd.DataFrame, alpha: float):
                         label=f"{controller}, {mode}")
                 top = max(top, float(np.nanmax(running[len(running) // 10:])))
                 if ensemble and mode == "adaptive":  # the radius holds at the end of each batch
-                    q1, eta = float(rows.q.iloc[0]), float(rows.eta.iloc[0])
-                    b, low = max(q1, float(released.score.max())), min(q1, float(released.score.min()))
-                    per_batch = released.groupby("batch").size()
-                    ends = np.cumsum(per_batch.to_numpy())
-                    radius = np.array([long_run_bound(b, eta, int(per_batch.max()), n, low=low) for n in ends])
+                    ends, radius = batch_end_radii(rows)
                     ax.fill_between(ends, np.maximum(0, alpha - radius), alpha + radius, color="0.85", zorder=0,
                                     step="post")
         ax.axhline(alpha, color="black", lw=0.8)
