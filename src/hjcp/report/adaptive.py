@@ -20,7 +20,7 @@ import pandas as pd
 
 from hjcp.core.conformal import wilson_interval
 from hjcp.evaluate.subsets import paired_differences
-from hjcp.safety.adaptive import long_run_bound
+from hjcp.safety.adaptive import radii_at_batch_ends
 from hjcp.safety.modes import MODES, PAPER_MODE
 
 REFERENCES = {"paper": PAPER_MODE, "tested": "closed_loop_tested"}
@@ -37,16 +37,11 @@ def _rates(frame: pd.DataFrame) -> dict:
 
 
 def batch_end_radii(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
-    """One controller's adaptive sequence (rows of ``hjcp.evaluate.adaptive.COLUMNS``): the release states scored
-    by the end of each batch that scored any, and the long-run radius there, with this run's B, L and n_max."""
+    """One controller's adaptive sequence (rows of ``hjcp.evaluate.adaptive.COLUMNS``): ``radii_at_batch_ends``
+    of its scored release states."""
     released = frame[frame.released.astype(bool)]
-    q1, eta = float(frame.q.iloc[0]), float(frame.eta.iloc[0])
-    if released.empty:
-        return np.zeros(0, dtype=int), np.zeros(0)
-    b, low = max(q1, float(released.score.max())), min(q1, float(released.score.min()))
-    per_batch = released.groupby("batch").size()
-    ends = np.cumsum(per_batch.to_numpy())
-    return ends, np.array([long_run_bound(b, eta, int(per_batch.max()), int(n), low=low) for n in ends])
+    return radii_at_batch_ends(float(frame.q.iloc[0]), float(frame.eta.iloc[0]), released.score.to_numpy(),
+                               released.batch.to_numpy())
 
 
 def _coverage(frame: pd.DataFrame, mode: str) -> dict:

@@ -107,6 +107,19 @@ def long_run_bound(b: float, eta: float, n_max: int, n: int, low: float = 0.0) -
     return (float(b) - float(low) + eta * n_max) / (eta * n)
 
 
+def radii_at_batch_ends(q1: float, eta: float, scores, batches) -> tuple[np.ndarray, np.ndarray]:
+    """A sequence's scored release states (their ``scores`` and the ``batches`` they came in, in order): the
+    states scored by the end of each batch that scored any, and the long-run radius there, with the sequence's
+    B and L (of ``q1`` and every score) and n_max."""
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.size == 0:
+        return np.zeros(0, dtype=int), np.zeros(0)
+    b, low = max(float(q1), float(scores.max())), min(float(q1), float(scores.min()))
+    counts = np.unique(np.asarray(batches), return_counts=True)[1]
+    ends = np.cumsum(counts)
+    return ends, np.array([long_run_bound(b, eta, int(counts.max()), int(n), low=low) for n in ends])
+
+
 def update(q: float, errors: int, states: int, eta: float, alpha: float) -> float:
     """One batch's update: ``q + eta (errors - alpha states)``."""
     return float(q) + float(eta) * (int(errors) - float(alpha) * int(states))

@@ -139,8 +139,7 @@ def adaptive(trials: pd.DataFrame, alpha: float):
     """The adaptive mode's running miscoverage at release states over its sequence, one panel per distribution:
     the full ensemble thick, with its fixed modes on the same trials dashed (the paper's) and dotted
     (closed_loop_tested), each member's adaptive filter thin, and the full ensemble's long-run envelope."""
-    from hjcp.report.adaptive import batch_end_radii
-    from hjcp.safety.adaptive import running_miscoverage
+    from hjcp.safety.adaptive import radii_at_batch_ends, running_miscoverage
 
     shifts = list(dict.fromkeys(trials["shift"]))
     fig, axes = plt.subplots(1, len(shifts), figsize=(4.2 * len(shifts), 3.6), sharey=True, squeeze=False)
@@ -166,7 +165,8 @@ def adaptive(trials: pd.DataFrame, alpha: float):
                         label=f"{controller}, {mode}")
                 top = max(top, float(np.nanmax(running[len(running) // 10:])))
                 if ensemble and mode == "adaptive":  # the radius holds at the end of each batch
-                    ends, radius = batch_end_radii(rows)
+                    ends, radius = radii_at_batch_ends(float(rows.q.iloc[0]), float(rows.eta.iloc[0]),
+                                                       released.score.to_numpy(), released.batch.to_numpy())
                     ax.fill_between(ends, np.maximum(0, alpha - radius), alpha + radius, color="0.85", zorder=0,
                                     step="post")
         ax.axhline(alpha, color="black", lw=0.8)
