@@ -128,21 +128,33 @@ _GRID = 61
 _TAIL = 1e-12
 
 
-def _tail_sup(n: int, t: int, delta: float, lo: float, hi: float) -> float:
-    """``sup P(T <= t)`` over discordance ``p_d`` in ``[lo, hi]`` (a grid of ``_GRID`` values and both ends),
-    where ``T = N10 - N01`` for a trinomial with ``p10 - p01 = delta`` and ``p10 + p01 = p_d``."""
+@functools.lru_cache(maxsize=16)
+def _nuisance_grid(n: int, delta: float, lo: float, hi: float):
+    """What ``_tail_sup`` needs of the grid over ``[lo, hi]`` whatever ``t`` is: the counts ``k`` of ``N10``, each
+    grid value's ``p01 / (1 - p10)`` and ``P(N10 = k)``; None for an empty range. Cached because a power
+    calculation asks for several ``t`` at one discordant count, hence at one interval."""
     lo, hi = max(lo, abs(delta)), min(hi, 1.0)
     if lo > hi:
-        return 0.0
+        return None
     pd = np.unique(np.concatenate([np.linspace(lo, hi, _GRID), [lo, hi]]))[:, None]
     p10 = np.clip((pd + delta) / 2, 0.0, 1.0)
     p01 = np.clip((pd - delta) / 2, 0.0, 1.0)
     # N10 beyond the largest grid value's (1 - _TAIL) quantile adds at most _TAIL: cut there and count it
     k = np.arange(int(stats.binom.isf(_TAIL, n, float(p10.max()))) + 1)[None, :]
     share = np.where(p10 < 1, np.clip(p01 / np.maximum(1 - p10, 1e-300), 0.0, 1.0), 0.0)
+    return k, share, stats.binom.pmf(k, n, p10)
+
+
+def _tail_sup(n: int, t: int, delta: float, lo: float, hi: float) -> float:
+    """``sup P(T <= t)`` over discordance ``p_d`` in ``[lo, hi]`` (a grid of ``_GRID`` values and both ends),
+    where ``T = N10 - N01`` for a trinomial with ``p10 - p01 = delta`` and ``p10 + p01 = p_d``."""
+    grid = _nuisance_grid(int(n), float(delta), float(lo), float(hi))
+    if grid is None:
+        return 0.0
+    k, share, pmf = grid
     # P(N01 >= k - t | N10 = k), N01 | N10 = k ~ Binomial(n - k, p01 / (1 - p10))
     given = stats.binom.sf(k - t - 1, n - k, share)
-    tail = (stats.binom.pmf(k, n, p10) * given).sum(axis=1)
+    tail = (pmf * given).sum(axis=1)
     return min(float(tail.max()) + _TAIL, 1.0)
 
 
