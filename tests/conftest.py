@@ -13,6 +13,7 @@ import yaml
 
 from hjcp.systems.highway import V_F, V_L, X_F, X_L
 from hjcp.evaluate.names import subset_label
+from slurm_local import Skip as SlurmSkip, SlurmRun
 
 # Coordinates that one environment step leaves unchanged: a member that reads
 # its value from one of them has a lower bound the test sets directly.
@@ -47,11 +48,11 @@ def state_with(values, dtype=torch.float64):
 
 # Fixtures that run the workflow: a test that uses one is slow (`pytest -m "not slow"` leaves it out), as is a
 # test marked @pytest.mark.slow, which runs Snakemake, the CLI or a real training run by itself.
-WORKFLOW_FIXTURES = {"smoke_run", "smoke_report", "fresh", "trigger_run", "known_answer_run"}
-# The two real workflow runs of the suite start in the background as soon as the tests are collected (see
-# WorkflowRun); the tests that wait for one run last, those of the shorter run first, so that the unit tests run
-# while the workflow does.
-ORDER = {"smoke_run": 2, "smoke_report": 2, "trigger_run": 2, "known_answer_run": 3, "fresh": 1}
+WORKFLOW_FIXTURES = {"smoke_run", "smoke_report", "fresh", "trigger_run", "known_answer_run", "slurm_run"}
+# The suite's real workflow runs (the smoke run, the known answer and the run through SLURM) start in the
+# background as soon as the tests are collected (see WorkflowRun and slurm_local.SlurmRun); the tests that wait
+# for one run last, those of the shorter runs first, so that the unit tests run while the workflow does.
+ORDER = {"smoke_run": 2, "smoke_report": 2, "trigger_run": 2, "known_answer_run": 3, "slurm_run": 4, "fresh": 1}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -207,6 +208,7 @@ RUNS = {
     "known answer": WorkflowRun("known_answer", ["-c2", "known_answer", "--configfile",
                                                  *(str(ROOT / path) for path in KNOWN_ANSWER)],
                                 {"known_answer_run"}, nice=10),
+    "slurm": SlurmRun(),
 }
 
 
@@ -221,6 +223,16 @@ def smoke_run():
 def known_answer_run():
     """The double integrator's known-answer target from an empty results folder, on two members."""
     return RUNS["known answer"].wait()
+
+
+@pytest.fixture(scope="session")
+def slurm_run():
+    """A part of the smoke DAG through profiles/slurm on the local cluster, a job of it cancelled, then run
+    again (slurm_local.SlurmRecord); skipped where the cluster cannot run."""
+    try:
+        return RUNS["slurm"].wait()
+    except SlurmSkip as reason:
+        pytest.skip(str(reason))
 
 
 # Tiny members: DDPGConfig's fields (a recipe as a checkpoint stores it), for tests that need a real member fast.

@@ -1,0 +1,167 @@
+"""The suite's run through profiles/slurm on a one-node SLURM cluster on localhost (scripts/slurm-local.sh),
+started in the background as soon as its test is collected, as the smoke run is (tests/conftest.py).
+
+Its jobs wait on the cluster's queue and status checks more than they compute, so it runs beside the smoke run
+and the unit tests instead of after them. What the test asserts (tests/pipeline/test_slurm.py) it reads from
+the record that ``SlurmRun.wait`` returns: the cancelled run's output and what it left on disk, then the rerun's.
+"""
+
+from __future__ import annotations
+
+import getpass
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "slurm-local.sh"
+SMOKE = ROOT / "tests" / "smoke.yaml"
+SMOKE_RESULTS = "results/smoke"
+# No accounting database on the local cluster: job states come from squeue, and no account is given.
+SLURM_ARGS = ["--profile", "profiles/slurm", "--slurm-status-command", "squeue", "--slurm-no-account",
+              "--slurm-init-seconds-before-status-checks", "1", "--seconds-between-status-checks", "1",
+              "--latency-wait", "5"]
+# Member 1's cells, pi_nom's, and the selection cells of members 1 and 2 at tables.alpha (the run writes those:
+# the group of cells gets three).
+TARGETS = [f"{SMOKE_RESULTS}/eval/cells/member1/alpha0.06.csv", f"{SMOKE_RESULTS}/eval/cells/nominal.csv",
+           *(f"{SMOKE_RESULTS}/eval/selection/member{s}/alpha0.06.csv" for s in (1, 2))]
+
+
+def command() -> list[str]:
+    return [sys.executable, "-m", "snakemake", *SLURM_ARGS, *TARGETS, "--configfile", "smoke.yaml"]
+
+
+def running_jobs() -> list[str]:
+    """The ids of the cluster's running jobs."""
+    out = subprocess.run(["squeue", "--noheader", "--format=%i", "--states=RUNNING", f"--user={getpass.getuser()}"],
+                         capture_output=True, text=True).stdout
+    return [line.strip() for line in out.splitlines() if line.strip()]
+
+
+def unavailable() -> str | None:
+    """Why this machine cannot run the local cluster, or None."""
+    if shutil.which("sbatch") is None and (os.geteuid() != 0 or shutil.which("apt-get") is None):
+        return "no SLURM here, and scripts/slurm-local.sh can install it only as root with apt-get"
+    conf = Path("/etc/slurm/slurm.conf")
+    if conf.is_file() and "scripts/slurm-local.sh" not in conf.read_text():
+        return ("this machine has a SLURM configuration of its own; the test runs only on the local cluster that "
+                "scripts/slurm-local.sh writes")
+    return None
+
+
+@dataclass
+class SlurmRecord:
+    """What the two runs did: ``work`` (the workflow folder), the first run's exit status and output, the job it
+    cancelled, the outputs of its failed training and which of them (and which ``*.tmp`` files) it left behind;
+    then the rerun's exit status, output and wall seconds."""
+
+    work: Path
+    first_returncode: int = 0
+    first_output: str = ""
+    cancelled: str | None = None
+    failed_outputs: list[str] = field(default_factory=list)
+    left_outputs: list[str] = field(default_factory=list)
+    left_temporary: list[str] = field(default_factory=list)
+    again_returncode: int | None = None
+    again_output: str = ""
+    again_wall: float = 0.0
+
+
+class Skip(Exception):
+    pass
+
+
+class SlurmRun:
+    """The cluster started, a job of the part cancelled while it runs (the first one seen running: a member's
+    training, the part's first job), then the same command again; in a thread, from ``start`` on."""
+
+    fixtures = {"slurm_run"}
+
+    def __init__(self):
+        self.thread: threading.Thread | None = None
+        self.outcome: SlurmRecord | BaseException | None = None
+        self.proc: subprocess.Popen | None = None
+        self.root: Path | None = None
+        self.stopping = False
+
+    def start(self) -> None:
+        if self.thread is None:
+            self.thread = threading.Thread(target=self._run, name="slurm-run", daemon=True)
+            self.thread.start()
+
+    def wait(self) -> SlurmRecord:
+        self.start()
+        self.thread.join()
+        if isinstance(self.outcome, BaseException):
+            raise self.outcome
+        return self.outcome
+
+    def stop(self) -> None:
+        self.stopping = True
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, 9)
+        if self.thread is not None:
+            self.thread.join(timeout=60)
+            subprocess.run(["scancel", f"--user={getpass.getuser()}"], capture_output=True)
+        if self.root is not None:
+            shutil.rmtree(self.root, ignore_errors=True)
+
+    def _run(self) -> None:
+        try:
+            self.outcome = self._both_runs()
+        except BaseException as error:  # handed to the test by wait()
+            self.outcome = error
+
+    def _both_runs(self) -> SlurmRecord:
+        from conftest import copy_workflow
+
+        reason = unavailable()
+        if reason:
+            raise Skip(reason)
+        started = subprocess.run([str(SCRIPT), "start"], capture_output=True, text=True, timeout=900)
+        if started.returncode != 0:
+            raise Skip(f"scripts/slurm-local.sh could not start a local cluster: {started.stderr.strip()}")
+        self.root = Path(tempfile.mkdtemp(prefix="hjcp-slurm-"))
+        work = copy_workflow(self.root)
+        shutil.copy(SMOKE, work / "smoke.yaml")
+        record = SlurmRecord(work=work)
+
+        self.proc = subprocess.Popen(command(), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, start_new_session=True)
+        try:
+            deadline = time.monotonic() + 600
+            while (time.monotonic() < deadline and record.cancelled is None and self.proc.poll() is None
+                   and not self.stopping):
+                running = running_jobs()
+                if running and subprocess.run(["scancel", running[0]], capture_output=True).returncode == 0:
+                    record.cancelled = running[0]
+                time.sleep(0.2)
+            record.first_output, _ = self.proc.communicate(timeout=900)
+        finally:
+            if self.proc.poll() is None:
+                os.killpg(self.proc.pid, 9)
+                self.proc.wait()
+        record.first_returncode = self.proc.returncode
+        if record.cancelled is None:
+            return record
+        # the outputs of the cancelled job (whichever member's training ran first), as its error names them
+        failed = re.search(r"Error in rule train:.*?\n\s*output: ([^\n]+)", record.first_output, re.S)
+        record.failed_outputs = [o.strip() for o in failed.group(1).split(",")] if failed else []
+        record.left_outputs = [o for o in record.failed_outputs if (work / o).exists()]
+        record.left_temporary = [str(p) for p in (work / SMOKE_RESULTS).rglob("*.tmp")]
+
+        # The same command again (a cancelled job leaves Snakemake's lock released) completes the part.
+        began = time.monotonic()
+        self.proc = subprocess.Popen(command(), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, start_new_session=True)
+        record.again_output, _ = self.proc.communicate(timeout=1800)
+        record.again_returncode = self.proc.returncode
+        record.again_wall = time.monotonic() - began
+        return record
