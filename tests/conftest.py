@@ -64,7 +64,9 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_collection_finish(session):
-    """Start each workflow run that a collected test will wait for."""
+    """Start each workflow run that a collected test will wait for (none under ``--collect-only``)."""
+    if session.config.option.collectonly:
+        return
     wanted = {f for item in session.items for f in getattr(item, "fixturenames", ())}
     for name, run in RUNS.items():
         if run.fixtures & wanted:

@@ -60,10 +60,10 @@ def unavailable() -> str | None:
 class SlurmRecord:
     """What the two runs did: ``work`` (the workflow folder), the first run's exit status and output, the job it
     cancelled, the outputs of its failed training and which of them (and which ``*.tmp`` files) it left behind;
-    then the rerun's exit status, output and wall seconds."""
+    then the rerun's exit status, output and wall seconds. A run killed at its time limit has status None."""
 
     work: Path
-    first_returncode: int = 0
+    first_returncode: int | None = None  # None: killed at its time limit
     first_output: str = ""
     cancelled: str | None = None
     failed_outputs: list[str] = field(default_factory=list)
@@ -80,7 +80,8 @@ class Skip(Exception):
 
 class SlurmRun:
     """The cluster started, a job of the part cancelled while it runs (the first one seen running: a member's
-    training, the part's first job), then the same command again; in a thread, from ``start`` on."""
+    training, the part's first job), then the same command again; in a thread, from ``start`` on. ``stop``
+    (the session's end) kills the current run and keeps the thread from launching another."""
 
     fixtures = {"slurm_run"}
 
@@ -89,7 +90,9 @@ class SlurmRun:
         self.outcome: SlurmRecord | BaseException | None = None
         self.proc: subprocess.Popen | None = None
         self.root: Path | None = None
+        self.cluster_started = False  # only then are there jobs of ours to cancel
         self.stopping = False
+        self.lock = threading.Lock()
 
     def start(self) -> None:
         if self.thread is None:
@@ -104,14 +107,51 @@ class SlurmRun:
         return self.outcome
 
     def stop(self) -> None:
-        self.stopping = True
-        if self.proc is not None and self.proc.poll() is None:
-            os.killpg(self.proc.pid, 9)
+        with self.lock:
+            self.stopping = True
+            self._kill()
         if self.thread is not None:
             self.thread.join(timeout=60)
-            subprocess.run(["scancel", f"--user={getpass.getuser()}"], capture_output=True)
+        with self.lock:
+            self._kill()
+        if self.cluster_started:
+            try:
+                subprocess.run(["scancel", f"--user={getpass.getuser()}"], capture_output=True)
+            except OSError:
+                pass
         if self.root is not None:
             shutil.rmtree(self.root, ignore_errors=True)
+
+    def _kill(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, 9)
+            except ProcessLookupError:  # it ended in between
+                pass
+
+    def _launch(self, work: Path) -> subprocess.Popen:
+        with self.lock:
+            if self.stopping:
+                raise RuntimeError("the session ended before the SLURM run could start")
+            self.proc = subprocess.Popen(command(), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                         text=True, start_new_session=True)
+            return self.proc
+
+    def _finish(self, proc: subprocess.Popen, timeout: float) -> tuple[int | None, str]:
+        """The run's exit status and output; a run past ``timeout`` is killed, and its status reads None."""
+        try:
+            out, _ = proc.communicate(timeout=timeout)
+            return proc.returncode, out
+        except subprocess.TimeoutExpired:
+            with self.lock:
+                self._kill()
+            out, _ = proc.communicate()  # what it wrote before the limit too: a retried communicate loses nothing
+            return None, (out or "") + f"\n(killed after {timeout:.0f} s)"
+        finally:
+            if proc.poll() is None:
+                with self.lock:
+                    self._kill()
+                proc.wait()
 
     def _run(self) -> None:
         try:
@@ -128,28 +168,21 @@ class SlurmRun:
         started = subprocess.run([str(SCRIPT), "start"], capture_output=True, text=True, timeout=900)
         if started.returncode != 0:
             raise Skip(f"scripts/slurm-local.sh could not start a local cluster: {started.stderr.strip()}")
+        self.cluster_started = True
         self.root = Path(tempfile.mkdtemp(prefix="hjcp-slurm-"))
         work = copy_workflow(self.root)
         shutil.copy(SMOKE, work / "smoke.yaml")
         record = SlurmRecord(work=work)
 
-        self.proc = subprocess.Popen(command(), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, start_new_session=True)
-        try:
-            deadline = time.monotonic() + 600
-            while (time.monotonic() < deadline and record.cancelled is None and self.proc.poll() is None
-                   and not self.stopping):
-                running = running_jobs()
-                if running and subprocess.run(["scancel", running[0]], capture_output=True).returncode == 0:
-                    record.cancelled = running[0]
-                time.sleep(0.2)
-            record.first_output, _ = self.proc.communicate(timeout=900)
-        finally:
-            if self.proc.poll() is None:
-                os.killpg(self.proc.pid, 9)
-                self.proc.wait()
-        record.first_returncode = self.proc.returncode
-        if record.cancelled is None:
+        proc = self._launch(work)
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and record.cancelled is None and proc.poll() is None and not self.stopping:
+            running = running_jobs()
+            if running and subprocess.run(["scancel", running[0]], capture_output=True).returncode == 0:
+                record.cancelled = running[0]
+            time.sleep(0.2)
+        record.first_returncode, record.first_output = self._finish(proc, 900)
+        if record.cancelled is None or self.stopping:
             return record
         # the outputs of the cancelled job (whichever member's training ran first), as its error names them
         failed = re.search(r"Error in rule train:.*?\n\s*output: ([^\n]+)", record.first_output, re.S)
@@ -159,9 +192,6 @@ class SlurmRun:
 
         # The same command again (a cancelled job leaves Snakemake's lock released) completes the part.
         began = time.monotonic()
-        self.proc = subprocess.Popen(command(), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, start_new_session=True)
-        record.again_output, _ = self.proc.communicate(timeout=1800)
-        record.again_returncode = self.proc.returncode
+        record.again_returncode, record.again_output = self._finish(self._launch(work), 1800)
         record.again_wall = time.monotonic() - began
         return record

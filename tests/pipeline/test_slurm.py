@@ -22,7 +22,7 @@ def test_the_smoke_dag_through_slurm_writes_the_local_runs_bytes_and_survives_a_
         slurm_run, smoke_run):
     first = slurm_run.first_output
     assert slurm_run.cancelled is not None, "no job of the run was seen running on the cluster:\n" + first[-3000:]
-    assert slurm_run.first_returncode != 0, first[-3000:]
+    assert slurm_run.first_returncode not in (0, None), first[-3000:]  # failed, not killed at its limit
     assert "Error in rule train" in first and "CANCELLED" in first, first[-3000:]
     # no output of the cancelled job (whichever member's training ran first), as its error names them
     outputs = slurm_run.failed_outputs

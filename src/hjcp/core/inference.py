@@ -128,11 +128,12 @@ _GRID = 61
 _TAIL = 1e-12
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=4)
 def _nuisance_grid(n: int, delta: float, lo: float, hi: float):
     """What ``_tail_sup`` needs of the grid over ``[lo, hi]`` whatever ``t`` is: the counts ``k`` of ``N10``, each
-    grid value's ``p01 / (1 - p10)`` and ``P(N10 = k)``; None for an empty range. Cached because a power
-    calculation asks for several ``t`` at one discordant count, hence at one interval."""
+    grid value's ``p01 / (1 - p10)`` and ``P(N10 = k)`` (read-only); None for an empty range. Cached because a
+    power calculation asks for several ``t`` at one discordant count, hence at one interval, one after another
+    (an entry holds up to 63 x (n + 1) floats: a few entries are enough)."""
     lo, hi = max(lo, abs(delta)), min(hi, 1.0)
     if lo > hi:
         return None
@@ -142,7 +143,10 @@ def _nuisance_grid(n: int, delta: float, lo: float, hi: float):
     # N10 beyond the largest grid value's (1 - _TAIL) quantile adds at most _TAIL: cut there and count it
     k = np.arange(int(stats.binom.isf(_TAIL, n, float(p10.max()))) + 1)[None, :]
     share = np.where(p10 < 1, np.clip(p01 / np.maximum(1 - p10, 1e-300), 0.0, 1.0), 0.0)
-    return k, share, stats.binom.pmf(k, n, p10)
+    pmf = stats.binom.pmf(k, n, p10)
+    for array in (k, share, pmf):
+        array.setflags(write=False)
+    return k, share, pmf
 
 
 def _tail_sup(n: int, t: int, delta: float, lo: float, hi: float) -> float:
