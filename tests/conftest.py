@@ -210,7 +210,7 @@ RUNS = {
     "known answer": WorkflowRun("known_answer", ["-c2", "known_answer", "--configfile",
                                                  *(str(ROOT / path) for path in KNOWN_ANSWER)],
                                 {"known_answer_run"}, nice=10),
-    "slurm": SlurmRun(),
+    "slurm": SlurmRun(ROOT / "scripts" / "slurm-local.sh", SMOKE, SMOKE_RESULTS, copy_workflow),
 }
 
 

@@ -18,24 +18,24 @@ import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "slurm-local.sh"
-SMOKE = ROOT / "tests" / "smoke.yaml"
-SMOKE_RESULTS = "results/smoke"
 # No accounting database on the local cluster: job states come from squeue, and no account is given.
 SLURM_ARGS = ["--profile", "profiles/slurm", "--slurm-status-command", "squeue", "--slurm-no-account",
               "--slurm-init-seconds-before-status-checks", "1", "--seconds-between-status-checks", "1",
               "--latency-wait", "5"]
-# Member 1's cells, pi_nom's, and the selection cells of members 1 and 2 at tables.alpha (the run writes those:
-# the group of cells gets three).
-TARGETS = [f"{SMOKE_RESULTS}/eval/cells/member1/alpha0.06.csv", f"{SMOKE_RESULTS}/eval/cells/nominal.csv",
-           *(f"{SMOKE_RESULTS}/eval/selection/member{s}/alpha0.06.csv" for s in (1, 2))]
 
 
-def command() -> list[str]:
-    return [sys.executable, "-m", "snakemake", *SLURM_ARGS, *TARGETS, "--configfile", "smoke.yaml"]
+def targets(results: str) -> list[str]:
+    """Member 1's cells, pi_nom's, and the selection cells of members 1 and 2 at tables.alpha, under the smoke
+    config's ``results`` folder (the run writes those: the group of cells gets three)."""
+    return [f"{results}/eval/cells/member1/alpha0.06.csv", f"{results}/eval/cells/nominal.csv",
+            *(f"{results}/eval/selection/member{s}/alpha0.06.csv" for s in (1, 2))]
+
+
+def command(results: str) -> list[str]:
+    return [sys.executable, "-m", "snakemake", *SLURM_ARGS, *targets(results), "--configfile", "smoke.yaml"]
 
 
 def running_jobs() -> list[str]:
@@ -63,6 +63,7 @@ class SlurmRecord:
     then the rerun's exit status, output and wall seconds. A run killed at its time limit has status None."""
 
     work: Path
+    targets: list[str]
     first_returncode: int | None = None  # None: killed at its time limit
     first_output: str = ""
     cancelled: str | None = None
@@ -85,7 +86,10 @@ class SlurmRun:
 
     fixtures = {"slurm_run"}
 
-    def __init__(self):
+    def __init__(self, script: Path, smoke: Path, results: str, copy_workflow: Callable[[Path], Path]):
+        """``script``: scripts/slurm-local.sh; ``smoke``: the smoke config, whose ``results`` folder it writes;
+        ``copy_workflow``: makes a fresh copy of the workflow in a folder and returns it."""
+        self.script, self.smoke, self.results, self.copy_workflow = script, smoke, results, copy_workflow
         self.thread: threading.Thread | None = None
         self.outcome: SlurmRecord | BaseException | None = None
         self.proc: subprocess.Popen | None = None
@@ -133,7 +137,7 @@ class SlurmRun:
         with self.lock:
             if self.stopping:
                 raise RuntimeError("the session ended before the SLURM run could start")
-            self.proc = subprocess.Popen(command(), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            self.proc = subprocess.Popen(command(self.results), cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                          text=True, start_new_session=True)
             return self.proc
 
@@ -160,19 +164,17 @@ class SlurmRun:
             self.outcome = error
 
     def _both_runs(self) -> SlurmRecord:
-        from conftest import copy_workflow
-
         reason = unavailable()
         if reason:
             raise Skip(reason)
-        started = subprocess.run([str(SCRIPT), "start"], capture_output=True, text=True, timeout=900)
+        started = subprocess.run([str(self.script), "start"], capture_output=True, text=True, timeout=900)
         if started.returncode != 0:
             raise Skip(f"scripts/slurm-local.sh could not start a local cluster: {started.stderr.strip()}")
         self.cluster_started = True
         self.root = Path(tempfile.mkdtemp(prefix="hjcp-slurm-"))
-        work = copy_workflow(self.root)
-        shutil.copy(SMOKE, work / "smoke.yaml")
-        record = SlurmRecord(work=work)
+        work = self.copy_workflow(self.root)
+        shutil.copy(self.smoke, work / "smoke.yaml")
+        record = SlurmRecord(work=work, targets=targets(self.results))
 
         proc = self._launch(work)
         deadline = time.monotonic() + 300
@@ -188,7 +190,7 @@ class SlurmRun:
         failed = re.search(r"Error in rule train:.*?\n\s*output: ([^\n]+)", record.first_output, re.S)
         record.failed_outputs = [o.strip() for o in failed.group(1).split(",")] if failed else []
         record.left_outputs = [o for o in record.failed_outputs if (work / o).exists()]
-        record.left_temporary = [str(p) for p in (work / SMOKE_RESULTS).rglob("*.tmp")]
+        record.left_temporary = [str(p) for p in (work / self.results).rglob("*.tmp")]
 
         # The same command again (a cancelled job leaves Snakemake's lock released) completes the part.
         began = time.monotonic()

@@ -13,7 +13,6 @@ from __future__ import annotations
 import pytest
 
 from conftest import SMOKE_RESULTS, smoke_digests
-from slurm_local import TARGETS
 
 pytestmark = pytest.mark.slow
 
@@ -39,5 +38,5 @@ def test_the_smoke_dag_through_slurm_writes_the_local_runs_bytes_and_survives_a_
           f"{submitted} cluster jobs")
 
     ours, local = smoke_digests(slurm_run.work), smoke_digests(smoke_run)
-    assert set(ours) <= set(local) and len(ours) >= len(TARGETS)
+    assert set(ours) <= set(local) and len(ours) >= len(slurm_run.targets)
     assert [k for k in ours if ours[k] != local[k]] == []
